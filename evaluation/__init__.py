@@ -1,0 +1,1 @@
+"""Spectral-clustering judge, transition trials, Table 1 and reports."""

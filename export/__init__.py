@@ -1,0 +1,1 @@
+"""torch -> ONNX export of skill policies, discriminators and meta-policies."""

@@ -1,0 +1,169 @@
+"""The skill trainer's configuration: one frozen dataclass, each field documented for ``--help``."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from skilllib.envs import ENVS
+from skilllib.latents import validate_mixes
+from skilllib.rewards import REWARDS
+
+__all__ = ["ALGORITHMS", "SkillConfig", "field_docs"]
+
+ALGORITHMS = ("lts", "diayn")
+
+
+@dataclass(frozen=True)
+class SkillConfig:
+    """Everything that determines a skill-discovery run (LTS or DIAYN)."""
+
+    env: str = field(default="pendulum")
+    """environment key: cartpole, mountaincar, mountaincar-continuous, pendulum, halfcheetah"""
+    algorithm: str = field(default="lts", metadata={"cli": "algo"})
+    """lts (primitives and transitional skills) or diayn (primitives only, p_transition = 0)"""
+    n_skills: int = field(default=4, metadata={"cli": "skills"})
+    """number N of primitive skills"""
+    train_mixes: tuple[float, ...] = field(default=(0.25, 0.5, 0.75), metadata={"cli": "mixes"})
+    """mixes m in (0, 1) of the transitional latents seen in training, comma separated"""
+    total_steps: int = field(default=100_000, metadata={"cli": "steps"})
+    """environment steps to train for, over all vectorised envs"""
+    seed: int = 0
+    """seed of networks, envs, latents and replay sampling"""
+    p_transition: float = 0.5
+    """probability that an episode's latent is transitional (LTS only; DIAYN uses 0)"""
+    alpha: float = 1.0
+    """weight α of the latent-entropy compensation H(z) in the reward"""
+    reward: str = "kl"
+    """intrinsic reward: kl (log N - KL(z || q)) or paper-eq10 (ablation)"""
+    relabel_fraction: float = 0.5
+    """share of every sampled batch whose latent is redrawn from p_z (hindsight relabelling)"""
+    disc_updates: int = 1
+    """discriminator updates per policy gradient step"""
+    disc_primitive_only: bool = False
+    """train the discriminator on states of primitive (one-hot) latents only"""
+    disc_lr: float = 5e-4
+    """discriminator learning rate (paper Table 2 dc_lr)"""
+    disc_hidden: int = 0
+    """discriminator hidden units; 0 means 32 for classic control, 64 for HalfCheetah"""
+    disc_layers: int = 3
+    """discriminator hidden layers"""
+    hidden: int = 0
+    """policy and critic hidden units; 0 means 32 for classic control, 64 for HalfCheetah"""
+    layers: int = 3
+    """policy and critic hidden layers (paper Table 2)"""
+    learning_rate: float = 3e-4
+    """SAC learning rate of actor, critics and entropy coefficient"""
+    batch_size: int = 256
+    """minibatch size of SAC and discriminator updates"""
+    buffer_size: int = 100_000
+    """replay buffer capacity in transitions"""
+    learning_starts: int = 1000
+    """environment steps of uniform random actions before learning starts"""
+    n_envs: int = 4
+    """vectorised environments collecting in lockstep"""
+    train_freq: int = 1
+    """vector-env steps between training phases"""
+    gradient_steps: int = 1
+    """gradient steps per training phase"""
+    gamma: float = 0.99
+    """discount factor"""
+    tau: float = 0.005
+    """target network soft-update rate"""
+    horizon: int = 250
+    """episode length in env steps (paper Table 2)"""
+    checkpoint_every: int = 0
+    """save a resumable checkpoint every this many env steps (0: only at the end)"""
+    tensorboard: bool = True
+    """write TensorBoard logs under the run folder"""
+
+    def __post_init__(self) -> None:
+        if self.env not in ENVS:
+            raise ValueError(f"unknown env {self.env!r}; known: {', '.join(ENVS)}")
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"unknown algorithm {self.algorithm!r}; known: lts, diayn")
+        if self.reward not in REWARDS:
+            raise ValueError(f"unknown reward {self.reward!r}; known: {', '.join(REWARDS)}")
+        object.__setattr__(self, "train_mixes", validate_mixes(self.train_mixes))
+        _positive = ("n_envs", "batch_size", "buffer_size", "train_freq", "gradient_steps",
+                     "disc_layers", "layers", "horizon", "disc_updates")
+        if int(self.n_skills) != self.n_skills or self.n_skills < 2:
+            raise ValueError(f"n_skills must be an integer >= 2, got {self.n_skills!r}")
+        if self.total_steps <= 0:
+            raise ValueError(f"total_steps must be > 0, got {self.total_steps!r}")
+        for name in _positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("hidden", "disc_hidden", "learning_starts", "checkpoint_every"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not (self.alpha >= 0 and math.isfinite(self.alpha)):
+            raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
+        for name in ("p_transition", "relabel_fraction", "gamma", "tau"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
+        for name in ("learning_rate", "disc_lr"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+
+    @property
+    def effective_p_transition(self) -> float:
+        """The p_transition actually used: 0 for DIAYN."""
+        return 0.0 if self.algorithm == "diayn" else float(self.p_transition)
+
+    @property
+    def net_hidden(self) -> int:
+        """Policy and critic width (paper Table 2: 64 for HalfCheetah, 32 otherwise)."""
+        return self.hidden or (64 if self.env == "halfcheetah" else 32)
+
+    @property
+    def disc_net_hidden(self) -> int:
+        """Discriminator width (paper Table 2: 64 for HalfCheetah, 32 otherwise)."""
+        return self.disc_hidden or (64 if self.env == "halfcheetah" else 32)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict of every field."""
+        d = dataclasses.asdict(self)
+        d["train_mixes"] = list(self.train_mixes)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SkillConfig:
+        """Rebuild a config from :meth:`to_dict`; unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown config fields: {', '.join(unknown)}")
+        data = dict(data)
+        if "train_mixes" in data:
+            data["train_mixes"] = tuple(data["train_mixes"])
+        return cls(**data)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The one-line docstring under each field of a dataclass, read from its source."""
+    try:
+        tree = ast.parse(inspect.getsource(cls))
+    except (OSError, TypeError):
+        return {}
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, following in zip(body, body[1:]):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(following, ast.Expr)
+            and isinstance(following.value, ast.Constant)
+            and isinstance(following.value.value, str)
+        ):
+            docs[node.target.id] = following.value.value.strip()
+    return docs

@@ -1,0 +1,176 @@
+"""Skill latents: primitive one-hots, transitional mixtures and the paths between them.
+
+A primitive skill is the one-hot ``ω_i`` in R^N. The transitional latent between ``ω_i`` and
+``ω_j`` is ``z_{i,j,k} = (1 - k/K)·ω_i + (k/K)·ω_j`` (paper eq. 15-16); every valid latent lies on
+the probability simplex with at most two non-zero entries. All arrays are numpy float32.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = [
+    "check_latent",
+    "is_latent",
+    "path",
+    "primitive",
+    "sample_latent",
+    "sample_latents",
+    "transition",
+    "validate_mixes",
+]
+
+SIMPLEX_ATOL = 1e-5
+
+
+def _check_n(n: int) -> None:
+    if int(n) != n or n < 2:
+        raise ValueError(f"number of skills n must be an integer >= 2, got {n!r}")
+
+
+def _check_index(name: str, i: int, n: int) -> None:
+    if int(i) != i or not 0 <= i < n:
+        raise ValueError(f"skill index {name}={i!r} is out of range for n={n}")
+
+
+def primitive(i: int, n: int) -> np.ndarray:
+    """The one-hot latent ``ω_i`` of primitive skill ``i`` among ``n``."""
+    _check_n(n)
+    _check_index("i", i, n)
+    z = np.zeros(n, dtype=np.float32)
+    z[int(i)] = 1.0
+    return z
+
+
+def transition(i: int, j: int, k: int, K: int, n: int) -> np.ndarray:
+    """The transitional latent ``z_{i,j,k} = (1 - k/K)·ω_i + (k/K)·ω_j`` (paper eq. 15).
+
+    ``k = 0`` is ``ω_i`` and ``k = K`` is ``ω_j``; ``i == j`` gives ``ω_i`` for every ``k``.
+    """
+    _check_n(n)
+    _check_index("i", i, n)
+    _check_index("j", j, n)
+    if int(K) != K or K < 1:
+        raise ValueError(f"K must be an integer >= 1, got {K!r}")
+    if int(k) != k or not 0 <= k <= K:
+        raise ValueError(f"k={k!r} must be an integer in 0..K={K}")
+    m = np.float32(k) / np.float32(K)
+    z = np.zeros(n, dtype=np.float32)
+    z[int(i)] += np.float32(1.0) - m
+    z[int(j)] += m
+    return z
+
+
+def path(i: int, j: int, K: int, n: int) -> np.ndarray:
+    """The (K+1)×n path matrix ``Z+_{i,j}``: row k is ``z_{i,j,k}`` (paper eq. 15)."""
+    return np.stack([transition(i, j, k, K, n) for k in range(int(K) + 1)])
+
+
+def validate_mixes(mixes: Sequence[float]) -> tuple[float, ...]:
+    """Return ``mixes`` as a tuple after checking each lies in the open interval (0, 1)."""
+    out = tuple(float(m) for m in mixes)
+    if not out:
+        raise ValueError("mixes must contain at least one value in (0, 1)")
+    for m in out:
+        if not (0.0 < m < 1.0):
+            raise ValueError(f"mix {m!r} is outside the open interval (0, 1)")
+    return out
+
+
+def sample_latent(
+    rng: np.random.Generator,
+    n: int,
+    p_transition: float,
+    mixes: Sequence[float] = (0.25, 0.5, 0.75),
+) -> np.ndarray:
+    """Draw one latent from the training distribution ``p_z``.
+
+    ``i ~ Uniform{0..n-1}``; with probability ``p_transition`` draw ``j != i`` uniformly and a mix
+    ``m`` from ``mixes`` and return ``(1 - m)·ω_i + m·ω_j``; otherwise return ``ω_i``.
+    """
+    _check_n(n)
+    if not 0.0 <= p_transition <= 1.0:
+        raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
+    mixes = validate_mixes(mixes)
+    i = int(rng.integers(n))
+    z = np.zeros(n, dtype=np.float32)
+    if rng.random() < p_transition:
+        j = int(rng.integers(n - 1))
+        j += j >= i
+        m = np.float32(mixes[int(rng.integers(len(mixes)))])
+        z[i] = np.float32(1.0) - m
+        z[j] = m
+    else:
+        z[i] = 1.0
+    return z
+
+
+def check_latent(z: np.ndarray, n: int | None = None, atol: float = SIMPLEX_ATOL) -> None:
+    """Raise ``ValueError`` unless ``z`` (shape (n,) or (B, n)) holds valid skill codes.
+
+    Valid: finite, on the probability simplex (non-negative, summing to 1 within ``atol``), with
+    at most two non-zero entries.
+    """
+    z = np.asarray(z)
+    if z.ndim not in (1, 2):
+        raise ValueError(f"a latent must have shape (n,) or (B, n), got shape {z.shape}")
+    if n is not None and z.shape[-1] != n:
+        raise ValueError(f"a latent must have {n} entries, got {z.shape[-1]}")
+    if not np.issubdtype(z.dtype, np.floating):
+        raise ValueError(f"a latent must be floating point, got dtype {z.dtype}")
+    rows = z.reshape(-1, z.shape[-1])
+    if not np.all(np.isfinite(rows)):
+        raise ValueError("a latent contains NaN or inf")
+    if np.any(rows < -atol):
+        raise ValueError(f"a latent has a negative entry: min {rows.min():.6g}")
+    sums = rows.sum(axis=1)
+    bad = np.flatnonzero(np.abs(sums - 1.0) > atol)
+    if bad.size:
+        raise ValueError(f"latent row {int(bad[0])} sums to {sums[bad[0]]:.6g}, not 1")
+    nonzero = (rows > atol).sum(axis=1)
+    bad = np.flatnonzero(nonzero > 2)
+    if bad.size:
+        raise ValueError(
+            f"latent row {int(bad[0])} has {int(nonzero[bad[0]])} non-zero entries; at most 2"
+        )
+
+
+def is_latent(z: np.ndarray, n: int | None = None, atol: float = SIMPLEX_ATOL) -> bool:
+    """True when ``z`` passes :func:`check_latent`."""
+    try:
+        check_latent(z, n, atol)
+    except ValueError:
+        return False
+    return True
+
+
+def sample_latents(
+    rng: np.random.Generator,
+    size: int,
+    n: int,
+    p_transition: float,
+    mixes: Sequence[float] = (0.25, 0.5, 0.75),
+) -> np.ndarray:
+    """Draw ``size`` latents from ``p_z`` at once, a (size, n) float32 array.
+
+    The same distribution as :func:`sample_latent`, vectorised for hindsight relabelling.
+    """
+    _check_n(n)
+    if not 0.0 <= p_transition <= 1.0:
+        raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
+    mix_values = np.asarray(validate_mixes(mixes), dtype=np.float32)
+    i = rng.integers(n, size=size)
+    j = rng.integers(n - 1, size=size)
+    j += j >= i
+    m = np.where(
+        rng.random(size) < p_transition,
+        mix_values[rng.integers(len(mix_values), size=size)],
+        np.float32(0.0),
+    ).astype(np.float32)
+    z = np.zeros((size, n), dtype=np.float32)
+    rows = np.arange(size)
+    z[rows, i] = np.float32(1.0) - m
+    z[rows, j] += m
+    return z

@@ -1,0 +1,193 @@
+"""One skill trainer for LTS and DIAYN over stable-baselines3 SAC (Box) or discrete SAC.
+
+DIAYN is LTS with ``p_transition = 0``: one code path, two configurations. The rollout loop and
+the SAC update are SB3's; the skill-specific parts enter through the skill-conditioning
+observation wrapper (latent sampling) and the replay buffer's batch hook
+(:class:`skilllib.objective.SkillObjective`: discriminator, relabelling, reward).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from skilllib.checkpoint import load_checkpoint, save_checkpoint
+from skilllib.config import SkillConfig
+from skilllib.discrete_sac import DiscreteSAC
+from skilllib.discriminator import Discriminator
+from skilllib.envs import SkillObservationWrapper, env_info, make_env
+from skilllib.objective import SkillObjective, SkillReplayBuffer
+from skilllib.seeding import seed_everything
+
+__all__ = ["SkillTrainer", "make_skill_vec_env"]
+
+CONFIG_FILE = "config.json"
+CHECKPOINT_DIR = "checkpoint"
+METRICS_FILE = "metrics.json"
+
+
+def make_skill_vec_env(config: SkillConfig) -> DummyVecEnv:
+    """``n_envs`` copies of the config's env, skill-conditioned and monitored."""
+
+    def factory() -> Monitor:
+        env = make_env(config.env, max_episode_steps=config.horizon)
+        env = SkillObservationWrapper(
+            env, config.n_skills, config.effective_p_transition, config.train_mixes
+        )
+        return Monitor(env)
+
+    return DummyVecEnv([factory] * config.n_envs)
+
+
+class SkillTrainer:
+    """Trains N primitive skills (and, for LTS, the transitions between them) without reward.
+
+    ``run_dir`` receives ``config.json``, TensorBoard logs under ``tb/``, a resumable checkpoint
+    (state dicts, replay buffer as ``.npz``, JSON; never pickle) and ``metrics.json``.
+    """
+
+    def __init__(self, config: SkillConfig, run_dir: str | Path | None = None, verbose: int = 0):
+        self.config = config
+        self.run_dir = None if run_dir is None else Path(run_dir)
+        self.metrics: dict[str, float] = {}
+        seed_everything(config.seed)
+        self.env = make_skill_vec_env(config)
+        self.obs_dim = int(self.env.observation_space.shape[0]) - config.n_skills
+        algo_cls = DiscreteSAC if isinstance(self.env.action_space, spaces.Discrete) else SAC
+        tb = None
+        if self.run_dir is not None and config.tensorboard:
+            tb = str(self.run_dir / "tb")
+        self.model: OffPolicyAlgorithm = algo_cls(
+            "MlpPolicy",
+            self.env,
+            learning_rate=config.learning_rate,
+            buffer_size=config.buffer_size,
+            learning_starts=config.learning_starts,
+            batch_size=config.batch_size,
+            tau=config.tau,
+            gamma=config.gamma,
+            train_freq=config.train_freq,
+            gradient_steps=config.gradient_steps,
+            replay_buffer_class=SkillReplayBuffer,
+            policy_kwargs={"net_arch": [config.net_hidden] * config.layers},
+            tensorboard_log=tb,
+            verbose=verbose,
+            seed=config.seed,
+            device="cpu",
+        )
+        self.discriminator = Discriminator(
+            self.obs_dim,
+            config.n_skills,
+            hidden=config.disc_net_hidden,
+            layers=config.disc_layers,
+            input_dims=env_info(config.env).disc_dims,
+        )
+        self.objective = SkillObjective(
+            self.discriminator,
+            self.model.replay_buffer,
+            n_skills=config.n_skills,
+            p_transition=config.effective_p_transition,
+            mixes=config.train_mixes,
+            alpha=config.alpha,
+            reward=config.reward,
+            relabel_fraction=config.relabel_fraction,
+            disc_updates=config.disc_updates,
+            disc_lr=config.disc_lr,
+            primitive_only=config.disc_primitive_only,
+            seed=config.seed,
+            record=self._record,
+        )
+        self.model.replay_buffer.batch_hook = self.objective
+
+    def _record(self, key: str, value: float) -> None:
+        self.metrics[key] = value
+        self.model.logger.record_mean(key, value)
+
+    @property
+    def num_timesteps(self) -> int:
+        """Environment steps taken so far, over all envs."""
+        return int(self.model.num_timesteps)
+
+    def train(self, steps: int | None = None, progress_bar: bool = False, callback=None) -> dict:
+        """Train until ``steps`` env steps in total (default: the config's ``total_steps``).
+
+        Saves a checkpoint every ``checkpoint_every`` steps and at the end when the trainer has a
+        run folder. Returns the latest metrics.
+        """
+        target = self.config.total_steps if steps is None else int(steps)
+        if target <= 0:
+            raise ValueError(f"steps must be > 0, got {steps!r}")
+        # chunks are whole collection rounds, so chunked training equals one uninterrupted run
+        round_size = self.config.n_envs * self.config.train_freq
+        every = self.config.checkpoint_every if self.run_dir is not None else 0
+        start = time.perf_counter()
+        while self.num_timesteps < target:
+            chunk = target - self.num_timesteps
+            if every:
+                chunk = min(chunk, max(round_size, every // round_size * round_size))
+            self.model.learn(
+                chunk,
+                callback=callback,
+                reset_num_timesteps=False,
+                progress_bar=progress_bar,
+                tb_log_name=self.config.algorithm,
+            )
+            if self.run_dir is not None:
+                self.save()
+        self.metrics["time/train_seconds"] = time.perf_counter() - start
+        self.metrics["time/total_timesteps"] = float(self.num_timesteps)
+        if self.run_dir is not None:
+            (self.run_dir / METRICS_FILE).write_text(json.dumps(self.metrics, indent=2))
+        return dict(self.metrics)
+
+    def save(self, run_dir: str | Path | None = None) -> Path:
+        """Write ``config.json`` and a resumable checkpoint; returns the run folder."""
+        out = Path(run_dir) if run_dir is not None else self.run_dir
+        if out is None:
+            raise ValueError("no run folder: pass run_dir to save() or to the trainer")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / CONFIG_FILE).write_text(self.config.to_json())
+        save_checkpoint(self, out / CHECKPOINT_DIR)
+        return out
+
+    @classmethod
+    def resume(cls, run_dir: str | Path, verbose: int = 0, **overrides: Any) -> SkillTrainer:
+        """Rebuild a trainer from its run folder, exactly where its checkpoint left off.
+
+        ``overrides`` may change fields that do not alter the networks (``total_steps``,
+        ``checkpoint_every``, ``tensorboard``).
+        """
+        run_dir = Path(run_dir)
+        config_path = run_dir / CONFIG_FILE
+        if not config_path.is_file():
+            raise FileNotFoundError(f"no {CONFIG_FILE} in run folder {run_dir}")
+        data = json.loads(config_path.read_text())
+        allowed = {"total_steps", "checkpoint_every", "tensorboard"}
+        bad = sorted(set(overrides) - allowed)
+        if bad:
+            raise ValueError(f"cannot override {', '.join(bad)} on resume")
+        data.update(overrides)
+        trainer = cls(SkillConfig.from_dict(data), run_dir=run_dir, verbose=verbose)
+        load_checkpoint(trainer, run_dir / CHECKPOINT_DIR)
+        return trainer
+
+    def predict(self, obs: np.ndarray, z: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The policy's action for a batch of base observations (B, obs_dim) and latents (B, N)."""
+        x = np.concatenate([np.asarray(obs, np.float32), np.asarray(z, np.float32)], axis=-1)
+        action, _ = self.model.predict(x, deterministic=deterministic)
+        return action
+
+    def discriminate(self, obs: np.ndarray) -> np.ndarray:
+        """``log q_φ(ω | s)`` (B, N) for base observations (B, obs_dim)."""
+        with torch.no_grad():
+            return self.discriminator(torch.as_tensor(np.asarray(obs, np.float32))).numpy()
