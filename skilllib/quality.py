@@ -1,0 +1,85 @@
+"""Skill-quality measures: primitive separation and the smoothness of transitions.
+
+- held-out accuracy: the discriminator's accuracy on states of each primitive run alone with
+  deterministic actions from fresh seeds;
+- posterior share along a path: for the pair (i, j) and latents z_{i,j,k}, k = 0..K, the mean
+  over visited states of ``s_k = q(ω_j|s) / (q(ω_i|s) + q(ω_j|s))``. A calibrated transition has
+  ``s_k ≈ k/K``; a rigid one is flat, rises sharply once, and is flat again, so its largest jump
+  ``max_k |s_{k+1} - s_k|`` is large even when it is monotone.
+
+numpy only: ``act`` and ``discriminate`` are callables (a trainer's or an ONNX SkillSet's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from itertools import combinations
+
+import numpy as np
+
+from skilllib.latents import path
+from skilllib.rollout import rollout_latents
+
+__all__ = ["primitive_accuracy", "transition_quality"]
+
+Discriminate = Callable[[np.ndarray], np.ndarray]
+
+
+def primitive_accuracy(
+    act,
+    discriminate: Discriminate,
+    env_key: str,
+    n_skills: int,
+    episodes: int = 4,
+    seed: int = 10_000,
+    horizon: int = 250,
+    burn_in: int = 50,
+) -> dict:
+    """Held-out discriminator accuracy per primitive skill and their mean."""
+    rollouts = rollout_latents(
+        act, env_key, np.eye(n_skills, dtype=np.float32), episodes, seed, horizon
+    )
+    per_skill = []
+    for i in range(n_skills):
+        states = rollouts.states(i, burn_in)
+        per_skill.append(float(np.mean(discriminate(states).argmax(axis=1) == i)))
+    return {"accuracy": float(np.mean(per_skill)), "per_skill_accuracy": per_skill}
+
+
+def transition_quality(
+    act,
+    discriminate: Discriminate,
+    env_key: str,
+    n_skills: int,
+    K: int = 10,
+    episodes: int = 2,
+    seed: int = 20_000,
+    horizon: int = 250,
+    burn_in: int = 50,
+) -> dict:
+    """Posterior shares s_k along every pair's path, their calibration error and largest jump.
+
+    Pairs are unordered (i < j): the path j -> i is the same latents in reverse order.
+    """
+    pairs = list(combinations(range(n_skills), 2))
+    latents = np.concatenate([path(i, j, K, n_skills) for i, j in pairs])
+    rollouts = rollout_latents(act, env_key, latents, episodes, seed, horizon)
+    target = np.arange(K + 1) / K
+    out = {}
+    for p, (i, j) in enumerate(pairs):
+        shares = []
+        for k in range(K + 1):
+            q = np.exp(discriminate(rollouts.states(p * (K + 1) + k, burn_in)))
+            shares.append(float(np.mean(q[:, j] / np.maximum(q[:, i] + q[:, j], 1e-12))))
+        s = np.asarray(shares)
+        out[f"{i}-{j}"] = {
+            "shares": shares,
+            "calibration_error": float(np.mean(np.abs(s - target))),
+            "largest_jump": float(np.max(np.abs(np.diff(s)))),
+            "monotone": bool(np.all(np.diff(s) >= -0.05)),
+        }
+    return {
+        "pairs": out,
+        "calibration_error": float(np.mean([v["calibration_error"] for v in out.values()])),
+        "largest_jump": float(np.mean([v["largest_jump"] for v in out.values()])),
+    }
