@@ -1,3 +1,45 @@
-"""skilllib: libraries of reusable RL skills (LTS and DIAYN), their ONNX store and runtime."""
+"""skilllib: libraries of reusable RL skills (LTS and DIAYN), their ONNX store and runtime.
 
-__all__: list[str] = []
+Importing this package loads only the runtime path (numpy, onnxruntime, gymnasium): the
+trainers (torch, stable-baselines3) live in ``skilllib.trainer`` and are imported on demand.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from skilllib.errors import (
+    IntegrityError,
+    InvalidInputError,
+    InvalidNameError,
+    LockTimeoutError,
+    ManifestError,
+    ModelFormatError,
+    ReadOnlyLibraryError,
+    SkillLibraryError,
+    VersionNotFoundError,
+)
+from skilllib.runtime import SkillSet
+from skilllib.store import SkillLibrary
+
+__all__ = [
+    "IntegrityError",
+    "InvalidInputError",
+    "InvalidNameError",
+    "LockTimeoutError",
+    "ManifestError",
+    "ModelFormatError",
+    "ReadOnlyLibraryError",
+    "SkillLibrary",
+    "SkillLibraryError",
+    "SkillSet",
+    "VersionNotFoundError",
+    "pretrained",
+]
+
+PRETRAINED_ROOT = Path(__file__).resolve().parent / "pretrained"
+
+
+def pretrained() -> SkillLibrary:
+    """The skill library shipped with the package, opened read-only."""
+    return SkillLibrary(PRETRAINED_ROOT, read_only=True)

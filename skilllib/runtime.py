@@ -1,0 +1,210 @@
+"""Run a published skill set with numpy and onnxruntime alone (no torch, no pickle).
+
+A :class:`SkillSet` holds one onnxruntime session for the policy and one for the discriminator,
+takes batches (a single observation is accepted too), and checks every input before each run:
+rank, size, dtype (float64 converted, integers refused), finiteness, and that z lies on the
+probability simplex. Each error names the library, version and input.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import onnxruntime as ort
+
+from skilllib.errors import InvalidInputError, ManifestError
+from skilllib.latents import primitive, transition
+
+__all__ = ["SkillSet", "session_options"]
+
+SIMPLEX_ATOL = 1e-4
+
+
+def session_options(intra_op_threads: int = 1, inter_op_threads: int = 1) -> ort.SessionOptions:
+    """CPU session options with explicit thread counts (0 lets onnxruntime choose)."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = int(intra_op_threads)
+    options.inter_op_num_threads = int(inter_op_threads)
+    options.log_severity_level = 3
+    return options
+
+
+def _io(session: ort.InferenceSession) -> tuple[dict[str, list], dict[str, list]]:
+    inputs = {x.name: list(x.shape) for x in session.get_inputs()}
+    outputs = {x.name: list(x.shape) for x in session.get_outputs()}
+    return inputs, outputs
+
+
+class SkillSet:
+    """N skills of one library version: ``act``, ``discriminate``, ``latent``, ``make_env``."""
+
+    def __init__(
+        self,
+        manifest: dict[str, Any],
+        policy: bytes,
+        discriminator: bytes,
+        intra_op_threads: int = 1,
+        inter_op_threads: int = 1,
+        seed: int | None = None,
+    ):
+        self.manifest = manifest
+        self.name = manifest["name"]
+        self.version = int(manifest["version"])
+        options = session_options(intra_op_threads, inter_op_threads)
+        providers = ["CPUExecutionProvider"]
+        self._policy = ort.InferenceSession(policy, options, providers=providers)
+        self._discriminator = ort.InferenceSession(discriminator, options, providers=providers)
+        env = manifest["env"]
+        self.obs_dim = int(env["observation_space"]["shape"][0])
+        action = env["action_space"]
+        self.discrete = action["type"] == "Discrete"
+        self.act_dim = 1 if self.discrete else int(action["shape"][0])
+        if not self.discrete:
+            self._low = np.asarray(action["low"], dtype=np.float32)
+            self._high = np.asarray(action["high"], dtype=np.float32)
+        self.rng = np.random.default_rng(seed)
+        self._check_models()
+
+    def __repr__(self) -> str:
+        return f"SkillSet({self.name!r}, version={self.version}, N={self.num_skills})"
+
+    @property
+    def label(self) -> str:
+        """``name@version``, as errors name it."""
+        return f"{self.name}@{self.version}"
+
+    @property
+    def num_skills(self) -> int:
+        """The number N of primitive skills."""
+        return int(self.manifest["N"])
+
+    @property
+    def K(self) -> int:
+        """The default number of steps along a transition path."""
+        return int(self.manifest["K"])
+
+    def _check_models(self) -> None:
+        n, obs_dim = self.num_skills, self.obs_dim
+        inputs, outputs = _io(self._policy)
+        expect_out = ["probs", "action"] if self.discrete else ["action", "mean", "log_std"]
+        problems = []
+        if set(inputs) != {"obs", "z"}:
+            problems.append(f"policy inputs {sorted(inputs)} are not ['obs', 'z']")
+        elif inputs["obs"][1:] != [obs_dim] or inputs["z"][1:] != [n]:
+            problems.append(
+                f"policy inputs obs {inputs['obs']}, z {inputs['z']} disagree with the "
+                f"manifest's obs_dim={obs_dim}, N={n}"
+            )
+        if list(outputs) != expect_out:
+            problems.append(f"policy outputs {list(outputs)} are not {expect_out}")
+        else:
+            width = outputs["probs" if self.discrete else "action"][1:]
+            want = [int(self.manifest["env"]["action_space"]["n"])] if self.discrete else [
+                self.act_dim
+            ]
+            if width != want:
+                problems.append(f"policy output shape {width} disagrees with the action space {want}")
+        d_inputs, d_outputs = _io(self._discriminator)
+        if list(d_inputs) != ["obs"] or d_inputs["obs"][1:] != [obs_dim]:
+            problems.append(f"discriminator inputs {d_inputs} disagree with obs_dim={obs_dim}")
+        if list(d_outputs) != ["log_probs"] or d_outputs["log_probs"][1:] != [n]:
+            problems.append(f"discriminator outputs {d_outputs} disagree with N={n}")
+        if problems:
+            raise ManifestError(f"{self.label}: " + "; ".join(problems))
+
+    # -- input checks -------------------------------------------------------------------------
+
+    def _float_batch(self, value: Any, name: str, width: int) -> tuple[np.ndarray, bool]:
+        array = np.asarray(value)
+        if array.dtype.kind != "f":
+            raise InvalidInputError(
+                f"{self.label}: input {name} must be floating point, got dtype {array.dtype}"
+            )
+        single = array.ndim == 1
+        if array.ndim not in (1, 2):
+            raise InvalidInputError(
+                f"{self.label}: input {name} must have rank 1 or 2, got shape {array.shape}"
+            )
+        array = array.reshape(-1, array.shape[-1]) if single else array
+        if array.shape[1] != width:
+            raise InvalidInputError(
+                f"{self.label}: input {name} must have {width} columns, got shape {array.shape}"
+            )
+        array = np.ascontiguousarray(array, dtype=np.float32)
+        if not np.all(np.isfinite(array)):
+            raise InvalidInputError(f"{self.label}: input {name} contains NaN or inf")
+        return array, single
+
+    def _obs(self, obs: Any) -> tuple[np.ndarray, bool]:
+        return self._float_batch(obs, "obs", self.obs_dim)
+
+    def _z(self, z: Any, batch: int) -> np.ndarray:
+        array, _ = self._float_batch(z, "z", self.num_skills)
+        if len(array) == 1 and batch != 1:
+            array = np.repeat(array, batch, axis=0)
+        if len(array) != batch:
+            raise InvalidInputError(
+                f"{self.label}: input z has {len(array)} rows but obs has {batch}"
+            )
+        if np.any(array < -SIMPLEX_ATOL) or np.any(np.abs(array.sum(1) - 1) > SIMPLEX_ATOL):
+            row = int(np.flatnonzero((array < -SIMPLEX_ATOL).any(1)
+                                     | (np.abs(array.sum(1) - 1) > SIMPLEX_ATOL))[0])
+            raise InvalidInputError(
+                f"{self.label}: input z row {row} is off the probability simplex: {array[row]}"
+            )
+        return array
+
+    # -- running ------------------------------------------------------------------------------
+
+    def act(self, obs: Any, z: Any, deterministic: bool = True) -> np.ndarray:
+        """Actions for observations (B, obs_dim) under latents (B, N) or one latent (N,).
+
+        Box envs: (B, act_dim) float32 within the env's bounds; Discrete: (B,) int64.
+        ``deterministic=False`` samples from the policy with ``self.rng``.
+        A single observation (obs_dim,) gives a single action.
+        """
+        obs, single = self._obs(obs)
+        z = self._z(z, len(obs))
+        outputs = self._policy.run(None, {"obs": obs, "z": z})
+        if self.discrete:
+            probs, action = outputs
+            if not deterministic:
+                u = self.rng.random((len(probs), 1))
+                action = np.minimum((probs.cumsum(1) < u).sum(1), probs.shape[1] - 1)
+            action = action.astype(np.int64)
+        else:
+            action, mean, log_std = outputs
+            if not deterministic:
+                eps = self.rng.standard_normal(mean.shape).astype(np.float32)
+                squashed = np.tanh(mean + np.exp(log_std) * eps)
+                action = self._low + 0.5 * (squashed + 1.0) * (self._high - self._low)
+        return action[0] if single else action
+
+    def action_probs(self, obs: Any, z: Any) -> np.ndarray:
+        """Discrete envs only: action probabilities (B, n_actions)."""
+        if not self.discrete:
+            raise InvalidInputError(f"{self.label}: action_probs needs a Discrete action space")
+        obs, single = self._obs(obs)
+        probs = self._policy.run(["probs"], {"obs": obs, "z": self._z(z, len(obs))})[0]
+        return probs[0] if single else probs
+
+    def discriminate(self, obs: Any) -> np.ndarray:
+        """``log q_φ(ω_n | s)`` (B, N) for observations (B, obs_dim)."""
+        obs, single = self._obs(obs)
+        log_probs = self._discriminator.run(None, {"obs": obs})[0]
+        return log_probs[0] if single else log_probs
+
+    def latent(self, i: int, j: int | None = None, k: int = 0, K: int | None = None) -> np.ndarray:
+        """``ω_i``, or ``z_{i,j,k}`` on the path ω_i -> ω_j with K steps (default: manifest K)."""
+        if j is None:
+            return primitive(i, self.num_skills)
+        return transition(i, j, k, self.K if K is None else K, self.num_skills)
+
+    def make_env(self, **kwargs: Any):
+        """The gymnasium env the skills were trained on (its horizon unless overridden)."""
+        from skilllib.envs import make_env
+
+        env = self.manifest["env"]
+        options = {**env.get("kwargs", {}), **kwargs}
+        return make_env(env["key"], **options)

@@ -1,0 +1,435 @@
+"""A versioned, immutable, verifiable skill library on disk.
+
+    <root>/<name>/<version>/manifest.json
+    <root>/<name>/<version>/policy.onnx
+    <root>/<name>/<version>/discriminator.onnx
+    <root>/<name>/aliases.json          {"latest": 3, "stable": 2}
+    <root>/<name>/.last_version         the highest version ever published (never reused)
+
+Publishing is atomic and serialised across processes: under an exclusive ``flock`` on
+``<root>/.lock`` the version folder is written in ``<root>/.staging/``, every file fsynced, then
+renamed into place; the alias file is replaced atomically afterwards. A crash at any point
+leaves either the complete version or none of it. ``latest`` always resolves to the highest
+version present, so a crash between the rename and the alias update loses nothing.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import os
+import re
+import shutil
+import tempfile
+import time
+import uuid
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from skilllib.errors import (
+    IntegrityError,
+    InvalidNameError,
+    LockTimeoutError,
+    ManifestError,
+    ModelFormatError,
+    ReadOnlyLibraryError,
+    SkillLibraryError,
+    VersionNotFoundError,
+)
+from skilllib.runtime import SkillSet
+
+__all__ = ["SCHEMA_VERSION", "SkillLibrary", "parse_reference", "validate_name"]
+
+SCHEMA_VERSION = 1
+MANIFEST = "manifest.json"
+ALIASES = "aliases.json"
+LAST_VERSION = ".last_version"
+STAGING = ".staging"
+LOCK = ".lock"
+EXPORT_FILE = "export.json"
+MODEL_FILES = {"skills": ("policy.onnx", "discriminator.onnx")}
+REQUIRED = {
+    "skills": (
+        "schema_version", "name", "version", "created", "kind", "algorithm", "env", "N", "K",
+        "train_mixes", "alpha", "reward", "p_transition", "relabel_fraction",
+        "discriminator_input_dims", "feature_dims", "training", "package_versions", "metrics",
+        "files",
+    ),
+}
+_SEGMENT = re.compile(r"^[a-z0-9._-]+$")
+_ALIAS = re.compile(r"^[a-z][a-z0-9._-]*$")
+
+
+def validate_name(name: Any) -> str:
+    """Return ``name`` if it is a safe library name like ``pendulum/lts``, else raise.
+
+    Segments are ``[a-z0-9._-]+``, not ``.`` or ``..``, not starting with a dot and not all
+    digits (digits name versions).
+    """
+    if not isinstance(name, str) or not name:
+        raise InvalidNameError(f"library name must be a non-empty string, got {name!r}")
+    if "\x00" in name:
+        raise InvalidNameError(f"library name {name!r} contains a NUL character")
+    if name.startswith("/"):
+        raise InvalidNameError(f"library name {name!r} must be relative, not start with '/'")
+    for segment in name.split("/"):
+        if segment in ("", ".", ".."):
+            raise InvalidNameError(f"library name {name!r} has an empty, '.' or '..' segment")
+        if not _SEGMENT.match(segment):
+            raise InvalidNameError(
+                f"library name {name!r}: segment {segment!r} has characters outside [a-z0-9._-]"
+            )
+        if segment.startswith(".") or segment.isdigit():
+            raise InvalidNameError(
+                f"library name {name!r}: segment {segment!r} may not start with '.' or be all digits"
+            )
+    return name
+
+
+def parse_reference(reference: str) -> tuple[str, str | int | None]:
+    """``"pendulum/lts@3"`` -> ``("pendulum/lts", 3)``; ``"x@stable"`` -> ``("x", "stable")``."""
+    name, _, version = reference.partition("@")
+    validate_name(name)
+    if not version:
+        return name, None
+    return name, int(version) if version.isdigit() else version
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_synced(path: Path, data: bytes) -> None:
+    with open(path, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _replace_atomically(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    _write_synced(tmp, data)
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def check_onnx(data: bytes, label: str) -> None:
+    """Raise :class:`ModelFormatError` unless ``data`` is a complete, self-contained ONNX model."""
+    import onnx
+    from google.protobuf.message import DecodeError
+
+    if not data:
+        raise ModelFormatError(f"{label} is empty")
+    try:
+        model = onnx.load_model_from_string(data)
+    except (DecodeError, ValueError, RuntimeError) as err:
+        raise ModelFormatError(f"{label} is not a readable ONNX model: {err}") from None
+    tensors = list(model.graph.initializer)
+    for node in model.graph.node:
+        tensors += [a.t for a in node.attribute if a.HasField("t")]
+    for tensor in tensors:
+        if tensor.data_location == onnx.TensorProto.EXTERNAL or tensor.external_data:
+            raise ModelFormatError(f"{label} refers to external data ({tensor.name!r}); refused")
+    try:
+        onnx.checker.check_model(model)
+    except Exception as err:  # the checker raises its own ValidationError and others
+        raise ModelFormatError(f"{label} is not a valid ONNX model: {err}") from None
+    if not model.graph.node:
+        raise ModelFormatError(f"{label} has an empty graph")
+
+
+class SkillLibrary:
+    """A folder of named, versioned skill sets. ``read_only=True`` refuses every write."""
+
+    def __init__(self, root: str | Path, read_only: bool = False, lock_timeout: float = 30.0):
+        self.root = Path(root)
+        self.read_only = read_only
+        self.lock_timeout = float(lock_timeout)
+
+    def __repr__(self) -> str:
+        return f"SkillLibrary({str(self.root)!r}{', read_only=True' if self.read_only else ''})"
+
+    # -- reading ------------------------------------------------------------------------------
+
+    def names(self) -> list[str]:
+        """Every library name that has at least one version."""
+        found = []
+        if not self.root.is_dir():
+            return found
+        for dirpath, dirnames, _ in os.walk(self.root):
+            dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+            here = Path(dirpath)
+            if any(d.isdigit() and (here / d / MANIFEST).is_file() for d in dirnames):
+                found.append(here.relative_to(self.root).as_posix())
+            dirnames[:] = [d for d in dirnames if not d.isdigit()]
+        return sorted(found)
+
+    def versions(self, name: str) -> list[int]:
+        """Published versions of ``name``, ascending."""
+        folder = self.root / validate_name(name)
+        if not folder.is_dir():
+            return []
+        return sorted(
+            int(d.name) for d in folder.iterdir() if d.name.isdigit() and (d / MANIFEST).is_file()
+        )
+
+    def aliases(self, name: str) -> dict[str, int]:
+        """The alias map of ``name``; ``latest`` is the highest version present."""
+        path = self.root / validate_name(name) / ALIASES
+        aliases = json.loads(path.read_text()) if path.is_file() else {}
+        versions = self.versions(name)
+        if versions:
+            aliases["latest"] = versions[-1]
+        return aliases
+
+    def resolve(self, name: str, version: int | str | None = None) -> int:
+        """The version number that ``version`` (None = latest, an int, or an alias) names."""
+        versions = self.versions(name)
+        if not versions:
+            known = ", ".join(self.names()) or "none"
+            raise VersionNotFoundError(f"no library named {name!r} in {self.root} (known: {known})")
+        if version is None:
+            return versions[-1]
+        if isinstance(version, str) and version.isdigit():
+            version = int(version)
+        if isinstance(version, int):
+            if version not in versions:
+                raise VersionNotFoundError(
+                    f"{name!r} has no version {version} (versions: {versions})"
+                )
+            return version
+        aliases = self.aliases(name)
+        if version not in aliases:
+            raise VersionNotFoundError(
+                f"{name!r} has no alias {version!r} (aliases: {sorted(aliases)})"
+            )
+        return int(aliases[version])
+
+    def manifest(self, name: str, version: int | str | None = None) -> dict[str, Any]:
+        """The checked manifest of one version."""
+        number = self.resolve(name, version)
+        path = self.root / name / str(number) / MANIFEST
+        label = f"{name}@{number}"
+        try:
+            manifest = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise ManifestError(f"{label}: cannot read {MANIFEST}: {err}") from None
+        self._check_manifest(manifest, label, name, number)
+        return manifest
+
+    @staticmethod
+    def _check_manifest(manifest: Any, label: str, name: str, number: int) -> None:
+        if not isinstance(manifest, dict):
+            raise ManifestError(f"{label}: {MANIFEST} is not a JSON object")
+        if manifest.get("schema_version") != SCHEMA_VERSION:
+            raise ManifestError(
+                f"{label}: unknown schema_version {manifest.get('schema_version')!r} "
+                f"(this skilllib reads {SCHEMA_VERSION})"
+            )
+        kind = manifest.get("kind")
+        if kind not in REQUIRED:
+            raise ManifestError(f"{label}: unknown kind {kind!r}")
+        missing = [f for f in REQUIRED[kind] if f not in manifest]
+        if missing:
+            raise ManifestError(f"{label}: manifest is missing {', '.join(missing)}")
+        if manifest["name"] != name or manifest["version"] != number:
+            raise ManifestError(
+                f"{label}: manifest says {manifest['name']}@{manifest['version']}"
+            )
+        files = manifest["files"]
+        expected = set(MODEL_FILES[kind])
+        if not isinstance(files, dict) or set(files) != expected:
+            raise ManifestError(f"{label}: manifest files must be exactly {sorted(expected)}")
+
+    def _read_verified(self, name: str, number: int, manifest: dict) -> dict[str, bytes]:
+        label = f"{name}@{number}"
+        folder = self.root / name / str(number)
+        blobs = {}
+        for filename, entry in manifest["files"].items():
+            try:
+                data = (folder / filename).read_bytes()
+            except OSError as err:
+                raise IntegrityError(f"{label}: cannot read {filename}: {err}") from None
+            if len(data) != entry.get("size") or _sha256(data) != entry.get("sha256"):
+                raise IntegrityError(
+                    f"{label}: {filename} does not match its manifest "
+                    f"(size {len(data)} vs {entry.get('size')}, sha256 mismatch)"
+                )
+            check_onnx(data, f"{label}: {filename}")
+            blobs[filename] = data
+        return blobs
+
+    def load(
+        self,
+        name: str,
+        version: int | str | None = None,
+        intra_op_threads: int = 1,
+        inter_op_threads: int = 1,
+        seed: int | None = None,
+    ) -> SkillSet:
+        """Open one version as a :class:`SkillSet`, verifying the sha256 of every file read."""
+        number = self.resolve(name, version)
+        manifest = self.manifest(name, number)
+        blobs = self._read_verified(name, number, manifest)
+        policy, discriminator = (blobs[f] for f in MODEL_FILES["skills"])
+        try:
+            return SkillSet(manifest, policy, discriminator, intra_op_threads, inter_op_threads,
+                            seed)
+        except SkillLibraryError:
+            raise
+        except Exception as err:  # onnxruntime's own load errors
+            raise ModelFormatError(f"{name}@{number}: onnxruntime cannot load it: {err}") from None
+
+    def verify(self, name: str, version: int | str | None = None) -> dict[str, Any]:
+        """Check manifest, hashes, ONNX validity and I/O shapes; returns a summary or raises."""
+        skills = self.load(name, version)
+        return {
+            "name": name,
+            "version": skills.version,
+            "files": {k: v["sha256"] for k, v in skills.manifest["files"].items()},
+            "ok": True,
+        }
+
+    # -- writing ------------------------------------------------------------------------------
+
+    def _writable(self) -> None:
+        if self.read_only:
+            raise ReadOnlyLibraryError(f"{self} is read-only")
+
+    @contextmanager
+    def _locked(self) -> Iterator[None]:
+        self.root.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        deadline = time.monotonic() + self.lock_timeout
+        try:
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() >= deadline:
+                        raise LockTimeoutError(
+                            f"could not lock {self.root / LOCK} within {self.lock_timeout:g} s"
+                        ) from None
+                    time.sleep(0.005)
+            try:
+                yield
+            finally:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
+    def _next_version(self, name: str) -> int:
+        last = self.root / name / LAST_VERSION
+        recorded = int(last.read_text()) if last.is_file() else 0
+        present = self.versions(name)
+        return max([recorded, *present]) + 1
+
+    def publish(self, source: str | Path, name: str, aliases: Iterable[str] = ()) -> int:
+        """Publish a run folder or a folder of exported files as the next version of ``name``.
+
+        ``source`` holds either ``export.json`` with ``policy.onnx`` and
+        ``discriminator.onnx`` (from :func:`export.export_run`), or a training run
+        (``config.json`` and ``checkpoint/``), which is exported first. Returns the version.
+        """
+        self._writable()
+        validate_name(name)
+        aliases = [self._check_alias(a) for a in aliases]
+        source = Path(source)
+        with tempfile.TemporaryDirectory() as exported:
+            if not (source / EXPORT_FILE).is_file():
+                if not (source / "config.json").is_file():
+                    raise SkillLibraryError(
+                        f"{source} holds neither exported skills ({EXPORT_FILE}) nor a run "
+                        f"(config.json)"
+                    )
+                from export import export_run  # needs torch; the runtime path does not
+
+                export_run(source, exported)
+                source = Path(exported)
+            fields = json.loads((source / EXPORT_FILE).read_text())
+            kind = fields.get("kind", "skills")
+            if kind not in MODEL_FILES:
+                raise ManifestError(f"{source / EXPORT_FILE}: unknown kind {kind!r}")
+            blobs = {}
+            for filename in MODEL_FILES[kind]:
+                path = source / filename
+                data = path.read_bytes() if path.is_file() else b""
+                check_onnx(data, str(path))
+                blobs[filename] = data
+            return self._publish(name, fields, blobs, aliases)
+
+    def _publish(self, name: str, fields: dict, blobs: dict[str, bytes], aliases: list[str]) -> int:
+        import onnx
+
+        with self._locked():
+            staging = self.root / STAGING
+            shutil.rmtree(staging, ignore_errors=True)  # only a crashed publish leaves it
+            number = self._next_version(name)
+            work = staging / uuid.uuid4().hex
+            work.mkdir(parents=True)
+            meta = {"library": name, "version": number, "N": fields.get("N"),
+                    "K": fields.get("K"), "algorithm": fields.get("algorithm"),
+                    "kind": fields.get("kind", "skills")}
+            files = {}
+            for filename, data in blobs.items():
+                model = onnx.load_model_from_string(data)
+                del model.metadata_props[:]
+                for key, value in meta.items():
+                    model.metadata_props.add(key=key, value=str(value))
+                data = model.SerializeToString()
+                _write_synced(work / filename, data)
+                files[filename] = {"sha256": _sha256(data), "size": len(data)}
+            manifest = {
+                **fields,
+                "schema_version": SCHEMA_VERSION,
+                "name": name,
+                "version": number,
+                "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                "files": files,
+            }
+            self._check_manifest(manifest, f"{name}@{number}", name, number)
+            # validate the whole version as a loader will, before it becomes visible
+            SkillSet(manifest, *((work / f).read_bytes() for f in MODEL_FILES[manifest["kind"]]))
+            _write_synced(work / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True).encode())
+            _fsync_dir(work)
+            target = self.root / name
+            target.mkdir(parents=True, exist_ok=True)
+            os.rename(work, target / str(number))
+            _fsync_dir(target)
+            _replace_atomically(target / LAST_VERSION, str(number).encode())
+            self._write_aliases(name, {**self.aliases(name), **{a: number for a in aliases}})
+            shutil.rmtree(staging, ignore_errors=True)
+        return number
+
+    def _check_alias(self, alias: str) -> str:
+        if not isinstance(alias, str) or not _ALIAS.match(alias) or alias == "latest":
+            raise InvalidNameError(
+                f"alias {alias!r} must match [a-z][a-z0-9._-]* and not be 'latest'"
+            )
+        return alias
+
+    def _write_aliases(self, name: str, aliases: dict[str, int]) -> None:
+        aliases["latest"] = max(self.versions(name))
+        data = json.dumps(dict(sorted(aliases.items())), indent=2).encode()
+        _replace_atomically(self.root / name / ALIASES, data)
+
+    def set_alias(self, name: str, alias: str, version: int | str) -> None:
+        """Point ``alias`` of ``name`` at an existing ``version``."""
+        self._writable()
+        self._check_alias(alias)
+        with self._locked():
+            number = self.resolve(name, version)
+            self._write_aliases(name, {**self.aliases(name), alias: number})
