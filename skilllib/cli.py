@@ -1,4 +1,4 @@
-"""The ``skilllib`` command line: ``skilllib train ...``.
+"""The ``skilllib`` command line: ``train``, ``export``, ``library``, ``run``.
 
 Bad input prints one line naming the bad value to stderr and exits with code 2, before anything
 is written.
@@ -14,11 +14,19 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from skilllib.cli_library import add_library_commands, run_library_command
 from skilllib.config import SkillConfig, field_docs
+from skilllib.errors import (
+    InvalidInputError,
+    InvalidNameError,
+    SkillLibraryError,
+    VersionNotFoundError,
+)
 
 __all__ = ["main"]
 
 EXIT_USAGE = 2
+EXIT_FAILURE = 1
 
 
 class UsageError(Exception):
@@ -80,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--progress", type=_parse_bool, default=True, help="progress bar")
     _add_config_options(train)
+    add_library_commands(sub)
     return parser
 
 
@@ -123,10 +132,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if args.command == "train":
             return _train(args)
-    except (UsageError, ValueError) as err:
+        return run_library_command(args)
+    except (UsageError, InvalidNameError, VersionNotFoundError, InvalidInputError) as err:
         print(f"skilllib: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    return EXIT_USAGE
+    except SkillLibraryError as err:
+        print(f"skilllib: error: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    except ValueError as err:
+        print(f"skilllib: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

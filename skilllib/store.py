@@ -372,39 +372,17 @@ class SkillLibrary:
             return self._publish(name, fields, blobs, aliases)
 
     def _publish(self, name: str, fields: dict, blobs: dict[str, bytes], aliases: list[str]) -> int:
-        import onnx
-
         with self._locked():
             staging = self.root / STAGING
             shutil.rmtree(staging, ignore_errors=True)  # only a crashed publish leaves it
             number = self._next_version(name)
             work = staging / uuid.uuid4().hex
             work.mkdir(parents=True)
-            meta = {"library": name, "version": number, "N": fields.get("N"),
-                    "K": fields.get("K"), "algorithm": fields.get("algorithm"),
-                    "kind": fields.get("kind", "skills")}
-            files = {}
-            for filename, data in blobs.items():
-                model = onnx.load_model_from_string(data)
-                del model.metadata_props[:]
-                for key, value in meta.items():
-                    model.metadata_props.add(key=key, value=str(value))
-                data = model.SerializeToString()
-                _write_synced(work / filename, data)
-                files[filename] = {"sha256": _sha256(data), "size": len(data)}
-            manifest = {
-                **fields,
-                "schema_version": SCHEMA_VERSION,
-                "name": name,
-                "version": number,
-                "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                "files": files,
-            }
-            self._check_manifest(manifest, f"{name}@{number}", name, number)
-            # validate the whole version as a loader will, before it becomes visible
-            SkillSet(manifest, *((work / f).read_bytes() for f in MODEL_FILES[manifest["kind"]]))
-            _write_synced(work / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True).encode())
-            _fsync_dir(work)
+            try:
+                self._stage(work, name, number, fields, blobs)
+            except BaseException:
+                shutil.rmtree(staging, ignore_errors=True)
+                raise
             target = self.root / name
             target.mkdir(parents=True, exist_ok=True)
             os.rename(work, target / str(number))
@@ -413,6 +391,38 @@ class SkillLibrary:
             self._write_aliases(name, {**self.aliases(name), **{a: number for a in aliases}})
             shutil.rmtree(staging, ignore_errors=True)
         return number
+
+    def _stage(self, work: Path, name: str, number: int, fields: dict,
+               blobs: dict[str, bytes]) -> dict:
+        """Write one complete, fsynced version folder into ``work``; returns its manifest."""
+        import onnx
+
+        meta = {"library": name, "version": number, "N": fields.get("N"),
+                "K": fields.get("K"), "algorithm": fields.get("algorithm"),
+                "kind": fields.get("kind", "skills")}
+        files = {}
+        for filename, data in blobs.items():
+            model = onnx.load_model_from_string(data)
+            del model.metadata_props[:]
+            for key, value in meta.items():
+                model.metadata_props.add(key=key, value=str(value))
+            data = model.SerializeToString()
+            _write_synced(work / filename, data)
+            files[filename] = {"sha256": _sha256(data), "size": len(data)}
+        manifest = {
+            **fields,
+            "schema_version": SCHEMA_VERSION,
+            "name": name,
+            "version": number,
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "files": files,
+        }
+        self._check_manifest(manifest, f"{name}@{number}", name, number)
+        # validate the whole version as a loader will, before it becomes visible
+        SkillSet(manifest, *((work / f).read_bytes() for f in MODEL_FILES[manifest["kind"]]))
+        _write_synced(work / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True).encode())
+        _fsync_dir(work)
+        return manifest
 
     def _check_alias(self, alias: str) -> str:
         if not isinstance(alias, str) or not _ALIAS.match(alias) or alias == "latest":

@@ -20,3 +20,32 @@ def tiny():
         return SkillConfig(**fields)
 
     return make
+
+
+_TRAINED: dict = {}
+
+
+@pytest.fixture(scope="session")
+def trained():
+    """A tiny trained trainer and its export folder per env key, made once per session."""
+    import tempfile
+
+    from export import export_trainer
+    from skilllib.trainer import SkillTrainer
+
+    root = tempfile.mkdtemp(prefix="skilllib-exports-")
+
+    def get(env: str = "pendulum", algorithm: str = "lts"):
+        key = (env, algorithm)
+        if key not in _TRAINED:
+            config = SkillConfig(env=env, algorithm=algorithm, total_steps=300,
+                                 learning_starts=100, batch_size=32, n_envs=2,
+                                 buffer_size=2000, tensorboard=False)
+            trainer = SkillTrainer(config)
+            trainer.train()
+            out = f"{root}/{env}-{algorithm}"
+            export_trainer(trainer, out)
+            _TRAINED[key] = (trainer, out)
+        return _TRAINED[key]
+
+    return get

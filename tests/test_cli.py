@@ -52,3 +52,44 @@ def test_train_then_resume(tmp_path, capsys):
     assert "--resume" in capsys.readouterr().err
     assert main(["train", "--resume", str(out), "--steps", "300", "--progress", "false"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["time/total_timesteps"] == 300
+
+
+def _json_lines(text):
+    return [json.loads(line) for line in text.strip().splitlines()]
+
+
+def test_export_library_and_run_commands(tmp_path, capsys):
+    run = tmp_path / "run"
+    lib = tmp_path / "lib"
+    assert main(["train", "--env", "pendulum", "--out", str(run), *TINY]) == 0
+    capsys.readouterr()
+    assert main(["export", str(run), "--library", str(lib), "--name", "pendulum/lts",
+                 "--alias", "stable"]) == 0
+    assert _json_lines(capsys.readouterr().out)[-1]["version"] == 1
+    assert main(["export", str(run), "--library", str(lib), "--name", "pendulum/lts"]) == 0
+    capsys.readouterr()
+    assert main(["library", "list", "--library", str(lib)]) == 0
+    (entry,) = _json_lines(capsys.readouterr().out)
+    assert entry == {"name": "pendulum/lts", "versions": [1, 2],
+                     "aliases": {"latest": 2, "stable": 1}}
+    assert main(["library", "show", "pendulum/lts@stable", "--library", str(lib)]) == 0
+    assert json.loads(capsys.readouterr().out)["version"] == 1
+    assert main(["library", "alias", "pendulum/lts", "stable", "2", "--library", str(lib)]) == 0
+    capsys.readouterr()
+    assert main(["library", "verify", "--library", str(lib)]) == 0
+    assert [r["ok"] for r in _json_lines(capsys.readouterr().out)] == [True, True]
+    assert main(["run", "pendulum/lts@1", "--library", str(lib), "--skill", "2",
+                 "--episodes", "2"]) == 0
+    episodes = _json_lines(capsys.readouterr().out)
+    assert [e["episode"] for e in episodes] == [0, 1]
+    assert episodes[0]["steps"] == 250 and "sin(angle)" in episodes[0]["features"]
+
+    # a corrupted file: verify reports it and exits 1; bad references exit 2 with one line
+    policy = lib / "pendulum" / "lts" / "2" / "policy.onnx"
+    policy.write_bytes(policy.read_bytes()[:-1] + b"\x00")
+    assert main(["library", "verify", "pendulum/lts@2", "--library", str(lib)]) == 1
+    assert _json_lines(capsys.readouterr().out)[0]["ok"] is False
+    assert main(["run", "pendulum/lts@9", "--library", str(lib)]) == 2
+    assert main(["run", "../etc@1", "--library", str(lib)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 2 and "no version 9" in err and "'..'" in err

@@ -1,0 +1,139 @@
+"""``skilllib export``, ``skilllib library list|show|verify|alias`` and ``skilllib run``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from skilllib.errors import SkillLibraryError
+from skilllib.store import SkillLibrary, parse_reference
+
+__all__ = ["add_library_commands", "run_library_command"]
+
+
+def _library(args: argparse.Namespace) -> SkillLibrary:
+    if args.library is None:
+        from skilllib import pretrained
+
+        return pretrained()
+    return SkillLibrary(args.library)
+
+
+def add_library_commands(sub) -> None:
+    """Register the library subcommands on an argparse subparsers object."""
+    lib_help = "library root folder (default: the shipped pretrained library)"
+
+    export = sub.add_parser("export", help="export a trained run to ONNX and publish it")
+    export.add_argument("run_dir", type=Path, help="training run folder")
+    export.add_argument("--library", type=Path, required=True, help="library root folder")
+    export.add_argument("--name", required=True, help="library name, e.g. pendulum/lts")
+    export.add_argument("--alias", action="append", default=[], help="alias for the new version")
+
+    library = sub.add_parser("library", help="list, show, verify or alias library versions")
+    actions = library.add_subparsers(dest="action", required=True, parser_class=type(library))
+    for action, text in (("list", "names, versions and aliases"),
+                         ("show", "the manifest of NAME[@VERSION]"),
+                         ("verify", "check hashes, ONNX and shapes of NAME[@VERSION] (all if none)"),
+                         ("alias", "point ALIAS of NAME at VERSION")):
+        p = actions.add_parser(action, help=text)
+        p.add_argument("--library", type=Path, help=lib_help)
+        if action in ("show", "verify"):
+            p.add_argument("reference", nargs="?" if action == "verify" else None,
+                           help="NAME or NAME@VERSION or NAME@ALIAS")
+        if action == "alias":
+            p.add_argument("name")
+            p.add_argument("alias")
+            p.add_argument("version")
+
+    run = sub.add_parser("run", help="roll out one skill and print per-episode feature statistics")
+    run.add_argument("reference", help="NAME[@VERSION]")
+    run.add_argument("--library", type=Path, help=lib_help)
+    run.add_argument("--skill", type=int, default=0, help="primitive skill index")
+    run.add_argument("--to", type=int, help="transition towards this skill (with --k)")
+    run.add_argument("--k", type=int, default=5, help="step k of K along the transition")
+    run.add_argument("--episodes", type=int, default=3)
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--stochastic", action="store_true", help="sample actions")
+    run.add_argument("--render", action="store_true", help="show the env on screen where it can")
+
+
+def _list(lib: SkillLibrary) -> None:
+    for name in lib.names():
+        print(json.dumps({"name": name, "versions": lib.versions(name),
+                          "aliases": lib.aliases(name)}))
+
+
+def _verify(lib: SkillLibrary, reference: str | None) -> int:
+    targets = []
+    if reference is None:
+        targets = [(name, v) for name in lib.names() for v in lib.versions(name)]
+    else:
+        targets = [parse_reference(reference)]
+    failures = 0
+    for name, version in targets:
+        try:
+            print(json.dumps(lib.verify(name, version)))
+        except SkillLibraryError as err:
+            failures += 1
+            print(json.dumps({"name": name, "version": version, "ok": False, "error": str(err)}))
+    return 1 if failures else 0
+
+
+def _run(lib: SkillLibrary, args: argparse.Namespace) -> int:
+    name, version = parse_reference(args.reference)
+    skills = lib.load(name, version, seed=args.seed)
+    if args.episodes <= 0:
+        raise ValueError(f"--episodes must be > 0, got {args.episodes}")
+    z = skills.latent(args.skill) if args.to is None else skills.latent(args.skill, args.to, args.k)
+    env = skills.make_env(render_mode="human" if args.render else None)
+    dims = skills.manifest["feature_dims"]
+    names = skills.manifest.get("feature_names", [str(d) for d in dims])
+    for episode in range(args.episodes):
+        obs, _ = env.reset(seed=args.seed + episode)
+        features, total, steps, done = [], 0.0, 0, False
+        while not done:
+            features.append(obs[dims])
+            action = skills.act(obs, z, deterministic=not args.stochastic)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            steps += 1
+            done = terminated or truncated
+        f = np.asarray(features)
+        print(json.dumps({
+            "library": skills.label, "latent": z.tolist(), "episode": episode, "steps": steps,
+            "env_return": round(total, 4),
+            "features": {n: {"mean": round(float(f[:, i].mean()), 4),
+                             "std": round(float(f[:, i].std()), 4),
+                             "min": round(float(f[:, i].min()), 4),
+                             "max": round(float(f[:, i].max()), 4)}
+                         for i, n in enumerate(names)},
+        }))
+    env.close()
+    return 0
+
+
+def run_library_command(args: argparse.Namespace) -> int:
+    """Run ``export``, ``library ...`` or ``run``; returns the exit code."""
+    if args.command == "export":
+        lib = SkillLibrary(args.library)
+        version = lib.publish(args.run_dir, args.name, aliases=args.alias)
+        print(json.dumps({"name": args.name, "version": version, "library": str(args.library)}))
+        return 0
+    lib = _library(args)
+    if args.command == "run":
+        return _run(lib, args)
+    if args.action == "list":
+        _list(lib)
+        return 0
+    if args.action == "show":
+        name, version = parse_reference(args.reference)
+        print(json.dumps(lib.manifest(name, version), indent=2, sort_keys=True))
+        return 0
+    if args.action == "verify":
+        return _verify(lib, args.reference)
+    lib.set_alias(args.name, args.alias, args.version)
+    print(json.dumps({"name": args.name, "aliases": lib.aliases(args.name)}))
+    return 0

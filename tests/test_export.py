@@ -1,0 +1,66 @@
+import json
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+import torch
+
+from export import check_parity
+from export.skills import _example, _graphs
+from skilllib.envs import ENVS
+
+
+@pytest.mark.parametrize("env", sorted(ENVS))
+def test_onnx_parity_every_env(trained, env):
+    trainer, out = trained(env)
+    graph, outputs, disc = _graphs(trainer)
+    policy = open(f"{out}/policy.onnx", "rb").read()
+    discriminator = open(f"{out}/discriminator.onnx", "rb").read()
+    worst = check_parity(graph, policy, lambda b: _example(trainer, b, 100 + b), ["obs", "z"],
+                         batches=(1, 7, 1024))
+    assert worst <= 1e-5
+    worst = check_parity(disc, discriminator, lambda b: _example(trainer, b, 200 + b)[:1],
+                         ["obs"], batches=(1, 7, 1024))
+    assert worst <= 1e-5
+    model = onnx.load_model_from_string(policy)
+    onnx.checker.check_model(model, full_check=True)
+    assert model.opset_import[0].version == 17
+    session = ort.InferenceSession(policy, providers=["CPUExecutionProvider"])
+    assert [o.name for o in session.get_outputs()] == outputs
+    assert session.get_inputs()[0].shape[0] == "batch"
+
+
+@pytest.mark.parametrize("env", ["pendulum", "halfcheetah", "cartpole", "mountaincar"])
+def test_onnx_action_matches_sb3_predict(trained, env):
+    trainer, out = trained(env)
+    session = ort.InferenceSession(f"{out}/policy.onnx", providers=["CPUExecutionProvider"])
+    obs, z = (x.numpy() for x in _example(trainer, 33, 5))
+    got = session.run(["action"], {"obs": obs, "z": z})[0]
+    want = trainer.predict(obs, z, deterministic=True)
+    if got.dtype == np.int64:
+        np.testing.assert_array_equal(got, want)
+    else:
+        np.testing.assert_allclose(got, want, atol=1e-5)
+        space = trainer.env.action_space
+        assert np.all(got >= space.low - 1e-6) and np.all(got <= space.high + 1e-6)
+
+
+def test_export_json_fields(trained):
+    trainer, out = trained("halfcheetah")
+    fields = json.loads(open(f"{out}/export.json").read())
+    assert fields["N"] == 4 and fields["K"] == 10 and fields["algorithm"] == "lts"
+    assert fields["env"]["observation_space"]["shape"] == [17]
+    assert fields["env"]["action_space"]["shape"] == [6]
+    assert fields["training"]["steps"] == 300
+    assert 0 <= fields["metrics"]["heldout_discriminator_accuracy"] <= 1
+    assert fields["package_versions"]["torch"].startswith("2.")
+
+
+def test_trace_batch_must_be_at_least_two(trained):
+    from export import to_onnx
+
+    trainer, _ = trained("pendulum")
+    _, _, disc = _graphs(trainer)
+    with pytest.raises(ValueError, match="at least 2"):
+        to_onnx(disc, (torch.zeros(1, 3),), ["obs"], ["log_probs"])

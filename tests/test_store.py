@@ -1,0 +1,305 @@
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import onnx
+import pytest
+
+from skilllib import (
+    IntegrityError,
+    InvalidInputError,
+    InvalidNameError,
+    LockTimeoutError,
+    ManifestError,
+    ModelFormatError,
+    ReadOnlyLibraryError,
+    SkillLibrary,
+    SkillLibraryError,
+    VersionNotFoundError,
+    pretrained,
+)
+
+
+@pytest.fixture
+def library(tmp_path, trained):
+    _, exported = trained("pendulum")
+    lib = SkillLibrary(tmp_path / "lib")
+    lib.publish(exported, "pendulum/lts", aliases=["stable"])
+    lib.publish(exported, "pendulum/lts")
+    return lib, exported
+
+
+def _version_dir(lib, name, version):
+    return lib.root / name / str(version)
+
+
+def test_round_trip_equals_in_memory_policy(tmp_path, trained):
+    for env in ("pendulum", "cartpole", "halfcheetah"):
+        trainer, exported = trained(env)
+        lib = SkillLibrary(tmp_path / "rt")
+        version = lib.publish(exported, f"{env}/lts")
+        skills = lib.load(f"{env}/lts", version)
+        rng = np.random.default_rng(0)
+        obs = rng.normal(size=(64, skills.obs_dim)).astype(np.float32)
+        z = np.stack([skills.latent(i % 4, (i + 1) % 4, i % 11) for i in range(64)])
+        got = skills.act(obs, z)
+        want = trainer.predict(obs, z)
+        if skills.discrete:
+            np.testing.assert_array_equal(got, want)
+        else:
+            np.testing.assert_allclose(got, want, atol=1e-5)
+        np.testing.assert_allclose(skills.discriminate(obs), trainer.discriminate(obs), atol=1e-5)
+        # one observation in, one action out; float64 is converted
+        single = skills.act(obs[0].astype(np.float64), z[0])
+        np.testing.assert_allclose(single, got[0], atol=1e-6)
+        assert skills.make_env().spec.max_episode_steps == 250
+
+
+def test_versions_aliases_manifest(library):
+    lib, _ = library
+    assert lib.names() == ["pendulum/lts"]
+    assert lib.versions("pendulum/lts") == [1, 2]
+    assert lib.aliases("pendulum/lts") == {"latest": 2, "stable": 1}
+    assert lib.load("pendulum/lts").version == 2
+    assert lib.load("pendulum/lts", "stable").version == 1
+    lib.set_alias("pendulum/lts", "stable", 2)
+    assert lib.resolve("pendulum/lts", "stable") == 2
+    manifest = lib.manifest("pendulum/lts", 1)
+    assert manifest["schema_version"] == 1 and manifest["version"] == 1
+    for entry in manifest["files"].values():
+        assert len(entry["sha256"]) == 64 and entry["size"] > 0
+    props = {p.key: p.value for p in onnx.load(_version_dir(lib, "pendulum/lts", 1) / "policy.onnx").metadata_props}
+    assert props == {"library": "pendulum/lts", "version": "1", "N": "4", "K": "10",
+                     "algorithm": "lts", "kind": "skills"}
+    assert lib.verify("pendulum/lts", 1)["ok"]
+
+
+def test_versions_never_reused(library):
+    lib, exported = library
+    shutil.rmtree(_version_dir(lib, "pendulum/lts", 2))
+    assert lib.publish(exported, "pendulum/lts") == 3
+
+
+@pytest.mark.parametrize("name", ["..", "a/../b", "/abs/x", "a\x00b", "Pendulum", "a b", "a//b",
+                                  "x/1", ".hidden", "", "a/b$"])
+def test_bad_names(library, name):
+    lib, exported = library
+    with pytest.raises(InvalidNameError):
+        lib.publish(exported, name)
+    assert lib.versions("pendulum/lts") == [1, 2]
+
+
+def test_flipped_byte_is_caught_and_others_still_load(library):
+    lib, _ = library
+    path = _version_dir(lib, "pendulum/lts", 2) / "policy.onnx"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(IntegrityError, match="policy.onnx"):
+        lib.load("pendulum/lts", 2)
+    with pytest.raises(IntegrityError):
+        lib.verify("pendulum/lts", 2)
+    assert lib.verify("pendulum/lts", 1)["ok"]
+
+
+@pytest.mark.parametrize("content", [b"", "truncated", "random"])
+def test_bad_onnx_files_refused_at_publish(library, tmp_path, content):
+    lib, exported = library
+    bad = tmp_path / "bad"
+    shutil.copytree(exported, bad)
+    policy = (bad / "policy.onnx").read_bytes()
+    if content == "truncated":
+        content = policy[: len(policy) // 3]
+    elif content == "random":
+        content = np.random.default_rng(0).bytes(4096)
+    (bad / "policy.onnx").write_bytes(content)
+    with pytest.raises(ModelFormatError):
+        lib.publish(bad, "pendulum/lts")
+    assert lib.versions("pendulum/lts") == [1, 2]
+    assert lib.verify("pendulum/lts", 2)["ok"]
+
+
+def _rehash(lib, name, version, filename, data):
+    folder = _version_dir(lib, name, version)
+    (folder / filename).write_bytes(data)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    import hashlib
+
+    manifest["files"][filename] = {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_truncated_onnx_with_matching_hash_is_a_format_error(library):
+    lib, _ = library
+    data = (_version_dir(lib, "pendulum/lts", 2) / "policy.onnx").read_bytes()
+    _rehash(lib, "pendulum/lts", 2, "policy.onnx", data[:200])
+    with pytest.raises(ModelFormatError):
+        lib.load("pendulum/lts", 2)
+    lib.load("pendulum/lts", 1)
+
+
+def test_external_data_is_refused(library, tmp_path):
+    lib, exported = library
+    model = onnx.load(f"{exported}/policy.onnx")
+    onnx.save(model, tmp_path / "ext.onnx", save_as_external_data=True,
+              all_tensors_to_one_file=True, location="weights.bin", size_threshold=0)
+    _rehash(lib, "pendulum/lts", 2, "policy.onnx", (tmp_path / "ext.onnx").read_bytes())
+    with pytest.raises(ModelFormatError, match="external data"):
+        lib.load("pendulum/lts", 2)
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda m: m.pop("feature_dims"), "missing feature_dims"),
+        (lambda m: m.update(schema_version=2), "schema_version 2"),
+        (lambda m: m.update(N=5), "N=5"),
+        (lambda m: m["env"]["observation_space"].update(shape=[4]), "obs_dim=4"),
+        (lambda m: m["env"]["action_space"].update(shape=[2]), "action space"),
+    ],
+)
+def test_bad_manifests(library, edit, match):
+    lib, _ = library
+    path = _version_dir(lib, "pendulum/lts", 2) / "manifest.json"
+    manifest = json.loads(path.read_text())
+    edit(manifest)
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ManifestError, match=match):
+        lib.load("pendulum/lts", 2)
+    lib.load("pendulum/lts", 1)
+
+
+def test_export_json_disagreeing_with_onnx_is_refused_at_publish(library, tmp_path):
+    lib, exported = library
+    bad = tmp_path / "bad"
+    shutil.copytree(exported, bad)
+    fields = json.loads((bad / "export.json").read_text())
+    fields["N"] = 3
+    (bad / "export.json").write_text(json.dumps(fields))
+    with pytest.raises(ManifestError, match="N=3"):
+        lib.publish(bad, "pendulum/lts")
+    assert lib.versions("pendulum/lts") == [1, 2]
+    assert not (lib.root / ".staging").exists()
+
+
+@pytest.mark.parametrize(
+    "obs, z, match",
+    [
+        (np.zeros((2, 4), np.float32), None, "3 columns"),
+        (np.zeros((2, 1, 3), np.float32), None, "rank"),
+        (np.zeros((2, 3), np.int64), None, "floating point"),
+        (np.array([[0, np.nan, 0]], np.float32), None, "NaN or inf"),
+        (np.array([[0, np.inf, 0]], np.float32), None, "NaN or inf"),
+        (np.zeros((2, 3), np.float32), np.array([0.5, 0.6, 0, 0], np.float32), "simplex"),
+        (np.zeros((2, 3), np.float32), np.array([1.5, -0.5, 0, 0], np.float32), "simplex"),
+        (np.zeros((2, 3), np.float32), np.ones((3, 4), np.float32) / 4, "3 rows"),
+        (np.zeros((2, 3), np.float32), np.array([1, 0, 0, 0]), "floating point"),
+    ],
+)
+def test_bad_runtime_inputs(library, obs, z, match):
+    lib, _ = library
+    skills = lib.load("pendulum/lts", 1)
+    z = skills.latent(0) if z is None else z
+    with pytest.raises(InvalidInputError, match=match) as info:
+        skills.act(obs, z)
+    assert "pendulum/lts@1" in str(info.value)
+
+
+def test_missing_version_and_alias(library):
+    lib, _ = library
+    with pytest.raises(VersionNotFoundError, match="no version 9"):
+        lib.load("pendulum/lts", 9)
+    with pytest.raises(VersionNotFoundError, match="no alias 'best'"):
+        lib.load("pendulum/lts", "best")
+    with pytest.raises(VersionNotFoundError, match="no library named 'cartpole/lts'"):
+        lib.load("cartpole/lts")
+    with pytest.raises(VersionNotFoundError):
+        lib.set_alias("pendulum/lts", "best", 7)
+
+
+def test_lock_timeout(library):
+    lib, exported = library
+    impatient = SkillLibrary(lib.root, lock_timeout=0.2)
+    with lib._locked():
+        start = time.monotonic()
+        with pytest.raises(LockTimeoutError, match="within 0.2 s"):
+            impatient.publish(exported, "pendulum/lts")
+        assert time.monotonic() - start < 2
+    assert lib.versions("pendulum/lts") == [1, 2]
+
+
+def test_pretrained_is_read_only(library):
+    _, exported = library
+    lib = pretrained()
+    assert lib.read_only
+    with pytest.raises(ReadOnlyLibraryError):
+        lib.publish(exported, "pendulum/lts")
+    assert isinstance(lib.names(), list)
+
+
+PUBLISH = """
+import sys
+from skilllib import SkillLibrary
+lib = SkillLibrary(sys.argv[1], lock_timeout=60)
+print(lib.publish(sys.argv[2], "race/skills"), flush=True)
+"""
+
+
+def test_concurrent_publishers_get_distinct_gap_free_versions(tmp_path, trained):
+    _, exported = trained("pendulum")
+    root = tmp_path / "lib"
+    procs = [subprocess.Popen([sys.executable, "-c", PUBLISH, str(root), exported],
+                              stdout=subprocess.PIPE, text=True) for _ in range(8)]
+    versions = sorted(int(p.communicate(timeout=120)[0]) for p in procs)
+    assert all(p.returncode == 0 for p in procs)
+    assert versions == list(range(1, 9))
+    lib = SkillLibrary(root)
+    assert lib.versions("race/skills") == versions
+    assert all(lib.verify("race/skills", v)["ok"] for v in versions)
+
+
+LOOP = """
+import sys
+from skilllib import SkillLibrary
+lib = SkillLibrary(sys.argv[1])
+print("ready", flush=True)
+while True:
+    lib.publish(sys.argv[2], "crash/skills")
+"""
+
+
+def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
+    _, exported = trained("pendulum")
+    root = tmp_path / "lib"
+    lib = SkillLibrary(root)
+    lib.publish(exported, "crash/skills")
+    rng = np.random.default_rng(0)
+    interrupted = 0
+    for _ in range(20):
+        proc = subprocess.Popen([sys.executable, "-c", LOOP, str(root), exported],
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(float(rng.uniform(0.0, 0.8)))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        interrupted += (root / ".staging").exists()
+        folder = root / "crash" / "skills"
+        numbers = sorted(int(d.name) for d in folder.iterdir() if d.name.isdigit())
+        assert numbers == lib.versions("crash/skills")  # every visible folder is complete
+        for v in numbers:
+            assert lib.verify("crash/skills", v)["ok"]
+    assert len(lib.versions("crash/skills")) > 1
+    assert interrupted > 0, "no kill landed inside a publish; the test proved nothing"
+    assert lib.publish(exported, "crash/skills") == max(lib.versions("crash/skills"))
+    assert not (root / ".staging").exists()
+
+
+def test_error_hierarchy():
+    for cls in (IntegrityError, InvalidInputError, InvalidNameError, LockTimeoutError,
+                ManifestError, ModelFormatError, VersionNotFoundError, ReadOnlyLibraryError):
+        assert issubclass(cls, SkillLibraryError)
