@@ -3,8 +3,8 @@
 SB3's SAC ``train()`` stays untouched; every batch it samples passes through
 :class:`SkillObjective`, which (1) updates the discriminator on the batch's own latents,
 (2) relabels a share of the batch with fresh latents from ``p_z`` (hindsight relabelling: the
-dynamics do not depend on z) and (3) recomputes the intrinsic reward from the current
-discriminator (stored rewards would go stale as q_φ learns).
+dynamics do not depend on z) and (3) recomputes the intrinsic reward from the discriminator as it
+stands when the batch is sampled (stored rewards would go stale as q_φ learns).
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ class SkillObjective:
         record: Callable[[str, float], None] | None = None,
     ):
         self.discriminator = discriminator
-        self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr)
+        # fused Adam: the unfused step costs more than the discriminator's forward and backward
+        self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr, fused=True)
         self.buffer = buffer
         self.n_skills = int(n_skills)
         self.obs_dim = discriminator.obs_dim
@@ -81,15 +82,21 @@ class SkillObjective:
         """``concat(s, z)`` -> ``(s, z)``."""
         return obs[:, : self.obs_dim], obs[:, self.obs_dim :]
 
-    def update_discriminator(self, batch: ReplayBufferSamples) -> dict[str, float]:
-        """One gradient step of the soft-label cross-entropy on ``(s', z)`` as collected."""
+    def update_discriminator(
+        self, batch: ReplayBufferSamples, log_q: torch.Tensor | None = None
+    ) -> dict[str, float]:
+        """One gradient step of the soft-label cross-entropy on ``(s', z)`` as collected.
+
+        ``log_q`` may pass the discriminator's output on the batch's ``s'``, already computed.
+        """
         state, z = self.split(batch.next_observations)
+        if log_q is None:
+            log_q = self.discriminator(state)
         if self.primitive_only:
             keep = z.max(dim=1).values > 0.999
             if not bool(keep.any()):
                 return {}
-            state, z = state[keep], z[keep]
-        log_q = self.discriminator(state)
+            log_q, z = log_q[keep], z[keep]
         loss = soft_cross_entropy(log_q, z)
         self.optimizer.zero_grad()
         loss.backward()
@@ -117,18 +124,20 @@ class SkillObjective:
         next_obs[idx, self.obs_dim :] = z
         return batch._replace(observations=obs, next_observations=next_obs)
 
-    def rewards(self, next_observations: torch.Tensor) -> torch.Tensor:
-        """Intrinsic reward (B, 1) of ``concat(s', z)`` under the current discriminator."""
-        state, z = self.split(next_observations)
-        with torch.no_grad():
-            return self.reward_fn(self.discriminator(state), z, self.alpha).reshape(-1, 1)
-
     def __call__(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:
+        state, _ = self.split(batch.next_observations)
+        # one forward serves the first update and the reward: relabelling changes z, not s'
+        log_q = self.discriminator(state)
         for update in range(self.disc_updates):
-            source = batch if update == 0 else self.buffer.sample_raw(len(batch.observations))
-            for key, value in self.update_discriminator(source).items():
+            metrics = (
+                self.update_discriminator(batch, log_q)
+                if update == 0
+                else self.update_discriminator(self.buffer.sample_raw(len(batch.observations)))
+            )
+            for key, value in metrics.items():
                 self.record(key, value)
         batch = self.relabel(batch)
-        reward = self.rewards(batch.next_observations)
+        _, z = self.split(batch.next_observations)
+        reward = self.reward_fn(log_q.detach(), z, self.alpha).reshape(-1, 1)
         self.record("train/intrinsic_reward", float(reward.mean().item()))
         return batch._replace(rewards=reward)

@@ -147,9 +147,9 @@ class SkillSet:
             raise InvalidInputError(
                 f"{self.label}: input z has {len(array)} rows but obs has {batch}"
             )
-        if np.any(array < -SIMPLEX_ATOL) or np.any(np.abs(array.sum(1) - 1) > SIMPLEX_ATOL):
-            row = int(np.flatnonzero((array < -SIMPLEX_ATOL).any(1)
-                                     | (np.abs(array.sum(1) - 1) > SIMPLEX_ATOL))[0])
+        if array.min() < -SIMPLEX_ATOL or np.abs(array.sum(1) - 1).max() > SIMPLEX_ATOL:
+            bad = (array < -SIMPLEX_ATOL).any(1) | (np.abs(array.sum(1) - 1) > SIMPLEX_ATOL)
+            row = int(np.flatnonzero(bad)[0])
             raise InvalidInputError(
                 f"{self.label}: input z row {row} is off the probability simplex: {array[row]}"
             )
@@ -166,19 +166,18 @@ class SkillSet:
         """
         obs, single = self._obs(obs)
         z = self._z(z, len(obs))
-        outputs = self._policy.run(None, {"obs": obs, "z": z})
-        if self.discrete:
-            probs, action = outputs
-            if not deterministic:
-                u = self.rng.random((len(probs), 1))
-                action = np.minimum((probs.cumsum(1) < u).sum(1), probs.shape[1] - 1)
-            action = action.astype(np.int64)
+        feed = {"obs": obs, "z": z}
+        if deterministic:
+            action = self._policy.run(["action"], feed)[0]
+        elif self.discrete:
+            probs = self._policy.run(["probs"], feed)[0]
+            u = self.rng.random((len(probs), 1))
+            action = np.minimum((probs.cumsum(1) < u).sum(1), probs.shape[1] - 1).astype(np.int64)
         else:
-            action, mean, log_std = outputs
-            if not deterministic:
-                eps = self.rng.standard_normal(mean.shape).astype(np.float32)
-                squashed = np.tanh(mean + np.exp(log_std) * eps)
-                action = self._low + 0.5 * (squashed + 1.0) * (self._high - self._low)
+            mean, log_std = self._policy.run(["mean", "log_std"], feed)
+            eps = self.rng.standard_normal(mean.shape).astype(np.float32)
+            squashed = np.tanh(mean + np.exp(log_std) * eps)
+            action = self._low + 0.5 * (squashed + 1.0) * (self._high - self._low)
         return action[0] if single else action
 
     def action_probs(self, obs: Any, z: Any) -> np.ndarray:
