@@ -294,7 +294,7 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
         for v in numbers:
             assert lib.verify("crash/skills", v)["ok"]
     assert len(lib.versions("crash/skills")) > 1
-    assert interrupted > 0, "no kill landed inside a publish; the test proved nothing"
+    assert interrupted > 0, f"no kill of 20 landed inside a publish ({interrupted}); it proved nothing"
     assert lib.publish(exported, "crash/skills") == max(lib.versions("crash/skills"))
     assert not (root / ".staging").exists()
 
