@@ -1,1 +1,29 @@
-"""Meta-policies over a skill library (PPO choosing latents or weights); see DESIGN.md."""
+"""Meta-policies over a skill library: a meta env, tasks, controllers and PPO training.
+
+``meta`` consumes a loaded :class:`skilllib.SkillSet` (the ONNX runtime) and never imports the
+skill trainers.
+"""
+
+from meta.controllers import (
+    Controller,
+    MasterController,
+    RandomController,
+    SmoothController,
+    weights_to_logits,
+)
+from meta.envs import SkillMetaEnv
+from meta.library import load_master
+from meta.tasks import ExtrinsicTask, Task, TransitionTask
+
+__all__ = [
+    "Controller",
+    "ExtrinsicTask",
+    "MasterController",
+    "RandomController",
+    "SkillMetaEnv",
+    "SmoothController",
+    "Task",
+    "TransitionTask",
+    "load_master",
+    "weights_to_logits",
+]

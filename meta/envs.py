@@ -25,7 +25,7 @@ from skilllib.latents import transition
 __all__ = ["MODES", "SkillMetaEnv", "softmax"]
 
 MODES = ("latent", "weights")
-WEIGHT_LOGIT_BOUND = 5.0
+WEIGHT_LOGIT_BOUND = 15.0  # wide enough for log(1e-6), so controllers can pin a weight
 MAX_WARMUP_RESETS = 10
 
 
@@ -120,27 +120,33 @@ class SkillMetaEnv(gym.Env):
             return int(np.argmax(probs))
         return int(min(np.searchsorted(np.cumsum(probs), self.np_random.random()), len(probs) - 1))
 
+    def _warmup(self, obs: np.ndarray, steps: int) -> tuple[np.ndarray, bool]:
+        """Run the task's warmup latent: the last observation and whether the episode lives."""
+        latent = self.task.warmup_latent(self.skills)
+        for _ in range(steps):
+            obs, _, terminated, truncated, _ = self.base.step(self.base_action(obs, "latent", latent))
+            if terminated or truncated:
+                return obs, False
+        return obs, True
+
     # -- gymnasium API ------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         base_seed = int(self.np_random.integers(2**31 - 1))
-        for attempt in range(MAX_WARMUP_RESETS):
+        warmup = self.task.warmup_steps
+        for attempt in range(MAX_WARMUP_RESETS + 1):
             obs, _ = self.base.reset(seed=base_seed + attempt)
             self.task.reset(self.np_random, self.skills)
-            latent = self.task.warmup_latent(self.skills)
-            ended = False
-            for _ in range(self.task.warmup_steps):
-                obs, _, terminated, truncated, _ = self.base.step(
-                    self.base_action(obs, "latent", latent))
-                if terminated or truncated:
-                    ended = True
-                    break
-            if not ended:
+            if attempt == MAX_WARMUP_RESETS:  # the start skill never survives its warmup
+                warmup = 0
+                break
+            obs, survived = self._warmup(obs, warmup)
+            if survived:
                 break
         self._obs = np.asarray(obs, dtype=np.float32)
         self._control_steps = 0
-        return self._meta_obs(), {"warmup_steps": self.task.warmup_steps, "base_seed": base_seed,
+        return self._meta_obs(), {"warmup_steps": warmup, "base_seed": base_seed + attempt,
                                   **self.task.diagnostics(self._obs, self.skills)}
 
     def step(self, action):

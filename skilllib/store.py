@@ -51,13 +51,18 @@ LAST_VERSION = ".last_version"
 STAGING = ".staging"
 LOCK = ".lock"
 EXPORT_FILE = "export.json"
-MODEL_FILES = {"skills": ("policy.onnx", "discriminator.onnx")}
+MODEL_FILES = {"skills": ("policy.onnx", "discriminator.onnx"), "meta": ("policy.onnx",)}
 REQUIRED = {
     "skills": (
         "schema_version", "name", "version", "created", "kind", "algorithm", "env", "N", "K",
         "train_mixes", "alpha", "reward", "p_transition", "relabel_fraction",
         "discriminator_input_dims", "feature_dims", "training", "package_versions", "metrics",
         "files",
+    ),
+    "meta": (
+        "schema_version", "name", "version", "created", "kind", "mode", "task", "hold", "K",
+        "horizon", "skills", "observation_space", "action_space", "training",
+        "package_versions", "metrics", "files",
     ),
 }
 _SEGMENT = re.compile(r"^[a-z0-9._-]+$")
@@ -148,6 +153,24 @@ def check_onnx(data: bytes, label: str) -> None:
         raise ModelFormatError(f"{label} is not a valid ONNX model: {err}") from None
     if not model.graph.node:
         raise ModelFormatError(f"{label} has an empty graph")
+
+
+def check_meta_io(manifest: dict[str, Any], policy: bytes) -> None:
+    """Raise :class:`ManifestError` unless a meta policy's I/O matches its manifest's spaces."""
+    import onnxruntime as ort
+
+    label = f"{manifest['name']}@{manifest['version']}"
+    session = ort.InferenceSession(policy, providers=["CPUExecutionProvider"])
+    inputs, outputs = session.get_inputs(), session.get_outputs()
+    obs_dim = manifest["observation_space"]["shape"][0]
+    space = manifest["action_space"]
+    width = len(space["nvec"]) if space["type"] == "MultiDiscrete" else space["shape"][0]
+    if [x.name for x in inputs] != ["obs"] or list(inputs[0].shape[1:]) != [obs_dim]:
+        raise ManifestError(f"{label}: meta policy input {inputs[0].shape} disagrees with "
+                            f"obs_dim={obs_dim}")
+    if [x.name for x in outputs] != ["action"] or list(outputs[0].shape[1:]) != [width]:
+        raise ManifestError(f"{label}: meta policy output {outputs[0].shape} disagrees with "
+                            f"the action space {space}")
 
 
 class SkillLibrary:
@@ -253,6 +276,12 @@ class SkillLibrary:
         if not isinstance(files, dict) or set(files) != expected:
             raise ManifestError(f"{label}: manifest files must be exactly {sorted(expected)}")
 
+    def read_files(self, name: str, version: int | str | None = None) -> tuple[dict, dict]:
+        """``(manifest, {filename: bytes})`` of one version, every file's sha256 verified."""
+        number = self.resolve(name, version)
+        manifest = self.manifest(name, number)
+        return manifest, self._read_verified(name, number, manifest)
+
     def _read_verified(self, name: str, number: int, manifest: dict) -> dict[str, bytes]:
         label = f"{name}@{number}"
         folder = self.root / name / str(number)
@@ -282,6 +311,11 @@ class SkillLibrary:
         """Open one version as a :class:`SkillSet`, verifying the sha256 of every file read."""
         number = self.resolve(name, version)
         manifest = self.manifest(name, number)
+        if manifest["kind"] != "skills":
+            raise ManifestError(
+                f"{name}@{number} is a {manifest['kind']} entry, not skills; load it with "
+                f"meta.load_master(library, name, version, skills)"
+            )
         blobs = self._read_verified(name, number, manifest)
         policy, discriminator = (blobs[f] for f in MODEL_FILES["skills"])
         try:
@@ -294,11 +328,17 @@ class SkillLibrary:
 
     def verify(self, name: str, version: int | str | None = None) -> dict[str, Any]:
         """Check manifest, hashes, ONNX validity and I/O shapes; returns a summary or raises."""
-        skills = self.load(name, version)
+        number = self.resolve(name, version)
+        manifest = self.manifest(name, number)
+        if manifest["kind"] == "skills":
+            self.load(name, number)
+        else:
+            check_meta_io(manifest, self._read_verified(name, number, manifest)["policy.onnx"])
         return {
             "name": name,
-            "version": skills.version,
-            "files": {k: v["sha256"] for k, v in skills.manifest["files"].items()},
+            "version": number,
+            "kind": manifest["kind"],
+            "files": {k: v["sha256"] for k, v in manifest["files"].items()},
             "ok": True,
         }
 
@@ -419,7 +459,11 @@ class SkillLibrary:
         }
         self._check_manifest(manifest, f"{name}@{number}", name, number)
         # validate the whole version as a loader will, before it becomes visible
-        SkillSet(manifest, *((work / f).read_bytes() for f in MODEL_FILES[manifest["kind"]]))
+        written = [(work / f).read_bytes() for f in MODEL_FILES[manifest["kind"]]]
+        if manifest["kind"] == "skills":
+            SkillSet(manifest, *written)
+        else:
+            check_meta_io(manifest, written[0])
         _write_synced(work / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True).encode())
         _fsync_dir(work)
         return manifest

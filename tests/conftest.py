@@ -49,3 +49,17 @@ def trained():
         return _TRAINED[key]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def published(trained, tmp_path_factory):
+    """A library holding the tiny pendulum and cartpole skills: ``(library, {env: SkillSet})``."""
+    from skilllib import SkillLibrary
+
+    lib = SkillLibrary(tmp_path_factory.mktemp("published"))
+    skills = {}
+    for env in ("pendulum", "cartpole"):
+        _, exported = trained(env)
+        version = lib.publish(exported, f"{env}/lts")
+        skills[env] = lib.load(f"{env}/lts", version)
+    return lib, skills

@@ -1,0 +1,80 @@
+"""Export an SB3 PPO meta-policy to ONNX: ``obs -> action``, the deterministic action.
+
+MultiDiscrete actions (latent mode) are the argmax of each dimension's logits, int64 (B, 3);
+Box actions (weights mode) are the Gaussian mean clipped to the space, as SB3's
+``predict(deterministic=True)`` returns them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from export.onnx_graphs import to_onnx
+from export.skills import EXPORT_FILE, check_parity, package_versions, space_to_json
+
+__all__ = ["PPOPolicyGraph", "export_ppo"]
+
+META_POLICY_FILE = "policy.onnx"
+
+
+class PPOPolicyGraph(nn.Module):
+    """The deterministic action of an SB3 ``ActorCriticPolicy``."""
+
+    def __init__(self, policy: nn.Module, action_space: spaces.Space):
+        super().__init__()
+        self.policy = policy
+        if isinstance(action_space, spaces.MultiDiscrete):
+            self.split = [int(n) for n in action_space.nvec]
+            self.low = self.high = None
+        elif isinstance(action_space, spaces.Box):
+            self.split = None
+            self.register_buffer("low", torch.as_tensor(action_space.low, dtype=torch.float32))
+            self.register_buffer("high", torch.as_tensor(action_space.high, dtype=torch.float32))
+        else:
+            raise TypeError(f"cannot export a PPO policy for {action_space}")
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        features = self.policy.extract_features(obs, self.policy.pi_features_extractor)
+        out = self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
+        if self.split is not None:
+            return torch.stack([x.argmax(dim=-1) for x in torch.split(out, self.split, -1)], -1)
+        return torch.maximum(torch.minimum(out, self.high), self.low)
+
+
+def _example(obs_dim: int, batch: int, seed: int) -> tuple[torch.Tensor]:
+    rng = np.random.default_rng(seed)
+    return (torch.from_numpy(rng.normal(size=(batch, obs_dim)).astype(np.float32)),)
+
+
+def export_ppo(model, out_dir: str | Path, fields: dict[str, Any]) -> dict[str, Any]:
+    """Write the PPO model's ``policy.onnx`` and an ``export.json`` of kind ``meta``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    graph = PPOPolicyGraph(model.policy, model.action_space).eval()
+    obs_dim = int(model.observation_space.shape[0])
+    data = to_onnx(graph, _example(obs_dim, 4, 0), ["obs"], ["action"])
+    parity = check_parity(graph, data, lambda b: _example(obs_dim, b, b), ["obs"])
+    (out / META_POLICY_FILE).write_bytes(data)
+    info = {
+        **fields,
+        "kind": "meta",
+        "observation_space": space_to_json(model.observation_space),
+        "action_space": _action_space_json(model.action_space),
+        "package_versions": package_versions(),
+        "parity_max_abs_diff": {"policy": parity},
+    }
+    (out / EXPORT_FILE).write_text(json.dumps(info, indent=2, sort_keys=True))
+    return info
+
+
+def _action_space_json(space: spaces.Space) -> dict[str, Any]:
+    if isinstance(space, spaces.MultiDiscrete):
+        return {"type": "MultiDiscrete", "nvec": [int(n) for n in space.nvec]}
+    return space_to_json(space)
