@@ -14,6 +14,7 @@ from meta.controllers import (
 from meta.envs import SkillMetaEnv
 from meta.library import load_master
 from meta.tasks import ExtrinsicTask, Task, TransitionTask
+from meta.vec_env import SkillMetaVecEnv
 
 __all__ = [
     "Controller",
@@ -21,6 +22,7 @@ __all__ = [
     "MasterController",
     "RandomController",
     "SkillMetaEnv",
+    "SkillMetaVecEnv",
     "SmoothController",
     "Task",
     "TransitionTask",

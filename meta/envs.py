@@ -22,11 +22,34 @@ import numpy as np
 from meta.tasks import Task, TransitionTask
 from skilllib.latents import transition
 
-__all__ = ["MODES", "SkillMetaEnv", "softmax"]
+__all__ = ["MODES", "SkillMetaEnv", "mixture_actions", "softmax"]
 
 MODES = ("latent", "weights")
 WEIGHT_LOGIT_BOUND = 15.0  # wide enough for log(1e-6), so controllers can pin a weight
 MAX_WARMUP_RESETS = 10
+
+
+def mixture_actions(skills, obs: np.ndarray, kind: str, values: np.ndarray, rngs,
+                    discrete_mixture: str = "sample") -> list:
+    """Base actions for a batch: one skills call for all rows (B·N rows in weights mode).
+
+    ``values`` are latents (B, N) or weights (B, N); ``rngs`` one generator per row, used to
+    draw from a discrete mixture.
+    """
+    n = skills.num_skills
+    if kind == "latent":
+        actions = skills.act(obs, values)
+        return [int(a) for a in actions] if skills.discrete else list(actions)
+    batch = np.repeat(obs, n, axis=0)
+    eye = np.tile(np.eye(n, dtype=np.float32), (len(obs), 1))
+    if not skills.discrete:
+        acts = skills.act(batch, eye).reshape(len(obs), n, -1)
+        return list(np.einsum("bn,bna->ba", values, acts).astype(np.float32))
+    probs = np.einsum("bn,bna->ba", values, skills.action_probs(batch, eye).reshape(len(obs), n, -1))
+    if discrete_mixture == "argmax":
+        return [int(a) for a in probs.argmax(axis=1)]
+    return [int(min(np.searchsorted(np.cumsum(p), rng.random()), len(p) - 1))
+            for p, rng in zip(probs, rngs)]
 
 
 def softmax(logits: np.ndarray) -> np.ndarray:
@@ -80,7 +103,6 @@ class SkillMetaEnv(gym.Env):
             self.action_space = gym.spaces.Box(
                 -WEIGHT_LOGIT_BOUND, WEIGHT_LOGIT_BOUND, (self.n,), dtype=np.float32
             )
-        self._eye = np.eye(self.n, dtype=np.float32)
         self._obs: np.ndarray | None = None
         self._control_steps = 0
 
@@ -109,69 +131,88 @@ class SkillMetaEnv(gym.Env):
 
     def base_action(self, obs: np.ndarray, kind: str, value: np.ndarray):
         """The base env action for one observation under a latent or mixture weights."""
-        if kind == "latent":
-            action = self.skills.act(obs, value)
-            return int(action) if self.skills.discrete else action
-        batch = np.repeat(obs[None], self.n, axis=0)
-        if not self.skills.discrete:
-            return (value @ self.skills.act(batch, self._eye)).astype(np.float32)
-        probs = value @ self.skills.action_probs(batch, self._eye)
-        if self.discrete_mixture == "argmax":
-            return int(np.argmax(probs))
-        return int(min(np.searchsorted(np.cumsum(probs), self.np_random.random()), len(probs) - 1))
+        return mixture_actions(self.skills, obs[None], kind, value[None], [self.np_random],
+                               self.discrete_mixture)[0]
 
-    def _warmup(self, obs: np.ndarray, steps: int) -> tuple[np.ndarray, bool]:
-        """Run the task's warmup latent: the last observation and whether the episode lives."""
-        latent = self.task.warmup_latent(self.skills)
-        for _ in range(steps):
-            obs, _, terminated, truncated, _ = self.base.step(self.base_action(obs, "latent", latent))
-            if terminated or truncated:
-                return obs, False
-        return obs, True
+    # -- the phases of reset and step, shared with the lockstep SkillMetaVecEnv ---------------
+
+    def _begin_reset(self, seed: int | None) -> None:
+        super().reset(seed=seed)
+        self._base_seed = int(self.np_random.integers(2**31 - 1))
+
+    def _reset_attempt(self, attempt: int) -> np.ndarray:
+        """Reset the base env for one try at the warmup; returns its first observation."""
+        obs, _ = self.base.reset(seed=self._base_seed + attempt)
+        self.task.reset(self.np_random, self.skills)
+        return np.asarray(obs, dtype=np.float32)
+
+    def _finish_reset(self, obs: np.ndarray, warmup: int, attempt: int):
+        self._obs = np.asarray(obs, dtype=np.float32)
+        self._control_steps = 0
+        return self._meta_obs(), {"warmup_steps": warmup, "base_seed": self._base_seed + attempt,
+                                  **self.task.diagnostics(self._obs, self.skills)}
+
+    def _finish_reset_alone(self, first_attempt: int):
+        """Retry the warmup one env at a time from ``first_attempt`` (the start skill fell)."""
+        warmup = self.task.warmup_steps
+        for attempt in range(first_attempt, MAX_WARMUP_RESETS + 1):
+            obs = self._reset_attempt(attempt)
+            if attempt == MAX_WARMUP_RESETS:  # the start skill never survives its warmup
+                return self._finish_reset(obs, 0, attempt)
+            latent = self.task.warmup_latent(self.skills)
+            survived = True
+            for _ in range(warmup):
+                obs, _, terminated, truncated, _ = self.base.step(
+                    self.base_action(obs, "latent", latent))
+                if terminated or truncated:
+                    survived = False
+                    break
+            if survived:
+                return self._finish_reset(obs, warmup, attempt)
+        raise AssertionError("unreachable")
+
+    def _begin_step(self, action) -> tuple[str, np.ndarray, int]:
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        kind, value = self.decode(action)
+        self._kind, self._value = kind, value
+        self._next_obs, self._env_rewards = [], []
+        self._ended = (False, False)
+        return kind, value, min(self.hold, self.horizon - self._control_steps)
+
+    def _advance(self, base_action) -> bool:
+        """One base step of the current hold; True when the base episode ended."""
+        obs, reward, terminated, truncated, _ = self.base.step(base_action)
+        self._obs = np.asarray(obs, dtype=np.float32)
+        self._next_obs.append(self._obs)
+        self._env_rewards.append(float(reward))
+        self._ended = (bool(terminated), bool(truncated))
+        return terminated or truncated
+
+    def _finish_step(self, rewards: np.ndarray | None = None):
+        """The meta transition of the hold; ``rewards`` may pass task rewards computed in a batch."""
+        if rewards is None:
+            rewards = self.task.rewards(np.stack(self._next_obs), np.asarray(self._env_rewards),
+                                        self.skills)
+        self._control_steps += len(self._next_obs)
+        terminated, truncated = self._ended
+        truncated = bool(truncated or (self._control_steps >= self.horizon and not terminated))
+        info = {"base_steps": len(self._next_obs), self._kind: self._value.tolist(),
+                **self.task.diagnostics(self._obs, self.skills)}
+        return self._meta_obs(), float(np.sum(rewards)), terminated, truncated, info
 
     # -- gymnasium API ------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        base_seed = int(self.np_random.integers(2**31 - 1))
-        warmup = self.task.warmup_steps
-        for attempt in range(MAX_WARMUP_RESETS + 1):
-            obs, _ = self.base.reset(seed=base_seed + attempt)
-            self.task.reset(self.np_random, self.skills)
-            if attempt == MAX_WARMUP_RESETS:  # the start skill never survives its warmup
-                warmup = 0
-                break
-            obs, survived = self._warmup(obs, warmup)
-            if survived:
-                break
-        self._obs = np.asarray(obs, dtype=np.float32)
-        self._control_steps = 0
-        return self._meta_obs(), {"warmup_steps": warmup, "base_seed": base_seed + attempt,
-                                  **self.task.diagnostics(self._obs, self.skills)}
+        self._begin_reset(seed)
+        return self._finish_reset_alone(0)
 
     def step(self, action):
-        if self._obs is None:
-            raise RuntimeError("call reset() before step()")
-        kind, value = self.decode(action)
-        steps = min(self.hold, self.horizon - self._control_steps)
-        obs = self._obs
-        next_obs, env_rewards = [], []
-        terminated = truncated = False
+        kind, value, steps = self._begin_step(action)
         for _ in range(steps):
-            obs, reward, terminated, truncated, _ = self.base.step(self.base_action(obs, kind, value))
-            obs = np.asarray(obs, dtype=np.float32)
-            next_obs.append(obs)
-            env_rewards.append(float(reward))
-            if terminated or truncated:
+            if self._advance(self.base_action(self._obs, kind, value)):
                 break
-        self._obs = obs
-        self._control_steps += len(next_obs)
-        reward = float(np.sum(self.task.rewards(np.stack(next_obs), np.asarray(env_rewards),
-                                                self.skills)))
-        truncated = bool(truncated or (self._control_steps >= self.horizon and not terminated))
-        info = {"base_steps": len(next_obs), kind: value.tolist(),
-                **self.task.diagnostics(obs, self.skills)}
-        return self._meta_obs(), reward, bool(terminated), truncated, info
+        return self._finish_step()
 
     def close(self):
         self.base.close()

@@ -14,11 +14,11 @@ from typing import Any
 
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import EvalCallback
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import VecMonitor
 
 from meta.envs import SkillMetaEnv
 from meta.tasks import Task, task_from_dict
+from meta.vec_env import SkillMetaVecEnv
 from skilllib.seeding import seed_everything
 
 __all__ = ["MetaConfig", "make_meta_vec_env", "train_meta"]
@@ -70,15 +70,15 @@ class MetaConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
 
 
-def make_meta_vec_env(skills, task: Task, config: MetaConfig) -> DummyVecEnv:
-    """``n_envs`` monitored meta envs sharing one skill set, each with its own task copy."""
+def make_meta_vec_env(skills, task: Task, config: MetaConfig) -> VecMonitor:
+    """``n_envs`` meta envs in lockstep (one batched skills call per base step), monitored.
+
+    They share one skill set; each has its own copy of the task.
+    """
     spec = task.to_dict()
-
-    def factory():
-        return Monitor(SkillMetaEnv(skills, task_from_dict(spec), config.mode, hold=config.hold,
-                                    K=config.K, horizon=config.horizon))
-
-    return DummyVecEnv([factory] * config.n_envs)
+    envs = [SkillMetaEnv(skills, task_from_dict(spec), config.mode, hold=config.hold, K=config.K,
+                         horizon=config.horizon) for _ in range(config.n_envs)]
+    return VecMonitor(SkillMetaVecEnv(envs))
 
 
 @dataclass

@@ -93,3 +93,23 @@ def test_export_library_and_run_commands(tmp_path, capsys):
     assert main(["run", "../etc@1", "--library", str(lib)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 2 and "no version 9" in err and "'..'" in err
+
+
+def test_meta_train_and_run_commands(tmp_path, capsys, published):
+    lib, _ = published
+    out = tmp_path / "meta"
+    assert main(["meta", "train", "--library", str(lib.root), "--skills", "pendulum/lts@1",
+                 "--mode", "weights", "--steps", "128", "--n-envs", "2", "--hold", "10",
+                 "--horizon", "40", "--warmup", "10", "--out", str(out),
+                 "--name", "pendulum/cli-master"]) == 0
+    summary = _json_lines(capsys.readouterr().out)[-1]
+    assert summary["skills"] == "pendulum/lts@1" and summary["version"] >= 1
+    assert main(["meta", "run", "--library", str(lib.root), "--skills", "pendulum/lts@1",
+                 "--meta", "pendulum/cli-master", "--episodes", "2", "--hold", "10",
+                 "--horizon", "40", "--warmup", "10", "--start", "0", "--target", "3"]) == 0
+    rows = _json_lines(capsys.readouterr().out)
+    assert [r["decisions"] for r in rows] == [4, 4]
+    assert rows[0]["target"] == 3 and abs(sum(rows[0]["final_posterior"]) - 1) < 1e-3
+    assert main(["meta", "run", "--library", str(lib.root), "--skills", "pendulum/lts@1",
+                 "--controller", "smooth", "--start", "1", "--target", "1"]) == 2
+    assert "start and target must differ" in capsys.readouterr().err

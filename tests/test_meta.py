@@ -186,3 +186,35 @@ def test_bad_input(published, tmp_path):
         load_master(lib, "pendulum/master-check", version, skills["cartpole"])
     with pytest.raises(ManifestError, match="is a meta entry"):
         lib.load("pendulum/master-check", version)
+
+
+@pytest.mark.parametrize("env_key, mode", [("pendulum", "latent"), ("pendulum", "weights"),
+                                           ("cartpole", "weights"), ("cartpole", "latent")])
+def test_lockstep_vec_env_matches_one_env_at_a_time(published, env_key, mode):
+    from meta.vec_env import SkillMetaVecEnv
+
+    _, skills = published
+    s = skills[env_key]
+
+    def make():
+        return SkillMetaEnv(s, TransitionTask(warmup=15), mode, hold=6, horizon=24)
+
+    vec = SkillMetaVecEnv([make() for _ in range(3)])
+    vec.seed(11)
+    singles = [make() for _ in range(3)]
+    obs_v = vec.reset()
+    obs_s = np.stack([env.reset(seed=11 + i)[0] for i, env in enumerate(singles)])
+    np.testing.assert_allclose(obs_v, obs_s, atol=1e-5)
+    for _ in range(9):  # more than one episode: auto-reset is exercised
+        actions = np.stack([vec.action_space.sample() for _ in range(3)])
+        obs_v, rew_v, done_v, info_v = vec.step(actions)
+        for i, env in enumerate(singles):
+            o, r, terminated, truncated, info = env.step(actions[i])
+            assert info_v[i]["base_steps"] == info["base_steps"]
+            assert rew_v[i] == pytest.approx(r, rel=1e-4, abs=1e-4)
+            assert done_v[i] == (terminated or truncated)
+            if done_v[i]:
+                np.testing.assert_allclose(info_v[i]["terminal_observation"], o, atol=1e-4)
+                assert info_v[i]["TimeLimit.truncated"] == (truncated and not terminated)
+                o, _ = env.reset()
+            np.testing.assert_allclose(obs_v[i], o, atol=1e-4)
