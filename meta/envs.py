@@ -9,7 +9,8 @@ over them (an option in the sense of Sutton, Precup & Singh, with a fixed durati
   base action is ``Σ_n w_n π(s, ω_n)`` for Box actions, and for Discrete ones an action drawn
   from (or the argmax of) the w-mixture of the primitives' action probabilities.
 
-The meta observation is the base observation followed by the task's goal vector.
+The meta observation is the base observation followed by the task's goal vector. With
+``record=True`` each step's ``info["base_observations"]`` holds the hold's base observations.
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ class SkillMetaEnv(gym.Env):
         horizon: int = 500,
         discrete_mixture: str = "sample",
         env_kwargs: dict[str, Any] | None = None,
+        record: bool = False,
     ):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
@@ -87,6 +89,7 @@ class SkillMetaEnv(gym.Env):
         self.skills, self.task, self.mode = skills, task, mode
         self.hold, self.K, self.horizon = int(hold), int(K), int(horizon)
         self.discrete_mixture = discrete_mixture
+        self.record = bool(record)
         self.n = skills.num_skills
         kwargs = {"max_episode_steps": task.warmup_steps + self.horizon, **(env_kwargs or {})}
         self.base = skills.make_env(**kwargs)
@@ -199,6 +202,8 @@ class SkillMetaEnv(gym.Env):
         truncated = bool(truncated or (self._control_steps >= self.horizon and not terminated))
         info = {"base_steps": len(self._next_obs), self._kind: self._value.tolist(),
                 **self.task.diagnostics(self._obs, self.skills)}
+        if self.record:
+            info["base_observations"] = np.stack(self._next_obs)
         return self._meta_obs(), float(np.sum(rewards)), terminated, truncated, info
 
     # -- gymnasium API ------------------------------------------------------------------------

@@ -23,7 +23,7 @@ __all__ = ["SkillMetaVecEnv"]
 class SkillMetaVecEnv(VecEnv):
     """An SB3 ``VecEnv`` over SkillMetaEnvs that share one skill set, mode and hold."""
 
-    def __init__(self, envs: Sequence[SkillMetaEnv]):
+    def __init__(self, envs: Sequence[SkillMetaEnv], auto_reset: bool = True):
         envs = list(envs)
         if not envs:
             raise ValueError("SkillMetaVecEnv needs at least one env")
@@ -36,6 +36,9 @@ class SkillMetaVecEnv(VecEnv):
         self.skills = first.skills
         super().__init__(len(envs), first.observation_space, first.action_space)
         self._actions: np.ndarray | None = None
+        # without auto-reset a finished env stays frozen: it takes no more base steps
+        self.auto_reset = bool(auto_reset)
+        self._frozen = np.zeros(len(envs), dtype=bool)
 
     # -- batched phases -----------------------------------------------------------------------
 
@@ -68,9 +71,16 @@ class SkillMetaVecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         results = self._reset_group(list(range(self.num_envs)), list(self._seeds))
         self.reset_infos = [info for _, info in results]
+        self._frozen[:] = False
         self._reset_seeds()
         self._reset_options()
         return np.stack([obs for obs, _ in results])
+
+    def seed_each(self, seeds: Sequence[int]) -> None:
+        """Seeds for the next reset, one per env (``seed(s)`` gives s, s+1, ...)."""
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        self._seeds = [int(s) for s in seeds]
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
@@ -79,7 +89,7 @@ class SkillMetaVecEnv(VecEnv):
         begun = [env._begin_step(a) for env, a in zip(self.envs, self._actions)]
         kind = begun[0][0]
         values = np.stack([value for _, value, _ in begun])
-        steps = np.array([n for _, _, n in begun])
+        steps = np.array([0 if frozen else n for (_, _, n), frozen in zip(begun, self._frozen)])
         obs = np.stack([env._obs for env in self.envs])
         alive = np.ones(self.num_envs, dtype=bool)
         for t in range(int(steps.max())):
@@ -94,7 +104,13 @@ class SkillMetaVecEnv(VecEnv):
                     alive[row] = False
                 obs[row] = self.envs[row]._obs
         out_obs, rewards, dones, infos = [], [], [], []
-        for env in self.envs:
+        for env, frozen in zip(self.envs, self._frozen):
+            if frozen:
+                out_obs.append(env._meta_obs())
+                rewards.append(0.0)
+                dones.append(True)
+                infos.append({"base_steps": 0, "frozen": True})
+                continue
             meta_obs, reward, terminated, truncated, info = env._finish_step()
             done = terminated or truncated
             if done:
@@ -104,8 +120,10 @@ class SkillMetaVecEnv(VecEnv):
             rewards.append(reward)
             dones.append(done)
             infos.append(info)
-        finished = [i for i, done in enumerate(dones) if done]
-        if finished:
+        finished = [i for i, done in enumerate(dones) if done and not self._frozen[i]]
+        if not self.auto_reset:
+            self._frozen[finished] = True
+        elif finished:
             for i, (meta_obs, info) in zip(finished, self._reset_group(finished, [None] * len(finished))):
                 out_obs[i] = meta_obs
                 self.reset_infos[i] = info

@@ -1,0 +1,127 @@
+"""The report's figures, drawn from a report dict alone (so ``--from report.json`` can redraw).
+
+- ``skills_boxplot.png``: per-skill feature box plots (paper Fig. 2)
+- ``smooth_transition.png``: the feature over time along a smooth transition (Fig. 3)
+- ``transition_curves.png``: mean feature along ω_i -> ω_j, LTS vs DIAYN (Fig. 5)
+- ``tsne.png``: 2-D t-SNE of primitive states coloured by skill, transitions drawn over (Fig. 8)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["draw_all"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _feature_name(report: dict, alg: str) -> str:
+    names = report["libraries"][alg].get("feature_names") or ["feature"]
+    return names[0]
+
+
+def skills_boxplot(report: dict, path: Path) -> None:
+    plt = _pyplot()
+    algs = list(report["diversity"])
+    fig, axes = plt.subplots(1, len(algs), figsize=(4.5 * len(algs), 3.5), squeeze=False)
+    for ax, alg in zip(axes[0], algs):
+        values = [np.asarray(v)[:, 0] for v in report["diversity"][alg]["feature_values"]]
+        ax.boxplot(values)
+        ax.set_xticks(range(1, len(values) + 1), [f"ω{i}" for i in range(len(values))])
+        ax.set_title(f"{alg.upper()} primitives")
+        ax.set_ylabel(_feature_name(report, alg))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def smooth_transition(report: dict, path: Path) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for record in report["records"]:
+        if record["controller"] == "smooth" and "feature_trace" in record:
+            if (record["start"], record["target"]) != (0, 1):
+                continue
+            trace = np.asarray(record["feature_trace"])[:, 0]
+            ax.plot(trace, label=f"{record['algorithm'].upper()} ω0→ω1")
+    ax.set_xlabel("base step under the controller")
+    ax.set_ylabel(_feature_name(report, next(iter(report["libraries"]))))
+    ax.set_title("feature along a smooth transition")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def transition_curves(report: dict, path: Path) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for alg, curves in report["transition_curves"].items():
+        if curves:
+            curve = np.asarray(curves[0]["curve"])[:, 0]
+            k = np.linspace(0, 1, len(curve))
+            ax.plot(k, curve, marker="o", label=f"{alg.upper()} ω{curves[0]['start']}→"
+                                                f"ω{curves[0]['target']}")
+    ax.set_xlabel("mix k/K")
+    ax.set_ylabel(_feature_name(report, next(iter(report["libraries"]))))
+    ax.set_title("transition curves")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def tsne(report: dict, path: Path) -> None:
+    from sklearn.manifold import TSNE
+
+    plt = _pyplot()
+    algs = list(report["tsne_states"])
+    fig, axes = plt.subplots(1, len(algs), figsize=(5 * len(algs), 4.5), squeeze=False)
+    for ax, alg in zip(axes[0], algs):
+        groups = [np.asarray(s) for s in report["tsne_states"][alg]]
+        traces = [np.asarray(r["state_trace"])[::10] for r in report["records"]
+                  if r["algorithm"] == alg and r["controller"] == "smooth" and "state_trace" in r]
+        traces = traces[:3]
+        points = np.concatenate(groups + traces)
+        embedded = TSNE(n_components=2, perplexity=min(30, len(points) - 1), random_state=0,
+                        init="pca").fit_transform(points)
+        offset = 0
+        for i, g in enumerate(groups):
+            ax.scatter(*embedded[offset:offset + len(g)].T, s=6, label=f"ω{i}")
+            offset += len(g)
+        for t in traces:
+            ax.plot(*embedded[offset:offset + len(t)].T, color="black", linewidth=1)
+            offset += len(t)
+        ax.set_title(f"{alg.upper()} states (t-SNE), smooth transitions in black")
+        ax.legend(markerscale=2, fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+FIGURES = {
+    "skills_boxplot.png": skills_boxplot,
+    "smooth_transition.png": smooth_transition,
+    "transition_curves.png": transition_curves,
+    "tsne.png": tsne,
+}
+
+
+def draw_all(report: dict[str, Any], out_dir: Path, prefix: str = "") -> list[str]:
+    """Draw every figure of one env's report into ``out_dir``; returns the file names."""
+    names = []
+    for name, draw in FIGURES.items():
+        target = Path(out_dir) / f"{prefix}{name}"
+        draw(report, target)
+        names.append(target.name)
+    return names

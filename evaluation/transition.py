@@ -1,0 +1,186 @@
+"""Transition trials of the Table 1 protocol, batched, and the references the judge needs.
+
+A trial is an ordered pair (i, j), i ≠ j, and a seed: reset(seed); primitive ω_i for
+``warmup`` steps; the controller then has ``horizon`` steps; the last ``window`` steps are the
+ending segment. All trials of one chunk run in one lockstep vector env (one batched ONNX call
+per base step). :func:`run_trial_chunk` is the single task function that the serial, process
+and Ray executors all run; it takes and returns plain data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from itertools import permutations
+from typing import Any
+
+import numpy as np
+
+from evaluation.segments import segment_features, windows
+from meta import (
+    MasterController,
+    RandomController,
+    SkillMetaEnv,
+    SkillMetaVecEnv,
+    SmoothController,
+    TransitionTask,
+    load_master,
+)
+from skilllib.rollout import rollout_latents
+from skilllib.store import SkillLibrary
+
+__all__ = ["CONTROLLERS", "MODES", "TrialConfig", "make_chunks", "reference_segments",
+           "run_trial_chunk"]
+
+CONTROLLERS = ("random", "smooth", "master")
+MODES = {"lts": "latent", "diayn": "weights"}
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """The Table 1 protocol's numbers."""
+
+    n_trials: int = 100
+    """seeds per ordered pair and cell"""
+    warmup: int = 200
+    """base steps of the start primitive before the controller takes over"""
+    horizon: int = 500
+    """base steps under the controller"""
+    window: int = 100
+    """base steps of the ending segment"""
+    hold: int = 50
+    """base steps per controller decision"""
+    K: int = 10
+    """latent steps along a path (the paper's 0.1)"""
+    reference_episodes: int = 10
+    """episodes of each primitive run alone for the judge's references"""
+    seed: int = 0
+    """first seed; trial seeds are derived from it, shared by every cell"""
+
+    def __post_init__(self) -> None:
+        for name in ("n_trials", "horizon", "window", "hold", "K", "reference_episodes"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.warmup < 0:
+            raise ValueError(f"warmup must be >= 0, got {self.warmup!r}")
+        if self.window > self.horizon:
+            raise ValueError(f"window={self.window} is longer than horizon={self.horizon}")
+
+    def trial_seed(self, pair_index: int, trial: int) -> int:
+        return self.seed + 100_003 * pair_index + trial
+
+
+def make_chunks(library_root: str, skills_ref: tuple[str, int], algorithm: str,
+                meta_ref: tuple[str, int] | None, n_skills: int, config: TrialConfig,
+                controllers=CONTROLLERS) -> list[dict[str, Any]]:
+    """One plain-data task per (controller, ordered pair), each holding its trials' seeds."""
+    chunks = []
+    pairs = list(permutations(range(n_skills), 2))
+    for controller in controllers:
+        if controller == "master" and meta_ref is None:
+            continue
+        for p, (i, j) in enumerate(pairs):
+            chunks.append({
+                "library_root": str(library_root), "skills": list(skills_ref),
+                "algorithm": algorithm, "meta": None if meta_ref is None else list(meta_ref),
+                "controller": controller, "start": i, "target": j,
+                "seeds": [config.trial_seed(p, t) for t in range(config.n_trials)],
+                "config": asdict(config),
+            })
+    return chunks
+
+
+def _controllers(kind: str, mode: str, skills, config: TrialConfig, seeds, meta_ref, lib):
+    n = skills.num_skills
+    if kind == "random":
+        return [RandomController(mode, n, config.K, seed=s) for s in seeds]
+    if kind == "smooth":
+        return [SmoothController(mode, n, config.K, config.hold, config.horizon, config.window)
+                for _ in seeds]
+    return load_master(lib, meta_ref[0], meta_ref[1], skills)
+
+
+def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
+    """Run every trial of one chunk; a record per trial with its ending-segment features."""
+    config = TrialConfig(**chunk["config"])
+    lib = SkillLibrary(chunk["library_root"], read_only=True)
+    skills = lib.load(chunk["skills"][0], chunk["skills"][1])
+    mode = MODES[chunk["algorithm"]]
+    i, j, seeds = chunk["start"], chunk["target"], chunk["seeds"]
+    envs = [SkillMetaEnv(skills, TransitionTask(i, j, warmup=config.warmup), mode,
+                         hold=config.hold, K=config.K, horizon=config.horizon, record=True)
+            for _ in seeds]
+    vec = SkillMetaVecEnv(envs, auto_reset=False)
+    vec.seed_each(seeds)
+    obs = vec.reset()
+    controllers = _controllers(chunk["controller"], mode, skills, config, seeds, chunk["meta"], lib)
+    if not isinstance(controllers, MasterController):
+        for c, env in zip(controllers, envs):
+            c.reset(env.task)
+    trajectories = [[] for _ in seeds]
+    posteriors = [None] * len(seeds)
+    done = np.zeros(len(seeds), dtype=bool)
+    while not done.all():
+        if isinstance(controllers, MasterController):
+            actions = controllers.act_batch(obs)
+        else:
+            actions = np.stack([c.act(o) for c, o in zip(controllers, obs)])
+        obs, _, dones, infos = vec.step(actions)
+        for b, info in enumerate(infos):
+            if not done[b] and not info.get("frozen"):
+                trajectories[b].append(info["base_observations"])
+                posteriors[b] = info["posterior"]
+        done |= dones
+    feature_dims = skills.manifest["feature_dims"]
+    records = []
+    for b, seed in enumerate(seeds):
+        trajectory = np.concatenate(trajectories[b])
+        complete = len(trajectory) >= config.window
+        features = segment_features(trajectory[-config.window:], feature_dims) if complete else None
+        record = {
+            "algorithm": chunk["algorithm"], "controller": chunk["controller"],
+            "library": f"{skills.name}@{skills.version}", "start": i, "target": j, "seed": seed,
+            "base_steps": int(len(trajectory)), "complete": bool(complete),
+            "features": None if features is None else features.tolist(),
+            "final_posterior": [round(float(q), 6) for q in posteriors[b]],
+        }
+        if b == 0:  # one feature trace per chunk for the plots (Fig. 3, Fig. 8)
+            record["feature_trace"] = trajectory[:, feature_dims].round(5).tolist()
+            record["state_trace"] = trajectory.round(5).tolist()
+        records.append(record)
+    vec.close()
+    return records
+
+
+def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
+    """Segments of each primitive run alone: windows after the warmup, features and labels.
+
+    Also returns the primitive rollouts' feature values per skill (for diversity and plots).
+    """
+    n = skills.num_skills
+    length = config.warmup + config.horizon
+    rollouts = rollout_latents(skills.act, skills.manifest["env"]["key"],
+                               np.eye(n, dtype=np.float32), config.reference_episodes,
+                               seed=config.seed + 7_000_000, horizon=length)
+    dims = skills.manifest["feature_dims"]
+    features, labels, values, states = [], [], [], []
+    for i in range(n):
+        per_skill = []
+        for e in range(config.reference_episodes):
+            alive = rollouts.alive[i, e]
+            trajectory = rollouts.observations[i, e][alive]
+            segs = windows(trajectory, config.window, start=min(config.warmup, max(
+                0, len(trajectory) - config.window)))
+            if len(segs):
+                features.append(segment_features(segs, dims))
+                labels += [i] * len(segs)
+            per_skill.append(trajectory[config.warmup:] if len(trajectory) > config.warmup
+                             else trajectory)
+        skill_states = np.concatenate(per_skill)
+        values.append(skill_states[:, dims])
+        states.append(skill_states)
+    return {
+        "features": np.concatenate(features) if features else np.zeros((0, 2 * len(dims))),
+        "labels": np.asarray(labels, dtype=np.int64),
+        "feature_values": values,
+        "states": states,
+    }
