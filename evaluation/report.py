@@ -36,7 +36,8 @@ def markdown(document: dict[str, Any]) -> str:
     """The report as markdown: Table 1 beside the paper, purity, diversity, smoothness."""
     lines = ["# Transition report", ""]
     lines += [f"- created: {document['created']}",
-              f"- wall time: {document.get('wall_seconds', float('nan')):.1f} s",
+              f"- run time (training and trials, before figures): "
+              f"{document.get('wall_seconds', float('nan')):.1f} s",
               f"- executor: {document.get('executor', '?')}"]
     for note in document.get("notes", []):
         lines.append(f"- note: {note}")

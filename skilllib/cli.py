@@ -1,4 +1,4 @@
-"""The ``skilllib`` command line: ``train``, ``export``, ``library``, ``run``, ``meta``.
+"""The ``skilllib`` command line: train, export, library, run, meta, evaluate, table1, report.
 
 Bad input prints one line naming the bad value to stderr and exits with code 2, before anything
 is written.
@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from skilllib.cli_library import add_library_commands, run_library_command
+from skilllib.cli_eval import add_eval_commands, run_eval_command
 from skilllib.cli_meta import add_meta_commands, run_meta_command
 from skilllib.config import SkillConfig, field_docs
 from skilllib.errors import (
@@ -91,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_options(train)
     add_library_commands(sub)
     add_meta_commands(sub)
+    add_eval_commands(sub)
     return parser
 
 
@@ -136,6 +138,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _train(args)
         if args.command == "meta":
             return run_meta_command(args)
+        if args.command in ("evaluate", "table1", "report"):
+            return run_eval_command(args)
         return run_library_command(args)
     except (UsageError, InvalidNameError, VersionNotFoundError, InvalidInputError) as err:
         print(f"skilllib: error: {err}", file=sys.stderr)

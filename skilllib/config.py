@@ -73,6 +73,8 @@ class SkillConfig:
     """gradient steps per training phase"""
     gamma: float = 0.99
     """discount factor"""
+    target_entropy_ratio: float = 0.5
+    """discrete SAC only: the entropy target as a share of the maximum, log |A|"""
     tau: float = 0.005
     """target network soft-update rate"""
     horizon: int = 250
@@ -104,7 +106,7 @@ class SkillConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
-        for name in ("p_transition", "relabel_fraction", "gamma", "tau"):
+        for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {value!r}")

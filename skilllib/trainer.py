@@ -63,7 +63,9 @@ class SkillTrainer:
         seed_everything(config.seed)
         self.env = make_skill_vec_env(config)
         self.obs_dim = int(self.env.observation_space.shape[0]) - config.n_skills
-        algo_cls = DiscreteSAC if isinstance(self.env.action_space, spaces.Discrete) else SAC
+        discrete = isinstance(self.env.action_space, spaces.Discrete)
+        algo_cls = DiscreteSAC if discrete else SAC
+        extra = {"target_entropy_ratio": config.target_entropy_ratio} if discrete else {}
         tb = None
         if self.run_dir is not None and config.tensorboard:
             tb = str(self.run_dir / "tb")
@@ -84,6 +86,7 @@ class SkillTrainer:
             verbose=verbose,
             seed=config.seed,
             device="cpu",
+            **extra,
         )
         self.discriminator = Discriminator(
             self.obs_dim,

@@ -1,0 +1,86 @@
+"""``skilllib evaluate``, ``skilllib table1`` and ``skilllib report``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from skilllib.store import parse_reference
+
+__all__ = ["add_eval_commands", "run_eval_command"]
+
+
+def _executor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--executor", choices=("serial", "process", "ray"), default="process",
+                   help="where trials run (process: all cores; ray: skilllib[ray])")
+    p.add_argument("--workers", type=int, help="processes or Ray CPUs (default: all cores)")
+    p.add_argument("--ray-address", help="ray.init(address=...) of a running cluster")
+    p.add_argument("--seed", type=int, default=0)
+
+
+def add_eval_commands(sub) -> None:
+    """Register the evaluation subcommands on an argparse subparsers object."""
+    ev = sub.add_parser("evaluate", help="every Table 1 cell for one LTS library and its baseline")
+    ev.add_argument("--library", type=Path, required=True, help="library root folder")
+    ev.add_argument("--skills", required=True, help="LTS skills NAME[@VERSION]")
+    ev.add_argument("--baseline", required=True, help="DIAYN skills NAME[@VERSION]")
+    ev.add_argument("--skills-master", help="LTS meta-policy NAME[@VERSION]")
+    ev.add_argument("--baseline-master", help="DIAYN meta-policy NAME[@VERSION]")
+    ev.add_argument("--trials", type=int, default=100, help="seeds per ordered pair and cell")
+    ev.add_argument("--warmup", type=int, default=200)
+    ev.add_argument("--horizon", type=int, default=500)
+    ev.add_argument("--window", type=int, default=100)
+    ev.add_argument("--hold", type=int, default=50)
+    ev.add_argument("--out", type=Path, required=True, help="report folder")
+    _executor_options(ev)
+
+    t1 = sub.add_parser("table1", help="the paper's Table 1 end to end, with a report")
+    t1.add_argument("--quick", action="store_true",
+                    help="pendulum only, 10 trials per cell; trains small libraries if missing")
+    t1.add_argument("--envs", help="comma-separated env keys (default: all four, or pendulum "
+                                   "with --quick)")
+    t1.add_argument("--library", type=Path, help="library root (default: the shipped one)")
+    t1.add_argument("--trials", type=int, help="seeds per ordered pair and cell")
+    t1.add_argument("--out", type=Path, default=Path("reports/table1"), help="report folder")
+    _executor_options(t1)
+
+    rp = sub.add_parser("report", help="re-render report.md and figures from a report.json")
+    rp.add_argument("--from", dest="source", type=Path, required=True, help="report.json")
+    rp.add_argument("--out", type=Path, help="folder (default: beside the report.json)")
+
+
+def run_eval_command(args: argparse.Namespace) -> int:
+    """Run ``evaluate``, ``table1`` or ``report``; returns the exit code."""
+    if args.command == "report":
+        from evaluation.report import render
+
+        print(json.dumps({"report": str(render(args.source, args.out))}))
+        return 0
+    if args.command == "table1":
+        from evaluation.table1 import table1
+
+        envs = None if not args.envs else [e.strip() for e in args.envs.split(",") if e.strip()]
+        md = table1(args.out, envs, quick=args.quick, library_root=args.library,
+                    executor=args.executor, trials=args.trials, workers=args.workers,
+                    address=args.ray_address, seed=args.seed)
+        print(md.read_text())
+        return 0
+    from evaluation.evaluate import evaluate
+    from evaluation.report import write_report
+    from evaluation.transition import TrialConfig
+
+    config = TrialConfig(n_trials=args.trials, warmup=args.warmup, horizon=args.horizon,
+                         window=args.window, hold=args.hold, seed=args.seed)
+    masters = {"lts": parse_reference(args.skills_master) if args.skills_master else None,
+               "diayn": parse_reference(args.baseline_master) if args.baseline_master else None}
+    start = time.perf_counter()
+    report = evaluate(str(args.library), {"lts": parse_reference(args.skills),
+                                          "diayn": parse_reference(args.baseline)},
+                      masters, config, executor=args.executor, workers=args.workers,
+                      address=args.ray_address)
+    write_report({report["env"]: report}, args.out,
+                 extra={"wall_seconds": time.perf_counter() - start})
+    print((args.out / "report.md").read_text())
+    return 0
