@@ -31,7 +31,8 @@ def diversity(feature_values: Sequence[np.ndarray]) -> dict[str, float]:
 
 
 def transition_curve(skills, i: int, j: int, K: int = 10, episodes: int = 2, seed: int = 0,
-                     horizon: int = 250, burn_in: int = 50) -> dict[str, object]:
+                     horizon: int = 250, burn_in: int = 50,
+                     feature_dims=None) -> dict[str, object]:
     """Figure 5: the mean feature of each latent z_{i,j,k}, k = 0..K, run alone.
 
     Smoothness is the largest jump between neighbouring latents relative to the curve's range
@@ -40,7 +41,7 @@ def transition_curve(skills, i: int, j: int, K: int = 10, episodes: int = 2, see
     latents = path(i, j, K, skills.num_skills)
     rollouts = rollout_latents(skills.act, skills.manifest["env"]["key"], latents, episodes,
                                seed, horizon)
-    dims = skills.manifest["feature_dims"]
+    dims = list(skills.manifest["feature_dims"] if feature_dims is None else feature_dims)
     curve = np.stack([rollouts.states(k, burn_in)[:, dims].mean(axis=0) for k in range(K + 1)])
     span = curve.max(axis=0) - curve.min(axis=0)
     jumps = np.abs(np.diff(curve, axis=0)).max(axis=0)

@@ -21,6 +21,7 @@ from evaluation.judge import SpectralJudge
 from evaluation.paper import PAPER_TABLE1
 from evaluation.transition import CONTROLLERS, TrialConfig, make_chunks, reference_segments, \
     run_trial_chunk
+from skilllib.envs import env_info
 from skilllib.store import SkillLibrary
 
 __all__ = ["PURITY_FLOOR", "evaluate", "judge_records", "summarise_cells"]
@@ -128,8 +129,8 @@ def evaluate(
         references[alg] = {"features": ref["features"].tolist(), "labels": ref["labels"].tolist()}
         div[alg] = {**diversity(ref["feature_values"]),
                     "feature_values": [np.round(v[::5], 5).tolist() for v in ref["feature_values"]]}
-        curves[alg] = [transition_curve(s, i, j, config.K, seed=config.seed + 31)
-                       for i, j in pairs]
+        curves[alg] = [transition_curve(s, i, j, config.K, seed=config.seed + 31,
+                                        feature_dims=config.dims(s)) for i, j in pairs]
         tsne[alg] = _tsne_sample(ref["states"], rng)
     purity = judge_records(records, references, n)
     smoothness = {alg: float(np.mean([c["largest_relative_jump"][0] for c in cs]))
@@ -141,7 +142,11 @@ def evaluate(
         "libraries": {alg: {"name": s.name, "version": s.version,
                             "algorithm": s.manifest["algorithm"],
                             "training_steps": s.manifest["training"]["steps"],
-                            "feature_names": s.manifest.get("feature_names", []),
+                            "feature_dims": config.dims(s),
+                            "feature_names": [env_info(env).feature_names[list(
+                                env_info(env).feature_dims).index(d)]
+                                if d in env_info(env).feature_dims else f"obs[{d}]"
+                                for d in config.dims(s)],
                             "master": None if alg not in master_refs else
                             {"name": master_refs[alg][0], "version": master_refs[alg][1]}}
                       for alg, s in sets.items()},

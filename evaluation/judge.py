@@ -25,7 +25,7 @@ class SpectralJudge:
     """Labels segments with the skill whose references they cluster with (-1: none)."""
 
     def __init__(self, n_skills: int, n_other: int = 1, random_state: int = 0,
-                 n_neighbors: int = 10, min_reference_share: float = 0.1):
+                 n_neighbors: int = 20, min_reference_share: float = 0.1):
         if n_skills < 2:
             raise ValueError(f"n_skills must be >= 2, got {n_skills}")
         if n_other < 0 or n_neighbors < 1 or not 0 < min_reference_share <= 1:

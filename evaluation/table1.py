@@ -22,9 +22,9 @@ from skilllib.store import SkillLibrary
 __all__ = ["FULL_BUDGET", "QUICK_BUDGET", "TABLE1_ENVS", "table1"]
 
 TABLE1_ENVS = ("mountaincar", "pendulum", "cartpole", "halfcheetah")
-QUICK_BUDGET = {"skill_steps": 4000, "meta_steps": 1024, "trials": 10, "reference_episodes": 4}
+QUICK_BUDGET = {"skill_steps": 4000, "meta_steps": 1024, "trials": 10, "reference_episodes": 20}
 FULL_BUDGET = {"skill_steps": 100_000, "meta_steps": 20_000, "trials": 100,
-               "reference_episodes": 10}
+               "reference_episodes": 40}
 ENTRIES = {"lts": "{env}/lts", "diayn": "{env}/diayn", "lts_master": "{env}/lts-master",
            "diayn_master": "{env}/diayn-master"}
 

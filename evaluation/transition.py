@@ -25,6 +25,7 @@ from meta import (
     TransitionTask,
     load_master,
 )
+from skilllib.envs import env_info
 from skilllib.rollout import rollout_latents
 from skilllib.store import SkillLibrary
 
@@ -55,6 +56,8 @@ class TrialConfig:
     """episodes of each primitive run alone for the judge's references"""
     seed: int = 0
     """first seed; trial seeds are derived from it, shared by every cell"""
+    feature_dims: tuple[int, ...] | None = None
+    """observation dims whose window mean and std are the judge's features (None: the env's)"""
 
     def __post_init__(self) -> None:
         for name in ("n_trials", "horizon", "window", "hold", "K", "reference_episodes"):
@@ -64,6 +67,12 @@ class TrialConfig:
             raise ValueError(f"warmup must be >= 0, got {self.warmup!r}")
         if self.window > self.horizon:
             raise ValueError(f"window={self.window} is longer than horizon={self.horizon}")
+
+    def dims(self, skills) -> list[int]:
+        """The feature dims used for ``skills``: this config's, else the env registry's."""
+        if self.feature_dims is not None:
+            return list(self.feature_dims)
+        return list(env_info(skills.manifest["env"]["key"]).feature_dims)
 
     def trial_seed(self, pair_index: int, trial: int) -> int:
         return self.seed + 100_003 * pair_index + trial
@@ -130,7 +139,7 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
                 trajectories[b].append(info["base_observations"])
                 posteriors[b] = info["posterior"]
         done |= dones
-    feature_dims = skills.manifest["feature_dims"]
+    feature_dims = config.dims(skills)
     records = []
     for b, seed in enumerate(seeds):
         trajectory = np.concatenate(trajectories[b])
@@ -161,7 +170,7 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
     rollouts = rollout_latents(skills.act, skills.manifest["env"]["key"],
                                np.eye(n, dtype=np.float32), config.reference_episodes,
                                seed=config.seed + 7_000_000, horizon=length)
-    dims = skills.manifest["feature_dims"]
+    dims = config.dims(skills)
     features, labels, values, states = [], [], [], []
     for i in range(n):
         per_skill = []

@@ -40,7 +40,9 @@ ENVS: dict[str, EnvInfo] = {
         EnvInfo("cartpole", "CartPole-v1", (2,), ("pole angle",)),
         EnvInfo("mountaincar", "MountainCar-v0", (0,), ("position",)),
         EnvInfo("mountaincar-continuous", "MountainCarContinuous-v0", (0,), ("position",)),
-        EnvInfo("pendulum", "Pendulum-v1", (1,), ("sin(angle)",)),
+        # sin(angle) is the paper's feature; the angular velocity beside it lets the judge tell
+        # apart skills that spin the same way at different speeds or in opposite directions
+        EnvInfo("pendulum", "Pendulum-v1", (1, 2), ("sin(angle)", "angular velocity")),
         # obs[8] is the root's x-velocity and obs[1] its pitch angle (the paper used frames)
         EnvInfo("halfcheetah", "HalfCheetah-v5", (8, 1), ("x-velocity", "pitch")),
     )

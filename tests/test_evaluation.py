@@ -24,12 +24,13 @@ def test_judge_on_separated_blobs_gives_the_constructed_rate():
     refs, labels = _blobs(rng, [60] * 4), np.repeat(np.arange(4), 60)
     judge = SpectralJudge(4, random_state=0).fit(refs, labels)
     assert judge.purity == 1.0
-    # 30 segments that end at their target (skill 2), 10 at skill 1, 10 in the middle of nowhere
+    # 30 segments that end at their target (skill 2), 10 at skill 1, and 30 in the middle of
+    # nowhere (a group larger than n_neighbors, so it forms the "other" cluster)
     segments = np.concatenate([CENTRES[2] + 0.5 * rng.normal(size=(30, 2)),
                                CENTRES[1] + 0.5 * rng.normal(size=(10, 2)),
-                               np.array([5.0, 5.0]) + 0.2 * rng.normal(size=(10, 2))])
+                               np.array([5.0, 5.0]) + 0.3 * rng.normal(size=(30, 2))])
     labels_out = judge.label(segments)
-    assert np.mean(labels_out == 2) == pytest.approx(30 / 50)
+    assert np.mean(labels_out == 2) == pytest.approx(30 / 70)
     assert np.all(labels_out[30:40] == 1) and np.all(labels_out[40:] == -1)
     assert judge.purity == 1.0
 

@@ -264,27 +264,40 @@ def test_concurrent_publishers_get_distinct_gap_free_versions(tmp_path, trained)
 
 
 LOOP = """
-import sys
+import sys, time
+import onnx, onnxruntime  # imported before "ready": a kill should land in publish, not imports
 from skilllib import SkillLibrary
 lib = SkillLibrary(sys.argv[1])
 print("ready", flush=True)
 while True:
+    start = time.perf_counter()
     lib.publish(sys.argv[2], "crash/skills")
+    print("done", time.perf_counter() - start, flush=True)
 """
+
+
+def _publisher(root, exported):
+    proc = subprocess.Popen([sys.executable, "-c", LOOP, str(root), exported],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    return proc
 
 
 def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
     _, exported = trained("pendulum")
     root = tmp_path / "lib"
     lib = SkillLibrary(root)
-    lib.publish(exported, "crash/skills")
+    # calibrate: how long does one publish take on this machine right now?
+    proc = _publisher(root, exported)
+    durations = [float(proc.stdout.readline().split()[1]) for _ in range(3)]
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    span = 2 * float(np.median(durations))
     rng = np.random.default_rng(0)
     interrupted = 0
     for _ in range(20):
-        proc = subprocess.Popen([sys.executable, "-c", LOOP, str(root), exported],
-                                stdout=subprocess.PIPE, text=True)
-        assert proc.stdout.readline().strip() == "ready"
-        time.sleep(float(rng.uniform(0.0, 0.8)))
+        proc = _publisher(root, exported)
+        time.sleep(float(rng.uniform(0.0, span)))
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         interrupted += (root / ".staging").exists()
@@ -293,7 +306,7 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
         assert numbers == lib.versions("crash/skills")  # every visible folder is complete
         for v in numbers:
             assert lib.verify("crash/skills", v)["ok"]
-    assert len(lib.versions("crash/skills")) > 1
+    assert len(lib.versions("crash/skills")) >= 3
     assert interrupted > 0, f"no kill of 20 landed inside a publish ({interrupted}); it proved nothing"
     assert lib.publish(exported, "crash/skills") == max(lib.versions("crash/skills"))
     assert not (root / ".staging").exists()
