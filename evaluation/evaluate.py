@@ -19,8 +19,13 @@ from evaluation.diversity import diversity, transition_curve, wilson_interval
 from evaluation.executors import run_chunks
 from evaluation.judge import SpectralJudge
 from evaluation.paper import PAPER_TABLE1
-from evaluation.transition import CONTROLLERS, TrialConfig, make_chunks, reference_segments, \
-    run_trial_chunk
+from evaluation.transition import (
+    CONTROLLERS,
+    TrialConfig,
+    make_chunks,
+    reference_segments,
+    run_trial_chunk,
+)
 from skilllib.envs import env_info
 from skilllib.store import SkillLibrary
 

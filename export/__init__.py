@@ -1,6 +1,12 @@
 """torch -> ONNX export of skill policies and discriminators, with parity checks."""
 
-from export.onnx_graphs import OPSET, BoxPolicyGraph, DiscretePolicyGraph, DiscriminatorGraph, to_onnx
+from export.onnx_graphs import (
+    OPSET,
+    BoxPolicyGraph,
+    DiscretePolicyGraph,
+    DiscriminatorGraph,
+    to_onnx,
+)
 from export.skills import EXPORT_FILE, check_parity, export_run, export_trainer, package_versions
 
 __all__ = [

@@ -14,8 +14,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from skilllib.cli_library import add_library_commands, run_library_command
 from skilllib.cli_eval import add_eval_commands, run_eval_command
+from skilllib.cli_library import add_library_commands, run_library_command
 from skilllib.cli_meta import add_meta_commands, run_meta_command
 from skilllib.config import SkillConfig, field_docs
 from skilllib.errors import (

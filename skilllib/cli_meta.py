@@ -33,7 +33,7 @@ def add_meta_commands(sub) -> None:
     train.add_argument("--mode", choices=("latent", "weights"), default="latent")
     train.add_argument("--steps", type=int, default=20_000, help="meta decisions to train for")
     train.add_argument("--n-envs", type=int, default=8)
-    train.add_argument("--name", help="library name of the result (default: SKILLS-master)")
+    train.add_argument("--name", help="library name of the result (default: SKILLS_NAME-master)")
     train.add_argument("--out", type=Path, help="run folder (default: runs/meta/...)")
     train.add_argument("--progress", action="store_true", help="progress bar")
     _task_options(train)
@@ -63,7 +63,7 @@ def _train(args: argparse.Namespace) -> int:
     lib = SkillLibrary(args.library)
     name, version = parse_reference(args.skills)
     skills = lib.load(name, version)
-    target = validate_name(args.name or f"{name}-master-{args.mode}")
+    target = validate_name(args.name or f"{name}-master")
     out = args.out or Path("runs") / "meta" / f"{target.replace('/', '-')}-seed{args.seed}"
     result = train_meta(skills, _task(args), mode=args.mode, steps=args.steps, seed=args.seed,
                         n_envs=args.n_envs, hold=args.hold, horizon=args.horizon, out_dir=out,
