@@ -35,6 +35,8 @@ def add_meta_commands(sub) -> None:
     train.add_argument("--n-envs", type=int, default=8)
     train.add_argument("--name", help="library name of the result (default: SKILLS_NAME-master)")
     train.add_argument("--out", type=Path, help="run folder (default: runs/meta/...)")
+    train.add_argument("--eval-every", type=int, default=0,
+                       help="evaluate the deterministic policy every this many decisions")
     train.add_argument("--progress", action="store_true", help="progress bar")
     _task_options(train)
 
@@ -67,7 +69,7 @@ def _train(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / "meta" / f"{target.replace('/', '-')}-seed{args.seed}"
     result = train_meta(skills, _task(args), mode=args.mode, steps=args.steps, seed=args.seed,
                         n_envs=args.n_envs, hold=args.hold, horizon=args.horizon, out_dir=out,
-                        progress_bar=args.progress)
+                        progress_bar=args.progress, eval_every=args.eval_every)
     published = lib.publish(out, target)
     print(json.dumps({"name": target, "version": published, "skills": skills.label,
                       "run_dir": str(out), "steps": int(result.model.num_timesteps)}))

@@ -125,8 +125,10 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     s = skills["pendulum"]
     result = train_meta(s, TransitionTask(warmup=10), mode=mode, steps=256, n_envs=2,
                         n_steps=64, batch_size=64, n_epochs=2, hold=10, horizon=50,
-                        out_dir=tmp_path / mode)
+                        out_dir=tmp_path / mode, eval_every=128, eval_episodes=1)
     assert result.model.num_timesteps >= 256
+    evaluations = np.load(tmp_path / mode / "eval" / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [128, 256]
     version = lib.publish(tmp_path / mode, f"pendulum/master-{mode}")
     master = load_master(lib, f"pendulum/master-{mode}", version, s)
     obs = np.random.default_rng(0).normal(size=(64, 7)).astype(np.float32)
