@@ -88,7 +88,15 @@ def _run(lib: SkillLibrary, args: argparse.Namespace) -> int:
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be > 0, got {args.episodes}")
     z = skills.latent(args.skill) if args.to is None else skills.latent(args.skill, args.to, args.k)
-    env = skills.make_env(render_mode="human" if args.render else None)
+    import gymnasium as gym
+
+    try:
+        env = skills.make_env(render_mode="human" if args.render else None)
+        if args.render:
+            env.reset(seed=args.seed)
+            env.render()
+    except gym.error.DependencyNotInstalled as err:
+        raise SkillLibraryError(f"--render: {err}") from None
     dims = skills.manifest["feature_dims"]
     names = skills.manifest.get("feature_names", [str(d) for d in dims])
     for episode in range(args.episodes):

@@ -316,3 +316,20 @@ def test_error_hierarchy():
     for cls in (IntegrityError, InvalidInputError, InvalidNameError, LockTimeoutError,
                 ManifestError, ModelFormatError, VersionNotFoundError, ReadOnlyLibraryError):
         assert issubclass(cls, SkillLibraryError)
+
+
+def test_shipped_library_verifies_and_masters_match_their_skills():
+    from meta import load_master
+
+    lib = pretrained()
+    names = lib.names()
+    assert {"pendulum/lts", "pendulum/diayn", "pendulum/lts-master",
+            "pendulum/diayn-master"} <= set(names)
+    for name in names:
+        for version in lib.versions(name):
+            assert lib.verify(name, version)["ok"]
+    for alg in ("lts", "diayn"):
+        skills = lib.load(f"pendulum/{alg}", "stable")
+        assert skills.manifest["metrics"]["heldout_discriminator_accuracy"] >= 0.9
+        master = load_master(lib, f"pendulum/{alg}-master", "stable", skills)
+        assert master.mode == ("latent" if alg == "lts" else "weights")
