@@ -13,7 +13,7 @@ from typing import Any
 
 from evaluation.plots import draw_all
 
-__all__ = ["load_report", "render", "write_report"]
+__all__ = ["load_report", "rejudge", "render", "write_report"]
 
 REPORT_JSON = "report.json"
 REPORT_MD = "report.md"
@@ -113,11 +113,31 @@ def load_report(path: str | Path) -> dict[str, Any]:
     return document
 
 
-def render(report_json: str | Path, out_dir: str | Path | None = None) -> Path:
-    """Redraw report.md and the figures from report.json alone."""
+def rejudge(document: dict[str, Any], random_state: int = 0) -> dict[str, Any]:
+    """Label every stored record again from the stored references, and recompute the cells."""
+    from evaluation.evaluate import judge_records, summarise_cells
+
+    for env, report in document["envs"].items():
+        purity = judge_records(report["records"], report["references"], report["n_skills"],
+                               random_state)
+        report["judge_purity"] = purity
+        report["cells"] = summarise_cells(report["records"], purity, env)
+    return document
+
+
+def render(report_json: str | Path, out_dir: str | Path | None = None,
+           rejudge_seed: int | None = None) -> Path:
+    """Redraw report.md and the figures from report.json alone.
+
+    With ``rejudge_seed`` the stored ending segments are first judged again (a new clustering
+    seed, no trials re-run) and the updated report.json is written beside the markdown.
+    """
     document = load_report(report_json)
     out = Path(out_dir) if out_dir is not None else Path(report_json).parent
     out.mkdir(parents=True, exist_ok=True)
+    if rejudge_seed is not None:
+        rejudge(document, rejudge_seed)
+        (out / REPORT_JSON).write_text(json.dumps(document))
     document["figures"] = {env: draw_all(report, out, prefix=f"{env}_")
                            for env, report in document["envs"].items()}
     (out / REPORT_MD).write_text(markdown(document))

@@ -49,6 +49,8 @@ def add_eval_commands(sub) -> None:
     rp = sub.add_parser("report", help="re-render report.md and figures from a report.json")
     rp.add_argument("--from", dest="source", type=Path, required=True, help="report.json")
     rp.add_argument("--out", type=Path, help="folder (default: beside the report.json)")
+    rp.add_argument("--rejudge", type=int, metavar="SEED",
+                    help="judge the stored segments again with this clustering seed first")
 
 
 def run_eval_command(args: argparse.Namespace) -> int:
@@ -56,7 +58,7 @@ def run_eval_command(args: argparse.Namespace) -> int:
     if args.command == "report":
         from evaluation.report import render
 
-        print(json.dumps({"report": str(render(args.source, args.out))}))
+        print(json.dumps({"report": str(render(args.source, args.out, args.rejudge))}))
         return 0
     if args.command == "table1":
         from evaluation.table1 import table1

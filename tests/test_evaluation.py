@@ -131,6 +131,13 @@ def test_report_renders_from_json_alone(two_libraries, tmp_path, capsys):
         assert (moved / name).stat().st_size > 0
     assert main(["report", "--from", str(moved / "report.json"), "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "report.md").read_text() == (moved / "report.md").read_text()
+    # judging again from the stored segments and references, with the same seed, agrees
+    assert main(["report", "--from", str(moved / "report.json"), "--out", str(tmp_path / "j"),
+                 "--rejudge", "0"]) == 0
+    rejudged = json.loads((tmp_path / "j" / "report.json").read_text())["envs"]["pendulum"]
+    assert rejudged["cells"] == document["envs"]["pendulum"]["cells"]
+    assert [r["label"] for r in rejudged["records"]] == [
+        r["label"] for r in document["envs"]["pendulum"]["records"]]
 
 
 def test_evaluation_bad_input(published, tmp_path, tiny):
