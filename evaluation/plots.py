@@ -91,7 +91,7 @@ def tsne(report: dict, path: Path) -> None:
         groups = [np.asarray(s) for s in report["tsne_states"][alg]]
         traces = [np.asarray(r["state_trace"])[::10] for r in report["records"]
                   if r["algorithm"] == alg and r["controller"] == "smooth" and "state_trace" in r]
-        traces = traces[:3]
+        traces = traces[:2]
         points = np.concatenate(groups + traces)
         embedded = TSNE(n_components=2, perplexity=min(30, len(points) - 1), random_state=0,
                         init="pca").fit_transform(points)
@@ -100,9 +100,12 @@ def tsne(report: dict, path: Path) -> None:
             ax.scatter(*embedded[offset:offset + len(g)].T, s=6, label=f"ω{i}")
             offset += len(g)
         for t in traces:
-            ax.plot(*embedded[offset:offset + len(t)].T, color="black", linewidth=1)
+            xy = embedded[offset:offset + len(t)]
+            ax.plot(*xy.T, color="black", linewidth=0.6, alpha=0.6)
+            ax.scatter(*xy[0], marker="^", color="black", s=40)
+            ax.scatter(*xy[-1], marker="*", color="black", s=80)
             offset += len(t)
-        ax.set_title(f"{alg.upper()} states (t-SNE), smooth transitions in black")
+        ax.set_title(f"{alg.upper()} states (t-SNE); smooth transitions ▲ start, ★ end")
         ax.legend(markerscale=2, fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
