@@ -16,7 +16,6 @@ version present, so a crash between the rename and the alias update loses nothin
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import json
 import os
 import re
@@ -39,6 +38,16 @@ from skilllib.errors import (
     ReadOnlyLibraryError,
     SkillLibraryError,
     VersionNotFoundError,
+)
+from skilllib.library_checks import (
+    check_meta_io,
+    check_onnx,
+    fsync_dir,
+    parse_reference,
+    replace_atomically,
+    sha256,
+    validate_name,
+    write_synced,
 )
 from skilllib.runtime import SkillSet
 
@@ -65,112 +74,7 @@ REQUIRED = {
         "package_versions", "metrics", "files",
     ),
 }
-_SEGMENT = re.compile(r"^[a-z0-9._-]+$")
 _ALIAS = re.compile(r"^[a-z][a-z0-9._-]*$")
-
-
-def validate_name(name: Any) -> str:
-    """Return ``name`` if it is a safe library name like ``pendulum/lts``, else raise.
-
-    Segments are ``[a-z0-9._-]+``, not ``.`` or ``..``, not starting with a dot and not all
-    digits (digits name versions).
-    """
-    if not isinstance(name, str) or not name:
-        raise InvalidNameError(f"library name must be a non-empty string, got {name!r}")
-    if "\x00" in name:
-        raise InvalidNameError(f"library name {name!r} contains a NUL character")
-    if name.startswith("/"):
-        raise InvalidNameError(f"library name {name!r} must be relative, not start with '/'")
-    for segment in name.split("/"):
-        if segment in ("", ".", ".."):
-            raise InvalidNameError(f"library name {name!r} has an empty, '.' or '..' segment")
-        if not _SEGMENT.match(segment):
-            raise InvalidNameError(
-                f"library name {name!r}: segment {segment!r} has characters outside [a-z0-9._-]"
-            )
-        if segment.startswith(".") or segment.isdigit():
-            raise InvalidNameError(
-                f"library name {name!r}: segment {segment!r} may not start with '.' or be all digits"
-            )
-    return name
-
-
-def parse_reference(reference: str) -> tuple[str, str | int | None]:
-    """``"pendulum/lts@3"`` -> ``("pendulum/lts", 3)``; ``"x@stable"`` -> ``("x", "stable")``."""
-    name, _, version = reference.partition("@")
-    validate_name(name)
-    if not version:
-        return name, None
-    return name, int(version) if version.isdigit() else version
-
-
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _write_synced(path: Path, data: bytes) -> None:
-    with open(path, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-
-
-def _replace_atomically(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    _write_synced(tmp, data)
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
-def check_onnx(data: bytes, label: str) -> None:
-    """Raise :class:`ModelFormatError` unless ``data`` is a complete, self-contained ONNX model."""
-    import onnx
-    from google.protobuf.message import DecodeError
-
-    if not data:
-        raise ModelFormatError(f"{label} is empty")
-    try:
-        model = onnx.load_model_from_string(data)
-    except (DecodeError, ValueError, RuntimeError) as err:
-        raise ModelFormatError(f"{label} is not a readable ONNX model: {err}") from None
-    tensors = list(model.graph.initializer)
-    for node in model.graph.node:
-        tensors += [a.t for a in node.attribute if a.HasField("t")]
-    for tensor in tensors:
-        if tensor.data_location == onnx.TensorProto.EXTERNAL or tensor.external_data:
-            raise ModelFormatError(f"{label} refers to external data ({tensor.name!r}); refused")
-    try:
-        onnx.checker.check_model(model)
-    except Exception as err:  # the checker raises its own ValidationError and others
-        raise ModelFormatError(f"{label} is not a valid ONNX model: {err}") from None
-    if not model.graph.node:
-        raise ModelFormatError(f"{label} has an empty graph")
-
-
-def check_meta_io(manifest: dict[str, Any], policy: bytes) -> None:
-    """Raise :class:`ManifestError` unless a meta policy's I/O matches its manifest's spaces."""
-    import onnxruntime as ort
-
-    label = f"{manifest['name']}@{manifest['version']}"
-    session = ort.InferenceSession(policy, providers=["CPUExecutionProvider"])
-    inputs, outputs = session.get_inputs(), session.get_outputs()
-    obs_dim = manifest["observation_space"]["shape"][0]
-    space = manifest["action_space"]
-    width = len(space["nvec"]) if space["type"] == "MultiDiscrete" else space["shape"][0]
-    if [x.name for x in inputs] != ["obs"] or list(inputs[0].shape[1:]) != [obs_dim]:
-        raise ManifestError(f"{label}: meta policy input {inputs[0].shape} disagrees with "
-                            f"obs_dim={obs_dim}")
-    if [x.name for x in outputs] != ["action"] or list(outputs[0].shape[1:]) != [width]:
-        raise ManifestError(f"{label}: meta policy output {outputs[0].shape} disagrees with "
-                            f"the action space {space}")
 
 
 class SkillLibrary:
@@ -291,7 +195,7 @@ class SkillLibrary:
                 data = (folder / filename).read_bytes()
             except OSError as err:
                 raise IntegrityError(f"{label}: cannot read {filename}: {err}") from None
-            if len(data) != entry.get("size") or _sha256(data) != entry.get("sha256"):
+            if len(data) != entry.get("size") or sha256(data) != entry.get("sha256"):
                 raise IntegrityError(
                     f"{label}: {filename} does not match its manifest "
                     f"(size {len(data)} vs {entry.get('size')}, sha256 mismatch)"
@@ -426,8 +330,8 @@ class SkillLibrary:
             target = self.root / name
             target.mkdir(parents=True, exist_ok=True)
             os.rename(work, target / str(number))
-            _fsync_dir(target)
-            _replace_atomically(target / LAST_VERSION, str(number).encode())
+            fsync_dir(target)
+            replace_atomically(target / LAST_VERSION, str(number).encode())
             self._write_aliases(name, {**self.aliases(name), **{a: number for a in aliases}})
             shutil.rmtree(staging, ignore_errors=True)
         return number
@@ -447,8 +351,8 @@ class SkillLibrary:
             for key, value in meta.items():
                 model.metadata_props.add(key=key, value=str(value))
             data = model.SerializeToString()
-            _write_synced(work / filename, data)
-            files[filename] = {"sha256": _sha256(data), "size": len(data)}
+            write_synced(work / filename, data)
+            files[filename] = {"sha256": sha256(data), "size": len(data)}
         manifest = {
             **fields,
             "schema_version": SCHEMA_VERSION,
@@ -464,8 +368,8 @@ class SkillLibrary:
             SkillSet(manifest, *written)
         else:
             check_meta_io(manifest, written[0])
-        _write_synced(work / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True).encode())
-        _fsync_dir(work)
+        write_synced(work / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True).encode())
+        fsync_dir(work)
         return manifest
 
     def _check_alias(self, alias: str) -> str:
@@ -478,7 +382,7 @@ class SkillLibrary:
     def _write_aliases(self, name: str, aliases: dict[str, int]) -> None:
         aliases["latest"] = max(self.versions(name))
         data = json.dumps(dict(sorted(aliases.items())), indent=2).encode()
-        _replace_atomically(self.root / name / ALIASES, data)
+        replace_atomically(self.root / name / ALIASES, data)
 
     def set_alias(self, name: str, alias: str, version: int | str) -> None:
         """Point ``alias`` of ``name`` at an existing ``version``."""
