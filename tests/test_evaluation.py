@@ -160,3 +160,18 @@ def test_evaluation_bad_input(published, tmp_path, tiny):
     assert main(["table1", "--envs", "acrobot", "--out", str(tmp_path / "t")]) == 2
     assert main(["evaluate", "--library", str(lib.root), "--skills", "pendulum/lts",
                  "--baseline", "pendulum/lts", "--trials", "0", "--out", str(tmp_path / "e")]) == 2
+
+
+def test_table1_quick_runs_from_the_shipped_library(tmp_path):
+    from evaluation.table1 import table1
+
+    md = table1(tmp_path / "t1", ["pendulum"], quick=True, executor="serial", trials=1)
+    document = json.loads((tmp_path / "t1" / "report.json").read_text())
+    report = document["envs"]["pendulum"]
+    assert {(c["algorithm"], c["controller"]) for c in report["cells"]} == {
+        (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
+    assert all(c["trials"] == 12 for c in report["cells"])  # 12 ordered pairs x 1 trial
+    assert report["libraries"]["lts"]["master"]["name"] == "pendulum/lts-master"
+    assert not (tmp_path / "t1" / "library").exists() or not any(
+        (tmp_path / "t1" / "library").iterdir())  # nothing had to be trained
+    assert "| pendulum |" in md.read_text()
