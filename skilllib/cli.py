@@ -1,7 +1,8 @@
 """The ``skilllib`` command line: train, export, library, run, meta, evaluate, table1, report.
 
 Bad input prints one line naming the bad value to stderr and exits with code 2, before anything
-is written.
+is written; a library that fails its checks exits with 1. ``SKILLLIB_DEBUG=1`` shows the
+traceback of a ValueError instead.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import shutil
 import sys
 from collections.abc import Sequence
@@ -148,6 +150,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"skilllib: error: {err}", file=sys.stderr)
         return EXIT_FAILURE
     except ValueError as err:
+        if os.environ.get("SKILLLIB_DEBUG"):  # the full traceback, for a bug rather than bad input
+            raise
         print(f"skilllib: error: {err}", file=sys.stderr)
         return EXIT_USAGE
 
