@@ -33,6 +33,7 @@ __all__ = ["CONTROLLERS", "MODES", "TrialConfig", "make_chunks", "reference_segm
            "run_trial_chunk"]
 
 CONTROLLERS = ("random", "smooth", "master")
+MIN_SEGMENT = 10  # an episode that ends sooner (a fallen CartPole) has no segment to judge
 MODES = {"lts": "latent", "diayn": "weights"}
 
 
@@ -143,12 +144,15 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
     records = []
     for b, seed in enumerate(seeds):
         trajectory = np.concatenate(trajectories[b])
-        complete = len(trajectory) >= config.window
-        features = segment_features(trajectory[-config.window:], feature_dims) if complete else None
+        # an episode that ended early is judged on what it has left, like the references
+        segment = trajectory[-config.window:]
+        complete = len(segment) >= MIN_SEGMENT
+        features = segment_features(segment, feature_dims) if complete else None
         record = {
             "algorithm": chunk["algorithm"], "controller": chunk["controller"],
             "library": f"{skills.name}@{skills.version}", "start": i, "target": j, "seed": seed,
-            "base_steps": int(len(trajectory)), "complete": bool(complete),
+            "base_steps": int(len(trajectory)), "segment_steps": int(len(segment)),
+            "complete": bool(complete),
             "features": None if features is None else features.tolist(),
             "final_posterior": [round(float(q), 6) for q in posteriors[b]],
         }
@@ -163,7 +167,8 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
 def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
     """Segments of each primitive run alone: windows after the warmup, features and labels.
 
-    Also returns the primitive rollouts' feature values per skill (for diversity and plots).
+    An episode that ends before a window after its warmup gives its last ``window`` steps, or,
+    when shorter than a window (but at least ``MIN_SEGMENT`` steps), all of itself. Also returns the primitive rollouts' feature values per skill (for diversity and plots).
     """
     n = skills.num_skills
     length = config.warmup + config.horizon
@@ -179,6 +184,8 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
             trajectory = rollouts.observations[i, e][alive]
             segs = windows(trajectory, config.window, start=min(config.warmup, max(
                 0, len(trajectory) - config.window)))
+            if not len(segs) and len(trajectory) >= MIN_SEGMENT:
+                segs = trajectory[None]  # shorter than a window: the episode is its segment
             if len(segs):
                 features.append(segment_features(segs, dims))
                 labels += [i] * len(segs)

@@ -175,3 +175,16 @@ def test_table1_quick_runs_from_the_shipped_library(tmp_path):
     assert not (tmp_path / "t1" / "library").exists() or not any(
         (tmp_path / "t1" / "library").iterdir())  # nothing had to be trained
     assert "| pendulum |" in md.read_text()
+
+
+def test_references_cover_skills_whose_episodes_end_early(published):
+    from evaluation.transition import reference_segments
+
+    _, skills = published
+    cartpole = skills["cartpole"]  # barely trained: the pole falls long before 200 steps
+    config = TrialConfig(n_trials=1, reference_episodes=3)
+    refs = reference_segments(cartpole, config)
+    assert set(refs["labels"].tolist()) == {0, 1, 2, 3}
+    assert refs["features"].shape == (len(refs["labels"]), 2)
+    judge = SpectralJudge(4).fit(refs["features"], refs["labels"])
+    assert 0.0 <= judge.purity <= 1.0
