@@ -33,7 +33,7 @@ __all__ = ["CONTROLLERS", "MODES", "TrialConfig", "make_chunks", "reference_segm
            "run_trial_chunk"]
 
 CONTROLLERS = ("random", "smooth", "master")
-MIN_SEGMENT = 10  # an episode that ends sooner (a fallen CartPole) has no segment to judge
+MIN_SEGMENT = 2  # fewer steps have no spread: such an episode has no segment to judge
 MODES = {"lts": "latent", "diayn": "weights"}
 
 
