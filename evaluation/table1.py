@@ -60,7 +60,7 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
            address: str | None = None, seed: int = 0) -> Path:
     """Run Table 1 for ``envs`` and write the report into ``out_dir``; returns report.md."""
     start = time.perf_counter()
-    envs = list(envs or (("pendulum",) if quick else TABLE1_ENVS))
+    envs = list(envs or TABLE1_ENVS)
     for env in envs:
         if env not in ENVS:
             raise ValueError(f"unknown env {env!r}; known: {', '.join(ENVS)}")

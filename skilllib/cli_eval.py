@@ -38,9 +38,9 @@ def add_eval_commands(sub) -> None:
 
     t1 = sub.add_parser("table1", help="the paper's Table 1 end to end, with a report")
     t1.add_argument("--quick", action="store_true",
-                    help="pendulum only, 10 trials per cell; trains small libraries if missing")
-    t1.add_argument("--envs", help="comma-separated env keys (default: all four, or pendulum "
-                                   "with --quick)")
+                    help="10 trials per pair and cell; where the library lacks an env, train "
+                         "small ones (4k steps) instead of the full budget")
+    t1.add_argument("--envs", help="comma-separated env keys (default: the paper's four)")
     t1.add_argument("--library", type=Path, help="library root (default: the shipped one)")
     t1.add_argument("--trials", type=int, help="seeds per ordered pair and cell")
     t1.add_argument("--out", type=Path, default=Path("reports/table1"), help="report folder")

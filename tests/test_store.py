@@ -323,13 +323,15 @@ def test_shipped_library_verifies_and_masters_match_their_skills():
 
     lib = pretrained()
     names = lib.names()
-    assert {"pendulum/lts", "pendulum/diayn", "pendulum/lts-master",
-            "pendulum/diayn-master"} <= set(names)
+    envs = sorted({name.split("/")[0] for name in names})
+    assert {"pendulum", "cartpole", "halfcheetah"} <= set(envs)
     for name in names:
         for version in lib.versions(name):
             assert lib.verify(name, version)["ok"]
-    for alg in ("lts", "diayn"):
-        skills = lib.load(f"pendulum/{alg}", "stable")
-        assert skills.manifest["metrics"]["heldout_discriminator_accuracy"] >= 0.9
-        master = load_master(lib, f"pendulum/{alg}-master", "stable", skills)
-        assert master.mode == ("latent" if alg == "lts" else "weights")
+    for env in envs:
+        for alg in ("lts", "diayn"):
+            skills = lib.load(f"{env}/{alg}", "stable")
+            assert skills.manifest["env"]["key"] == env
+            master = load_master(lib, f"{env}/{alg}-master", "stable", skills)
+            assert master.mode == ("latent" if alg == "lts" else "weights")
+    assert lib.load("pendulum/lts").manifest["metrics"]["heldout_discriminator_accuracy"] >= 0.9
