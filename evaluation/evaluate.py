@@ -89,6 +89,13 @@ def summarise_cells(records: list[dict], purity: dict[str, float], env: str) -> 
     return cells
 
 
+def _feature_names(env: str, dims: list[int]) -> list[str]:
+    """Readable names of feature dims: the registry's where it names them, else obs[d]."""
+    info = env_info(env)
+    known = dict(zip(info.feature_dims, info.feature_names))
+    return [known.get(d, f"obs[{d}]") for d in dims]
+
+
 def _tsne_sample(states: list[np.ndarray], rng: np.random.Generator) -> list[list]:
     out = []
     for skill_states in states:
@@ -148,10 +155,7 @@ def evaluate(
                             "algorithm": s.manifest["algorithm"],
                             "training_steps": s.manifest["training"]["steps"],
                             "feature_dims": config.dims(s),
-                            "feature_names": [env_info(env).feature_names[list(
-                                env_info(env).feature_dims).index(d)]
-                                if d in env_info(env).feature_dims else f"obs[{d}]"
-                                for d in config.dims(s)],
+                            "feature_names": _feature_names(env, config.dims(s)),
                             "master": None if alg not in master_refs else
                             {"name": master_refs[alg][0], "version": master_refs[alg][1]}}
                       for alg, s in sets.items()},
