@@ -25,9 +25,12 @@ def segment_features(observations: np.ndarray, feature_dims: Sequence[int]) -> n
 
 
 def ending_segment(trajectory: np.ndarray, window: int) -> np.ndarray:
-    """The last ``window`` steps of a trajectory (..., T, obs_dim)."""
-    if window <= 0 or window > trajectory.shape[-2]:
-        raise ValueError(f"window={window} must lie in 1..{trajectory.shape[-2]} (the trajectory)")
+    """The last ``window`` steps of a trajectory (..., T, obs_dim), or all T if it is shorter.
+
+    An episode that ended early (a fallen CartPole) is judged on the steps it has.
+    """
+    if window <= 0:
+        raise ValueError(f"window must be > 0, got {window}")
     return trajectory[..., -window:, :]
 
 

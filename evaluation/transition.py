@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from evaluation.segments import segment_features, windows
+from evaluation.segments import ending_segment, segment_features, windows
 from meta import (
     MasterController,
     RandomController,
@@ -144,8 +144,7 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
     records = []
     for b, seed in enumerate(seeds):
         trajectory = np.concatenate(trajectories[b])
-        # an episode that ended early is judged on what it has left, like the references
-        segment = trajectory[-config.window:]
+        segment = ending_segment(trajectory, config.window)
         complete = len(segment) >= MIN_SEGMENT
         features = segment_features(segment, feature_dims) if complete else None
         record = {

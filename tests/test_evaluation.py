@@ -7,7 +7,7 @@ import pytest
 from evaluation import SpectralJudge, diversity, evaluate, render, wilson_interval, write_report
 from evaluation.evaluate import PURITY_FLOOR, summarise_cells
 from evaluation.executors import run_chunks
-from evaluation.segments import segment_features, windows
+from evaluation.segments import ending_segment, segment_features, windows
 from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
 from skilllib.cli import main
 
@@ -78,6 +78,10 @@ def test_segment_features_and_windows():
     trajectory = np.arange(20, dtype=np.float64).reshape(10, 2)
     np.testing.assert_allclose(segment_features(trajectory[-4:], [1]), [16.0, np.std([13, 15, 17, 19])])
     assert windows(trajectory, 3).shape == (3, 3, 2)
+    np.testing.assert_array_equal(ending_segment(trajectory, 4), trajectory[6:])
+    assert ending_segment(trajectory, 50).shape == (10, 2)  # shorter than a window: all of it
+    with pytest.raises(ValueError):
+        ending_segment(trajectory, 0)
     with pytest.raises(ValueError):
         segment_features(trajectory, [5])
 
