@@ -24,9 +24,9 @@ from export import export_trainer
 from meta import TransitionTask
 from meta.train import MetaConfig, make_meta_vec_env
 from skilllib import SkillLibrary
-from skilllib.config import SkillConfig
 from skilllib.envs import make_env
-from skilllib.trainer import SkillTrainer
+from skilllib.train.config import SkillConfig
+from skilllib.train.trainer import SkillTrainer
 
 
 class CollectionTimer(BaseCallback):

@@ -22,9 +22,9 @@ import numpy as np
 
 from export import export_trainer
 from skilllib import SkillLibrary
-from skilllib.config import SkillConfig
 from skilllib.envs import make_env
-from skilllib.trainer import SkillTrainer
+from skilllib.train.config import SkillConfig
+from skilllib.train.trainer import SkillTrainer
 
 
 def _vector(env: str, n: int) -> gym.vector.SyncVectorEnv:

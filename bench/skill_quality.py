@@ -13,9 +13,9 @@ import argparse
 import json
 import time
 
-from skilllib.config import SkillConfig
 from skilllib.quality import primitive_accuracy, transition_quality
-from skilllib.trainer import SkillTrainer
+from skilllib.train.config import SkillConfig
+from skilllib.train.trainer import SkillTrainer
 
 
 def main() -> None:

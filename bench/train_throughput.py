@@ -16,9 +16,9 @@ import time
 
 from stable_baselines3 import SAC
 
-from skilllib.config import SkillConfig
 from skilllib.seeding import seed_everything
-from skilllib.trainer import SkillTrainer, make_skill_vec_env
+from skilllib.train.config import SkillConfig
+from skilllib.train.trainer import SkillTrainer, make_skill_vec_env
 
 
 def _rate(learn, steps: int, repeats: int) -> float:

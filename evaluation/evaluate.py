@@ -114,8 +114,12 @@ def evaluate(
     workers: int | None = None,
     address: str | None = None,
     curve_pairs: int | None = None,
+    progress: str | None = None,
 ) -> dict[str, Any]:
-    """Every Table 1 cell for ``skills`` ({"lts": (name, version), "diayn": ...}) in one env."""
+    """Every Table 1 cell for ``skills`` ({"lts": (name, version), "diayn": ...}) in one env.
+
+    ``progress`` labels a progress bar over the trial chunks (None: no bar).
+    """
     config = config or TrialConfig()
     lib = SkillLibrary(library_root, read_only=True)
     sets = {alg: lib.load(name, version) for alg, (name, version) in skills.items()}
@@ -131,7 +135,8 @@ def evaluate(
     for alg, s in sets.items():
         chunks += make_chunks(library_root, (s.name, s.version), alg, master_refs.get(alg), n,
                               config)
-    records = [r for chunk in run_chunks(run_trial_chunk, chunks, executor, workers, address)
+    records = [r for chunk in run_chunks(run_trial_chunk, chunks, executor, workers, address,
+                                                  progress)
                for r in chunk]
     references, div, curves, tsne = {}, {}, {}, {}
     rng = np.random.default_rng(config.seed)

@@ -81,7 +81,7 @@ def markdown(document: dict[str, Any]) -> str:
 def write_report(envs: dict[str, dict], out_dir: str | Path, notes: list[str] | None = None,
                  extra: dict[str, Any] | None = None) -> Path:
     """Write report.json, report.md and every figure for the env reports into ``out_dir``."""
-    from export.skills import package_versions
+    from skilllib.provenance import package_versions
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

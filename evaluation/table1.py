@@ -3,13 +3,16 @@ run every cell, and write one report.
 
 Entries are looked up as ``<env>/lts``, ``<env>/diayn``, ``<env>/lts-master`` and
 ``<env>/diayn-master`` in the library (the shipped pretrained one by default). Where an env has
-none of them, they are trained into ``<out>/library`` with a stated budget (``QUICK_BUDGET``
-under ``--quick``, ``FULL_BUDGET`` otherwise), and the report says so.
+none of them, the caller's ``train_missing(library, env, budget, seed, work)`` trains and
+publishes them into ``<out>/library`` with a stated budget (``QUICK_BUDGET`` under ``--quick``,
+``FULL_BUDGET`` otherwise), and the report says so. Training lives in the command line
+(:mod:`skilllib.cli`), never here: evaluation imports only the runtime.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,32 +36,14 @@ def _present(lib: SkillLibrary, env: str) -> bool:
     return all(lib.versions(pattern.format(env=env)) for pattern in ENTRIES.values())
 
 
-def _train_env(lib: SkillLibrary, env: str, budget: dict[str, int], seed: int, work: Path) -> None:
-    """Train and publish the four entries of one env (imports the trainers: needs torch)."""
-    from export import export_trainer
-    from meta import TransitionTask
-    from meta.train import train_meta
-    from skilllib.config import SkillConfig
-    from skilllib.trainer import SkillTrainer
-
-    for algorithm, mode in (("lts", "latent"), ("diayn", "weights")):
-        config = SkillConfig(env=env, algorithm=algorithm, total_steps=budget["skill_steps"],
-                             seed=seed, n_envs=8, gradient_steps=2, tensorboard=False,
-                             learning_starts=min(1000, budget["skill_steps"] // 4))
-        trainer = SkillTrainer(config)
-        trainer.train()
-        export_trainer(trainer, work / f"{env}-{algorithm}")
-        name = f"{env}/{algorithm}"
-        skills = lib.load(name, lib.publish(work / f"{env}-{algorithm}", name))
-        train_meta(skills, TransitionTask(), mode=mode, steps=budget["meta_steps"], seed=seed,
-                   out_dir=work / f"{env}-{algorithm}-master")
-        lib.publish(work / f"{env}-{algorithm}-master", f"{name}-master")
-
-
 def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=None,
            executor: str = "process", trials: int | None = None, workers: int | None = None,
-           address: str | None = None, seed: int = 0) -> Path:
-    """Run Table 1 for ``envs`` and write the report into ``out_dir``; returns report.md."""
+           address: str | None = None, seed: int = 0,
+           train_missing: Callable[..., None] | None = None, quiet: bool = False) -> Path:
+    """Run Table 1 for ``envs`` and write the report into ``out_dir``; returns report.md.
+
+    Unless ``quiet``, a progress bar per env runs on stderr over its trial chunks.
+    """
     start = time.perf_counter()
     envs = list(envs or TABLE1_ENVS)
     for env in envs:
@@ -83,7 +68,10 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
     for env in envs:
         lib = source
         if not _present(source, env):
-            _train_env(work, env, budget, seed, out / "runs")
+            if train_missing is None:
+                raise ValueError(f"{env}: the library {source.root} has no entries "
+                                 f"{', '.join(p.format(env=env) for p in ENTRIES.values())}")
+            train_missing(work, env, budget, seed, out / "runs")
             lib = work
             notes.append(
                 f"{env}: no trained skills in {source.root}; trained here with "
@@ -93,7 +81,8 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
         reports[env] = evaluate(
             str(lib.root), {"lts": refs["lts"], "diayn": refs["diayn"]},
             {"lts": refs["lts_master"], "diayn": refs["diayn_master"]}, config,
-            executor=executor, workers=workers, address=address)
+            executor=executor, workers=workers, address=address,
+            progress=None if quiet else f"table1 {env}")
         reports[env]["library_root"] = str(lib.root)
     write_report(reports, out, notes, {"wall_seconds": time.perf_counter() - start,
                                        "quick": quick})

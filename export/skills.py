@@ -8,7 +8,6 @@ creation time, file hashes and the ONNX metadata when it publishes.
 from __future__ import annotations
 
 import json
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +17,10 @@ import torch
 from gymnasium import spaces
 
 from export.onnx_graphs import BoxPolicyGraph, DiscretePolicyGraph, DiscriminatorGraph, to_onnx
+from skilllib.provenance import package_versions
 
 __all__ = [
     "EXPORT_FILE",
-    "PACKAGES",
     "check_parity",
     "export_run",
     "export_trainer",
@@ -32,21 +31,8 @@ __all__ = [
 EXPORT_FILE = "export.json"
 POLICY_FILE = "policy.onnx"
 DISCRIMINATOR_FILE = "discriminator.onnx"
-PACKAGES = ("skilllib", "torch", "gymnasium", "mujoco", "stable-baselines3", "onnx", "onnxruntime",
-            "numpy", "scikit-learn")
 PARITY_ATOL = 1e-5
 DEFAULT_K = 10  # evaluation granularity of transitions: the paper's 0.1 steps
-
-
-def package_versions() -> dict[str, str]:
-    """Installed versions of the packages that decide a result."""
-    out = {}
-    for name in PACKAGES:
-        try:
-            out[name] = importlib_metadata.version(name)
-        except importlib_metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 def space_to_json(space: spaces.Space) -> dict[str, Any]:
@@ -170,6 +156,6 @@ def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[
 
 def export_run(run_dir: str | Path, out_dir: str | Path, evaluate: bool = True) -> dict[str, Any]:
     """Export the latest checkpoint of the run folder ``run_dir`` into ``out_dir``."""
-    from skilllib.trainer import SkillTrainer
+    from skilllib.train.trainer import SkillTrainer
 
     return export_trainer(SkillTrainer.resume(run_dir), out_dir, evaluate=evaluate)

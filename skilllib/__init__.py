@@ -1,7 +1,8 @@
 """skilllib: libraries of reusable RL skills (LTS and DIAYN), their ONNX store and runtime.
 
 Importing this package loads only the runtime path (numpy, onnxruntime, gymnasium): the
-trainers (torch, stable-baselines3) live in ``skilllib.trainer`` and are imported on demand.
+training stack (torch, stable-baselines3) lives in ``skilllib.train`` and the command line in
+``skilllib.cli``; both are imported on demand.
 """
 
 from __future__ import annotations

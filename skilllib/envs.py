@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -14,6 +15,7 @@ from skilllib.latents import check_latent, sample_latent, validate_mixes
 __all__ = ["ENVS", "EnvInfo", "SkillObservationWrapper", "env_info", "make_env"]
 
 DEFAULT_HORIZON = 250  # paper Table 2, max_episodes
+ASSETS = Path(__file__).resolve().parent / "assets"
 
 
 @dataclass(frozen=True)
@@ -32,6 +34,8 @@ class EnvInfo:
     """observation dimensions the discriminator sees; None means the full observation"""
     horizon: int = DEFAULT_HORIZON
     """default episode length"""
+    model_file: str | None = None
+    """a MuJoCo model in ``skilllib/assets`` that replaces the env's own (``xml_file``)"""
 
 
 ENVS: dict[str, EnvInfo] = {
@@ -44,7 +48,9 @@ ENVS: dict[str, EnvInfo] = {
         # apart skills that spin the same way at different speeds or in opposite directions
         EnvInfo("pendulum", "Pendulum-v1", (1, 2), ("sin(angle)", "angular velocity")),
         # obs[8] is the root's x-velocity and obs[1] its pitch angle (the paper used frames)
-        EnvInfo("halfcheetah", "HalfCheetah-v5", (8, 1), ("x-velocity", "pitch")),
+        # gymnasium's model less its deprecated settotalmass, with the same masses
+        EnvInfo("halfcheetah", "HalfCheetah-v5", (8, 1), ("x-velocity", "pitch"),
+                model_file="half_cheetah.xml"),
     )
 }
 
@@ -66,6 +72,8 @@ def make_env(key: str, max_episode_steps: int | None = None, **kwargs: Any) -> g
     steps = info.horizon if max_episode_steps is None else int(max_episode_steps)
     if steps <= 0:
         raise ValueError(f"max_episode_steps must be > 0, got {max_episode_steps!r}")
+    if info.model_file is not None and "xml_file" not in kwargs:
+        kwargs["xml_file"] = str(ASSETS / info.model_file)
     return gym.make(info.gym_id, max_episode_steps=steps, **kwargs)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from skilllib.latents import path
 from skilllib.rollout import rollout_latents
 
-__all__ = ["primitive_accuracy", "transition_quality"]
+__all__ = ["primitive_accuracy", "share_metrics", "transition_quality"]
 
 Discriminate = Callable[[np.ndarray], np.ndarray]
 
@@ -46,6 +46,20 @@ def primitive_accuracy(
     return {"accuracy": float(np.mean(per_skill)), "per_skill_accuracy": per_skill}
 
 
+def share_metrics(shares) -> dict:
+    """Calibration error ``mean_k |s_k - k/K|``, largest jump ``max_k |s_{k+1} - s_k|`` and
+    whether the shares ``s_0..s_K`` along one path rise (allowing dips of 0.05)."""
+    s = np.asarray(shares, dtype=np.float64)
+    if s.ndim != 1 or len(s) < 2:
+        raise ValueError(f"shares must be a sequence of K + 1 >= 2 values, got shape {s.shape}")
+    target = np.arange(len(s)) / (len(s) - 1)
+    return {
+        "calibration_error": float(np.mean(np.abs(s - target))),
+        "largest_jump": float(np.max(np.abs(np.diff(s)))),
+        "monotone": bool(np.all(np.diff(s) >= -0.05)),
+    }
+
+
 def transition_quality(
     act,
     discriminate: Discriminate,
@@ -64,20 +78,13 @@ def transition_quality(
     pairs = list(combinations(range(n_skills), 2))
     latents = np.concatenate([path(i, j, K, n_skills) for i, j in pairs])
     rollouts = rollout_latents(act, env_key, latents, episodes, seed, horizon)
-    target = np.arange(K + 1) / K
     out = {}
     for p, (i, j) in enumerate(pairs):
         shares = []
         for k in range(K + 1):
             q = np.exp(discriminate(rollouts.states(p * (K + 1) + k, burn_in)))
             shares.append(float(np.mean(q[:, j] / np.maximum(q[:, i] + q[:, j], 1e-12))))
-        s = np.asarray(shares)
-        out[f"{i}-{j}"] = {
-            "shares": shares,
-            "calibration_error": float(np.mean(np.abs(s - target))),
-            "largest_jump": float(np.max(np.abs(np.diff(s)))),
-            "monotone": bool(np.all(np.diff(s) >= -0.05)),
-        }
+        out[f"{i}-{j}"] = {"shares": shares, **share_metrics(shares)}
     return {
         "pairs": out,
         "calibration_error": float(np.mean([v["calibration_error"] for v in out.values()])),

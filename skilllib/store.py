@@ -20,7 +20,6 @@ import json
 import os
 import re
 import shutil
-import tempfile
 import time
 import uuid
 from collections.abc import Iterable, Iterator
@@ -186,7 +185,14 @@ class SkillLibrary:
         manifest = self.manifest(name, number)
         return manifest, self._read_verified(name, number, manifest)
 
-    def _read_verified(self, name: str, number: int, manifest: dict) -> dict[str, bytes]:
+    def _read_verified(self, name: str, number: int, manifest: dict,
+                       check_format: bool = False) -> dict[str, bytes]:
+        """Every file of one version, its size and sha256 checked against the manifest.
+
+        The sha256 ties each file to the bytes that passed the full ONNX check at publish time,
+        so loading skips that check (and the ``onnx`` import); ``check_format`` runs it again,
+        as ``verify`` does.
+        """
         label = f"{name}@{number}"
         folder = self.root / name / str(number)
         blobs = {}
@@ -200,7 +206,8 @@ class SkillLibrary:
                     f"{label}: {filename} does not match its manifest "
                     f"(size {len(data)} vs {entry.get('size')}, sha256 mismatch)"
                 )
-            check_onnx(data, f"{label}: {filename}")
+            if check_format:
+                check_onnx(data, f"{label}: {filename}")
             blobs[filename] = data
         return blobs
 
@@ -228,16 +235,21 @@ class SkillLibrary:
         except SkillLibraryError:
             raise
         except Exception as err:  # onnxruntime's own load errors
+            if "external data" in str(err).lower():
+                raise ModelFormatError(
+                    f"{name}@{number}: a model refers to external data; refused ({err})"
+                ) from None
             raise ModelFormatError(f"{name}@{number}: onnxruntime cannot load it: {err}") from None
 
     def verify(self, name: str, version: int | str | None = None) -> dict[str, Any]:
         """Check manifest, hashes, ONNX validity and I/O shapes; returns a summary or raises."""
         number = self.resolve(name, version)
         manifest = self.manifest(name, number)
+        blobs = self._read_verified(name, number, manifest, check_format=True)
         if manifest["kind"] == "skills":
             self.load(name, number)
         else:
-            check_meta_io(manifest, self._read_verified(name, number, manifest)["policy.onnx"])
+            check_meta_io(manifest, blobs["policy.onnx"])
         return {
             "name": name,
             "version": number,
@@ -282,38 +294,31 @@ class SkillLibrary:
         return max([recorded, *present]) + 1
 
     def publish(self, source: str | Path, name: str, aliases: Iterable[str] = ()) -> int:
-        """Publish a run folder or a folder of exported files as the next version of ``name``.
+        """Publish a folder of exported files as the next version of ``name``; returns it.
 
-        ``source`` holds either ``export.json`` with ``policy.onnx`` and
-        ``discriminator.onnx`` (from :func:`export.export_run`), or a training run
-        (``config.json`` and ``checkpoint/``), which is exported first. Returns the version.
+        ``source`` holds ``export.json`` with ``policy.onnx`` and ``discriminator.onnx`` (from
+        :func:`export.export_run` or ``skilllib export``) or a meta policy's files. A training
+        run folder is exported first (``skilllib export RUN``): the store never imports torch.
         """
         self._writable()
         validate_name(name)
         aliases = [self._check_alias(a) for a in aliases]
         source = Path(source)
-        with tempfile.TemporaryDirectory() as exported:
-            if not (source / EXPORT_FILE).is_file():
-                if not (source / "config.json").is_file():
-                    raise SkillLibraryError(
-                        f"{source} holds neither exported skills ({EXPORT_FILE}) nor a run "
-                        f"(config.json)"
-                    )
-                from export import export_run  # needs torch; the runtime path does not
-
-                export_run(source, exported)
-                source = Path(exported)
-            fields = json.loads((source / EXPORT_FILE).read_text())
-            kind = fields.get("kind", "skills")
-            if kind not in MODEL_FILES:
-                raise ManifestError(f"{source / EXPORT_FILE}: unknown kind {kind!r}")
-            blobs = {}
-            for filename in MODEL_FILES[kind]:
-                path = source / filename
-                data = path.read_bytes() if path.is_file() else b""
-                check_onnx(data, str(path))
-                blobs[filename] = data
-            return self._publish(name, fields, blobs, aliases)
+        if not (source / EXPORT_FILE).is_file():
+            hint = (" it is a training run: export it first (skilllib export RUN --library ...)"
+                    if (source / "config.json").is_file() else "")
+            raise SkillLibraryError(f"{source} holds no exported skills ({EXPORT_FILE});{hint}")
+        fields = json.loads((source / EXPORT_FILE).read_text())
+        kind = fields.get("kind", "skills")
+        if kind not in MODEL_FILES:
+            raise ManifestError(f"{source / EXPORT_FILE}: unknown kind {kind!r}")
+        blobs = {}
+        for filename in MODEL_FILES[kind]:
+            path = source / filename
+            data = path.read_bytes() if path.is_file() else b""
+            check_onnx(data, str(path))
+            blobs[filename] = data
+        return self._publish(name, fields, blobs, aliases)
 
     def _publish(self, name: str, fields: dict, blobs: dict[str, bytes], aliases: list[str]) -> int:
         with self._locked():

@@ -1,6 +1,6 @@
 import pytest
 
-from skilllib.config import SkillConfig
+from skilllib.train.config import SkillConfig
 
 
 @pytest.fixture
@@ -31,7 +31,7 @@ def trained():
     import tempfile
 
     from export import export_trainer
-    from skilllib.trainer import SkillTrainer
+    from skilllib.train.trainer import SkillTrainer
 
     root = tempfile.mkdtemp(prefix="skilllib-exports-")
 

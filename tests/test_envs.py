@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -51,3 +53,44 @@ def test_unknown_key_and_bad_space():
         make_env("acrobat")
     with pytest.raises(TypeError, match="flat Box"):
         SkillObservationWrapper(gym.make("FrozenLake-v1"), 3)
+
+
+def test_halfcheetah_model_has_gymnasiums_masses_without_the_deprecated_attribute(tmp_path):
+    """The shipped model equals gymnasium's compiled settotalmass="14" model, mass for mass."""
+    import os
+    import subprocess
+    import sys
+
+    import mujoco
+
+    ours = make_env("halfcheetah").unwrapped.model
+    from skilllib.envs import ASSETS
+
+    model_xml = (ASSETS / ENVS["halfcheetah"].model_file).read_text().split("-->", 1)[1]
+    assert "settotalmass" not in model_xml
+    # gymnasium's own file, compiled in a child process in tmp_path: it writes MUJOCO_LOG.TXT
+    theirs_src = Path(gym.__file__).parent / "envs" / "mujoco" / "assets" / "half_cheetah.xml"
+    code = ("import mujoco, numpy, sys; m = mujoco.MjModel.from_xml_path(sys.argv[1]); "
+            "numpy.save('ref.npy', numpy.concatenate([m.body_mass, m.body_inertia.ravel(), "
+            "m.body_ipos.ravel(), m.geom_size.ravel()]))")
+    subprocess.run([sys.executable, "-c", code, str(theirs_src)], cwd=tmp_path, check=True,
+                   capture_output=True, env={**os.environ})
+    ref = np.load(tmp_path / "ref.npy")
+    mine = np.concatenate([ours.body_mass, ours.body_inertia.ravel(), ours.body_ipos.ravel(),
+                           ours.geom_size.ravel()])
+    np.testing.assert_allclose(mine, ref, rtol=1e-12, atol=1e-12)
+    assert ours.body_mass.sum() == pytest.approx(14.0, abs=1e-9)
+    assert isinstance(ours, mujoco.MjModel)
+
+
+def test_halfcheetah_loads_quietly(tmp_path):
+    """No deprecation warning and no MUJOCO_LOG.TXT in the working directory."""
+    import subprocess
+    import sys
+
+    code = ("from skilllib.envs import make_env; e = make_env('halfcheetah'); e.reset(seed=0); "
+            "[e.step(e.action_space.sample()) for _ in range(20)]")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True,
+                         capture_output=True, text=True)
+    assert "settotalmass" not in out.stdout + out.stderr
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -146,7 +146,7 @@ def test_report_renders_from_json_alone(two_libraries, tmp_path, capsys):
 
 def test_evaluation_bad_input(published, tmp_path, tiny):
     from export import export_trainer
-    from skilllib.trainer import SkillTrainer
+    from skilllib.train.trainer import SkillTrainer
 
     lib, _ = published
     trainer = SkillTrainer(tiny(n_skills=3))

@@ -53,7 +53,12 @@ def test_export_json_fields(trained):
     assert fields["env"]["observation_space"]["shape"] == [17]
     assert fields["env"]["action_space"]["shape"] == [6]
     assert fields["training"]["steps"] == 300
-    assert 0 <= fields["metrics"]["heldout_discriminator_accuracy"] <= 1
+    from skilllib.quality import primitive_accuracy
+
+    held_out = primitive_accuracy(trainer.predict, trainer.discriminate, "halfcheetah", 4,
+                                  episodes=2, horizon=trainer.config.horizon)
+    assert fields["metrics"]["heldout_discriminator_accuracy"] == held_out["accuracy"]
+    assert fields["metrics"]["heldout_per_skill_accuracy"] == held_out["per_skill_accuracy"]
     assert fields["package_versions"]["torch"].startswith("2.")
 
 

@@ -56,7 +56,7 @@ def test_sample_latent_distribution():
     transitional = (zs.max(axis=1) < 1).mean()
     assert 0.45 < transitional < 0.55
     values = set(np.round(zs[zs.max(axis=1) < 1].max(axis=1), 4))
-    assert values <= {0.75, 0.5}
+    assert values == {0.75, 0.5}
     primitives = zs[zs.max(axis=1) == 1]
     counts = np.bincount(primitives.argmax(axis=1), minlength=4) / len(primitives)
     assert np.all(np.abs(counts - 0.25) < 0.04)

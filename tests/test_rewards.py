@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from skilllib.rewards import diayn_reward, entropy, lts_reward, paper_eq10_reward
+from skilllib.train.rewards import diayn_reward, entropy, lts_reward, paper_eq10_reward
 
 
 def _log_q(rows):

@@ -20,7 +20,7 @@ env = skills.make_env()
 o, _ = env.reset(seed=0)
 env.step(skills.act(o, skills.latent(2)))
 acc = primitive_accuracy(skills.act, skills.discriminate, "pendulum", 4, episodes=1, horizon=60)
-assert 0.0 <= acc["accuracy"] <= 1.0
+print(repr(acc["accuracy"]))
 assert not any(m.startswith(("torch", "stable_baselines3")) and sys.modules[m] is not None
                for m in sys.modules)
 print("ok")
@@ -33,4 +33,11 @@ def test_runtime_runs_with_torch_unimportable(tmp_path, trained):
     result = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path)],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "ok"
+    accuracy, ok = result.stdout.split()
+    assert ok == "ok"
+    from skilllib.quality import primitive_accuracy
+
+    skills = SkillLibrary(tmp_path).load("pendulum/lts")
+    expected = primitive_accuracy(skills.act, skills.discriminate, "pendulum", 4, episodes=1,
+                                  horizon=60)
+    assert float(accuracy) == expected["accuracy"]

@@ -151,6 +151,8 @@ def test_external_data_is_refused(library, tmp_path):
     _rehash(lib, "pendulum/lts", 2, "policy.onnx", (tmp_path / "ext.onnx").read_bytes())
     with pytest.raises(ModelFormatError, match="external data"):
         lib.load("pendulum/lts", 2)
+    with pytest.raises(ModelFormatError, match="external data"):  # the full ONNX check
+        lib.verify("pendulum/lts", 2)
 
 
 @pytest.mark.parametrize(
@@ -239,7 +241,8 @@ def test_pretrained_is_read_only(library):
     assert lib.read_only
     with pytest.raises(ReadOnlyLibraryError):
         lib.publish(exported, "pendulum/lts")
-    assert isinstance(lib.names(), list)
+    shipped = sorted(str(p.parent.relative_to(lib.root)) for p in lib.root.glob("*/*/aliases.json"))
+    assert lib.names() == shipped and len(shipped) == 16
 
 
 PUBLISH = """
@@ -324,7 +327,7 @@ def test_shipped_library_verifies_and_masters_match_their_skills():
     lib = pretrained()
     names = lib.names()
     envs = sorted({name.split("/")[0] for name in names})
-    assert {"pendulum", "cartpole", "halfcheetah"} <= set(envs)
+    assert set(envs) == {"mountaincar", "pendulum", "cartpole", "halfcheetah"}
     for name in names:
         for version in lib.versions(name):
             assert lib.verify(name, version)["ok"]

@@ -6,7 +6,7 @@ import torch
 
 from skilllib.envs import ENVS
 from skilllib.latents import primitive
-from skilllib.trainer import SkillTrainer
+from skilllib.train.trainer import SkillTrainer
 
 
 def _params(trainer):
@@ -18,12 +18,16 @@ def _params(trainer):
 @pytest.mark.parametrize("env", sorted(ENVS))
 def test_tiny_training_runs(tiny, env, algorithm):
     trainer = SkillTrainer(tiny(env=env, algorithm=algorithm))
+    seen: dict[str, list[float]] = {}
+    record = trainer.objective.record
+    trainer.objective.record = lambda k, v: seen.setdefault(k, []).append(v) or record(k, v)
     before = _params(trainer)
     metrics = trainer.train()
     assert trainer.num_timesteps == 300
     for key in ("train/discriminator_loss", "train/discriminator_accuracy", "train/intrinsic_reward"):
-        assert np.isfinite(metrics[key]), key
-    assert 0.0 <= metrics["train/discriminator_accuracy"] <= 1.0
+        # one value per gradient step: (300 - 100) / n_envs 2, averaged over training
+        assert len(seen[key]) == 100, key
+        assert metrics[key] == pytest.approx(np.mean(seen[key]), rel=1e-9), key
     changed = [not torch.equal(a, b) for a, b in zip(before, _params(trainer))]
     assert all(changed), "every policy, critic and discriminator tensor should have been trained"
     obs = trainer.env.envs[0].unwrapped.observation_space.sample()[None]
@@ -46,7 +50,7 @@ def test_lts_buffer_holds_transitional_latents(tiny):
     buffer = trainer.model.replay_buffer
     z = buffer.observations[: buffer.pos, :, 3:].reshape(-1, 4)
     assert np.all(z.max(axis=1) < 1)
-    assert set(np.round(np.unique(z), 4)) <= {0.0, 0.25, 0.5, 0.75}
+    assert set(np.round(np.unique(z), 4)) == {0.0, 0.25, 0.5, 0.75}
 
 
 def test_same_seed_same_numbers(tiny):

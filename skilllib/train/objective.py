@@ -16,9 +16,9 @@ import torch
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-from skilllib.discriminator import Discriminator, soft_cross_entropy
 from skilllib.latents import sample_latents
-from skilllib.rewards import REWARDS
+from skilllib.train.discriminator import Discriminator, soft_cross_entropy
+from skilllib.train.rewards import REWARDS
 
 __all__ = ["SkillObjective", "SkillReplayBuffer"]
 

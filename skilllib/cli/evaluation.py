@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from skilllib.store import parse_reference
+from skilllib.store import SkillLibrary, parse_reference
 
 __all__ = ["add_eval_commands", "run_eval_command"]
 
@@ -18,6 +18,7 @@ def _executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="processes or Ray CPUs (default: all cores)")
     p.add_argument("--ray-address", help="ray.init(address=...) of a running cluster")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
 
 
 def add_eval_commands(sub) -> None:
@@ -53,6 +54,28 @@ def add_eval_commands(sub) -> None:
                     help="judge the stored segments again with this clustering seed first")
 
 
+def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed: int, work: Path) -> None:
+    """Train and publish the four Table 1 entries of one env (LTS, DIAYN and their masters)."""
+    from export import export_trainer
+    from meta import TransitionTask
+    from meta.train import train_meta
+    from skilllib.train.config import SkillConfig
+    from skilllib.train.trainer import SkillTrainer
+
+    for algorithm, mode in (("lts", "latent"), ("diayn", "weights")):
+        config = SkillConfig(env=env, algorithm=algorithm, total_steps=budget["skill_steps"],
+                             seed=seed, n_envs=8, gradient_steps=2, tensorboard=False,
+                             learning_starts=min(1000, budget["skill_steps"] // 4))
+        trainer = SkillTrainer(config)
+        trainer.train()
+        export_trainer(trainer, work / f"{env}-{algorithm}")
+        name = f"{env}/{algorithm}"
+        skills = lib.load(name, lib.publish(work / f"{env}-{algorithm}", name))
+        train_meta(skills, TransitionTask(), mode=mode, steps=budget["meta_steps"], seed=seed,
+                   out_dir=work / f"{env}-{algorithm}-master")
+        lib.publish(work / f"{env}-{algorithm}-master", f"{name}-master")
+
+
 def run_eval_command(args: argparse.Namespace) -> int:
     """Run ``evaluate``, ``table1`` or ``report``; returns the exit code."""
     if args.command == "report":
@@ -66,7 +89,8 @@ def run_eval_command(args: argparse.Namespace) -> int:
         envs = None if not args.envs else [e.strip() for e in args.envs.split(",") if e.strip()]
         md = table1(args.out, envs, quick=args.quick, library_root=args.library,
                     executor=args.executor, trials=args.trials, workers=args.workers,
-                    address=args.ray_address, seed=args.seed)
+                    address=args.ray_address, seed=args.seed,
+                    train_missing=train_env_entries, quiet=args.quiet)
         print(md.read_text())
         return 0
     from evaluation.evaluate import evaluate
@@ -81,7 +105,7 @@ def run_eval_command(args: argparse.Namespace) -> int:
     report = evaluate(str(args.library), {"lts": parse_reference(args.skills),
                                           "diayn": parse_reference(args.baseline)},
                       masters, config, executor=args.executor, workers=args.workers,
-                      address=args.ray_address)
+                      address=args.ray_address, progress=None if args.quiet else "evaluate")
     write_report({report["env"]: report}, args.out,
                  extra={"wall_seconds": time.perf_counter() - start})
     print((args.out / "report.md").read_text())

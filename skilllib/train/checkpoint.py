@@ -11,18 +11,35 @@ import json
 import random
 import shutil
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from skilllib.envs import SkillObservationWrapper
 
-if TYPE_CHECKING:
-    from skilllib.trainer import SkillTrainer
-
 __all__ = ["load_checkpoint", "save_checkpoint"]
+
+
+
+class Checkpointable(Protocol):
+    """What a checkpoint reads and restores (a :class:`skilllib.train.SkillTrainer`).
+
+    A protocol rather than the trainer class, so that this module does not import the trainer
+    that imports it.
+    """
+
+    model: OffPolicyAlgorithm
+    env: DummyVecEnv
+    discriminator: torch.nn.Module
+    objective: Any
+    metrics: dict[str, float]
+    metric_sums: dict[str, float]
+    metric_counts: dict[str, int]
+
 
 _BUFFER_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 _CLASSIC_ATTRS = ("state", "last_u", "steps_beyond_terminated")
@@ -101,7 +118,7 @@ def _set_env_state(env: gym.Env, state: dict[str, Any]) -> None:
             setattr(base, attr, state[attr])
 
 
-def save_checkpoint(trainer: SkillTrainer, folder: Path) -> None:
+def save_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     """Write ``model.pt``, ``buffer.npz`` and ``state.json`` into ``folder``, atomically."""
     model = trainer.model
     folder = Path(folder)
@@ -139,6 +156,8 @@ def save_checkpoint(trainer: SkillTrainer, folder: Path) -> None:
         "action_space_rng": model.action_space.np_random.bit_generator.state,
         "envs": [_env_state(env) for env in trainer.env.envs],
         "metrics": trainer.metrics,
+        "metric_sums": trainer.metric_sums,
+        "metric_counts": trainer.metric_counts,
     }
     (tmp / "state.json").write_text(json.dumps(state))
     old = folder.with_name(folder.name + ".old")
@@ -149,7 +168,7 @@ def save_checkpoint(trainer: SkillTrainer, folder: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def load_checkpoint(trainer: SkillTrainer, folder: Path) -> None:
+def load_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     """Restore a trainer built from the same config to the state saved in ``folder``."""
     folder = Path(folder)
     for name in ("model.pt", "buffer.npz", "state.json"):
@@ -185,6 +204,8 @@ def load_checkpoint(trainer: SkillTrainer, folder: Path) -> None:
         _set_env_state(env, env_state)
     model._last_obs = last_obs
     trainer.metrics.update(state["metrics"])
+    trainer.metric_sums.update(state["metric_sums"])
+    trainer.metric_counts.update(state["metric_counts"])
     trainer.objective.rng.bit_generator.state = state["objective_rng"]
     model.action_space.np_random.bit_generator.state = state["action_space_rng"]
     kind, key, *rest = state["numpy_global"]

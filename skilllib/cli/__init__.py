@@ -16,16 +16,16 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from skilllib.cli_eval import add_eval_commands, run_eval_command
-from skilllib.cli_library import add_library_commands, run_library_command
-from skilllib.cli_meta import add_meta_commands, run_meta_command
-from skilllib.config import SkillConfig, field_docs
+from skilllib.cli.evaluation import add_eval_commands, run_eval_command
+from skilllib.cli.library import add_library_commands, run_library_command
+from skilllib.cli.meta import add_meta_commands, run_meta_command
 from skilllib.errors import (
     InvalidInputError,
     InvalidNameError,
     SkillLibraryError,
     VersionNotFoundError,
 )
+from skilllib.train.config import SkillConfig, field_docs
 
 __all__ = ["main"]
 
@@ -99,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from skilllib.trainer import CONFIG_FILE, SkillTrainer  # torch is only needed from here
+    from skilllib.train.trainer import CONFIG_FILE, SkillTrainer  # torch is only needed from here
 
     given = {
         f.name: getattr(args, f.name)

@@ -3,7 +3,7 @@
 DIAYN is LTS with ``p_transition = 0``: one code path, two configurations. The rollout loop and
 the SAC update are SB3's; the skill-specific parts enter through the skill-conditioning
 observation wrapper (latent sampling) and the replay buffer's batch hook
-(:class:`skilllib.objective.SkillObjective`: discriminator, relabelling, reward).
+(:class:`skilllib.train.objective.SkillObjective`: discriminator, relabelling, reward).
 """
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from skilllib.checkpoint import load_checkpoint, save_checkpoint
-from skilllib.config import SkillConfig
-from skilllib.discrete_sac import DiscreteSAC
-from skilllib.discriminator import Discriminator
 from skilllib.envs import SkillObservationWrapper, env_info, make_env
-from skilllib.objective import SkillObjective, SkillReplayBuffer
 from skilllib.seeding import seed_everything
+from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
+from skilllib.train.config import SkillConfig
+from skilllib.train.discrete_sac import DiscreteSAC
+from skilllib.train.discriminator import Discriminator
+from skilllib.train.objective import SkillObjective, SkillReplayBuffer
 
 __all__ = ["SkillTrainer", "make_skill_vec_env"]
 
@@ -60,6 +60,9 @@ class SkillTrainer:
         self.config = config
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.metrics: dict[str, float] = {}
+        # train/* metrics are means over all of training: sums and counts survive a resume
+        self.metric_sums: dict[str, float] = {}
+        self.metric_counts: dict[str, int] = {}
         seed_everything(config.seed)
         self.env = make_skill_vec_env(config)
         self.obs_dim = int(self.env.observation_space.shape[0]) - config.n_skills
@@ -113,7 +116,9 @@ class SkillTrainer:
         self.model.replay_buffer.batch_hook = self.objective
 
     def _record(self, key: str, value: float) -> None:
-        self.metrics[key] = value
+        self.metric_sums[key] = self.metric_sums.get(key, 0.0) + value
+        self.metric_counts[key] = self.metric_counts.get(key, 0) + 1
+        self.metrics[key] = self.metric_sums[key] / self.metric_counts[key]
         self.model.logger.record_mean(key, value)
 
     @property

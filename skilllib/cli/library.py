@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from skilllib.errors import SkillLibraryError
-from skilllib.store import SkillLibrary, parse_reference
+from skilllib.store import SkillLibrary, parse_reference, validate_name
 
 __all__ = ["add_library_commands", "run_library_command"]
 
@@ -126,8 +126,15 @@ def _run(lib: SkillLibrary, args: argparse.Namespace) -> int:
 def run_library_command(args: argparse.Namespace) -> int:
     """Run ``export``, ``library ...`` or ``run``; returns the exit code."""
     if args.command == "export":
+        import tempfile
+
+        from export import export_run  # torch: only this command needs it
+
         lib = SkillLibrary(args.library)
-        version = lib.publish(args.run_dir, args.name, aliases=args.alias)
+        validate_name(args.name)  # before the export's work
+        with tempfile.TemporaryDirectory() as exported:
+            export_run(args.run_dir, exported)
+            version = lib.publish(exported, args.name, aliases=args.alias)
         print(json.dumps({"name": args.name, "version": version, "library": str(args.library)}))
         return 0
     lib = _library(args)

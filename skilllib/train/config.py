@@ -12,7 +12,7 @@ from typing import Any
 
 from skilllib.envs import ENVS
 from skilllib.latents import validate_mixes
-from skilllib.rewards import REWARDS
+from skilllib.train.rewards import REWARDS
 
 __all__ = ["ALGORITHMS", "SkillConfig", "field_docs"]
 

@@ -1,0 +1,149 @@
+"""SkillObjective, the heart of LTS: discriminator step, hindsight relabelling, reward at sampling."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+from skilllib.latents import sample_latents
+from skilllib.train.discriminator import Discriminator, soft_cross_entropy
+from skilllib.train.objective import SkillObjective, SkillReplayBuffer
+from skilllib.train.rewards import REWARDS
+
+OBS, N = 3, 4
+
+
+def _buffer(rows: int = 0, seed: int = 0) -> SkillReplayBuffer:
+    space = spaces.Box(-np.inf, np.inf, (OBS + N,), np.float32)
+    buffer = SkillReplayBuffer(4096, space, spaces.Box(-1, 1, (1,), np.float32), device="cpu")
+    rng = np.random.default_rng(seed)
+    for _ in range(rows):
+        z = np.eye(N, dtype=np.float32)[rng.integers(N)]
+        obs = np.concatenate([rng.normal(size=OBS).astype(np.float32), z])[None]
+        nxt = np.concatenate([rng.normal(size=OBS).astype(np.float32), z])[None]
+        buffer.add(obs, nxt, rng.uniform(-1, 1, (1, 1)), np.zeros(1), np.zeros(1), [{}])
+    return buffer
+
+
+def _batch(rows: int, z: np.ndarray, seed: int = 0, reward: float = 0.0) -> ReplayBufferSamples:
+    gen = torch.Generator().manual_seed(seed)
+    z = torch.as_tensor(z, dtype=torch.float32)
+    obs = torch.cat([torch.randn(rows, OBS, generator=gen), z], 1)
+    nxt = torch.cat([torch.randn(rows, OBS, generator=gen), z], 1)
+    return ReplayBufferSamples(obs, torch.zeros(rows, 1), nxt, torch.zeros(rows, 1),
+                               torch.full((rows, 1), reward), None)
+
+
+def _objective(buffer=None, **kw) -> SkillObjective:
+    torch.manual_seed(0)
+    disc = Discriminator(OBS, N, hidden=16, layers=2)
+    args = dict(n_skills=N, p_transition=1.0, mixes=(0.25, 0.5, 0.75), relabel_fraction=0.5,
+                seed=3)
+    args.update(kw)
+    return SkillObjective(disc, buffer if buffer is not None else _buffer(), **args)
+
+
+def _one_hot(rows: int, seed: int = 0) -> np.ndarray:
+    return np.eye(N, dtype=np.float32)[np.random.default_rng(seed).integers(N, size=rows)]
+
+
+def _expected_step(disc: Discriminator, lr: float, state, z) -> dict:
+    """One Adam step of the soft-label cross-entropy, done by hand on a copy."""
+    ref = copy.deepcopy(disc)
+    opt = torch.optim.Adam(ref.parameters(), lr=lr)
+    opt.zero_grad()
+    soft_cross_entropy(ref(state), z).backward()
+    opt.step()
+    return ref.state_dict()
+
+
+def test_discriminator_learns_from_the_collected_latents_never_relabelled_ones():
+    objective = _objective(relabel_fraction=1.0)
+    z = _one_hot(256)
+    batch = _batch(256, z)
+    expected = _expected_step(objective.discriminator, 5e-4, batch.next_observations[:, :OBS],
+                              batch.next_observations[:, OBS:])
+    out = objective(batch)
+    # every row was relabelled (to transitional latents: p_transition = 1), the update was not
+    assert not torch.equal(out.next_observations[:, OBS:], batch.next_observations[:, OBS:])
+    for key, value in objective.discriminator.state_dict().items():
+        torch.testing.assert_close(value, expected[key], rtol=0, atol=1e-7)
+
+
+def test_relabelled_rows_share_one_latent_in_obs_and_next_obs_at_the_asked_share():
+    objective = _objective(relabel_fraction=0.3)
+    rows = 20_000
+    batch = _batch(rows, _one_hot(rows))
+    out = objective(batch)
+    z, z_next = out.observations[:, OBS:], out.next_observations[:, OBS:]
+    torch.testing.assert_close(z, z_next, rtol=0, atol=0)
+    # the states are untouched
+    torch.testing.assert_close(out.observations[:, :OBS], batch.observations[:, :OBS])
+    torch.testing.assert_close(out.next_observations[:, :OBS], batch.next_observations[:, :OBS])
+    # originals are one-hot; relabels are transitional (p_transition = 1), so they are countable
+    relabelled = (z.max(1).values < 0.999).float().mean().item()
+    assert relabelled == pytest.approx(0.3, abs=0.015)
+    assert set(np.round(np.unique(z[z.max(1).values < 0.999].numpy()), 4)) == {0, .25, .5, .75}
+
+
+@pytest.mark.parametrize("reward", sorted(REWARDS))
+def test_reward_is_the_reward_function_of_the_discriminator_on_next_state_and_relabelled_z(reward):
+    objective = _objective(reward=reward, alpha=0.7)
+    before = copy.deepcopy(objective.discriminator)
+    batch = _batch(512, _one_hot(512), reward=1e6)  # the env's stored reward must not leak
+    out = objective(batch)
+    with torch.no_grad():
+        log_q = before(batch.next_observations[:, :OBS])
+    expected = REWARDS[reward](log_q, out.next_observations[:, OBS:], 0.7).reshape(-1, 1)
+    torch.testing.assert_close(out.rewards, expected, rtol=0, atol=1e-6)
+    assert out.rewards.abs().max().item() < 100
+
+
+def test_primitive_only_trains_on_one_hot_rows_only():
+    objective = _objective(primitive_only=True, relabel_fraction=0.0)
+    mixed = np.concatenate([_one_hot(100), sample_latents(np.random.default_rng(1), 100, N, 1.0,
+                                                          (0.25, 0.5, 0.75))])
+    batch = _batch(200, mixed)
+    expected = _expected_step(objective.discriminator, 5e-4, batch.next_observations[:100, :OBS],
+                              batch.next_observations[:100, OBS:])
+    objective(batch)
+    for key, value in objective.discriminator.state_dict().items():
+        torch.testing.assert_close(value, expected[key], rtol=0, atol=1e-7)
+
+    # a batch without any primitive row leaves the discriminator as it was
+    only_mixed = _batch(100, mixed[100:])
+    before = copy.deepcopy(objective.discriminator.state_dict())
+    out = objective(only_mixed)
+    for key, value in objective.discriminator.state_dict().items():
+        torch.testing.assert_close(value, before[key], rtol=0, atol=0)
+    assert out.rewards.shape == (100, 1)
+
+
+def test_extra_discriminator_updates_draw_raw_batches_from_the_buffer():
+    buffer = _buffer(rows=500)
+    objective = _objective(buffer=buffer, disc_updates=3)
+    calls = []
+    objective_call = objective.__call__
+    buffer.batch_hook = lambda b: calls.append(1) or objective_call(b)  # would recurse if hooked
+    objective(_batch(64, _one_hot(64)))
+    state = objective.optimizer.state_dict()["state"]
+    assert {int(s["step"]) for s in state.values()} == {3}
+    assert calls == []  # the extra batches came from sample_raw, not through the hook
+
+
+def test_metrics_are_recorded_per_batch():
+    seen: dict[str, list[float]] = {}
+    objective = _objective(record=lambda k, v: seen.setdefault(k, []).append(v))
+    z = np.eye(N, dtype=np.float32)[np.arange(256) % N]
+    batch = _batch(256, z)
+    with torch.no_grad():
+        log_q = objective.discriminator(batch.next_observations[:, :OBS])
+    accuracy = (log_q.argmax(1) == torch.as_tensor(z).argmax(1)).float().mean().item()
+    loss = soft_cross_entropy(log_q, torch.as_tensor(z)).item()
+    objective(batch)
+    assert seen["train/discriminator_accuracy"] == [pytest.approx(accuracy)]
+    assert seen["train/discriminator_loss"] == [pytest.approx(loss, rel=1e-6)]
+    assert len(seen["train/intrinsic_reward"]) == 1

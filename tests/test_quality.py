@@ -1,0 +1,48 @@
+"""skilllib.quality by hand: made-up discriminators whose answers are known."""
+
+import numpy as np
+import pytest
+
+from skilllib.quality import primitive_accuracy, share_metrics, transition_quality
+
+
+def _still(obs, z):
+    return np.zeros((len(obs), 1), np.float32)
+
+
+def test_share_metrics_by_hand():
+    rigid = [0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1]  # flat, one jump, flat
+    m = share_metrics(rigid)
+    # |s_k - k/10| = 0, .1, .2, .3, .4, .5, .4, .3, .2, .1, 0
+    assert m["calibration_error"] == pytest.approx(2.5 / 11)
+    assert m["largest_jump"] == 1.0 and m["monotone"]
+    ideal = share_metrics(np.arange(11) / 10)
+    assert ideal["calibration_error"] == pytest.approx(0, abs=1e-12)
+    assert ideal["largest_jump"] == pytest.approx(0.1)
+    assert not share_metrics([0, 0.5, 0.3, 1])["monotone"]
+    with pytest.raises(ValueError, match="shape"):
+        share_metrics([0.5])
+
+
+def test_primitive_accuracy_of_a_discriminator_that_always_says_skill_two():
+    def always_two(states):
+        log_q = np.full((len(states), 4), np.log(0.1), np.float32)
+        log_q[:, 2] = np.log(0.7)
+        return log_q
+
+    acc = primitive_accuracy(_still, always_two, "pendulum", 4, episodes=1, horizon=60)
+    assert acc["per_skill_accuracy"] == [0.0, 0.0, 1.0, 0.0]
+    assert acc["accuracy"] == 0.25
+
+
+def test_transition_quality_of_an_undecided_discriminator():
+    def uniform(states):
+        return np.full((len(states), 3), np.log(1 / 3), np.float32)
+
+    out = transition_quality(_still, uniform, "pendulum", 3, K=10, episodes=1, horizon=60)
+    assert sorted(out["pairs"]) == ["0-1", "0-2", "1-2"]
+    for pair in out["pairs"].values():
+        np.testing.assert_allclose(pair["shares"], 0.5, atol=1e-6)
+    # |0.5 - k/10| summed over k = 0..10 is 3.0
+    assert out["calibration_error"] == pytest.approx(3.0 / 11, abs=1e-6)
+    assert out["largest_jump"] == pytest.approx(0.0, abs=1e-6)
