@@ -1,12 +1,21 @@
-"""The spectral-clustering judge of the Table 1 protocol.
+"""The spectral-clustering judges of the Table 1 protocol.
 
-References (segments of each primitive skill run alone) and the segments to judge are clustered
-together by sklearn ``SpectralClustering`` on a sparse k-nearest-neighbours affinity (memory
-grows with n·k, not n²), features standardised by the references' mean and std, into
-``N + n_other`` clusters. A cluster maps to the skill holding the majority of its references
-if it holds at least ``min_reference_share`` of that skill's references; otherwise to -1 (no
-skill). A skill may own several clusters: forcing N + 1 clusters on N well-separated skills
-splits one of them, and a one-to-one matching would then fail half of it.
+:class:`SpectralJudge` (the default) is inductive: ``fit`` clusters the references alone
+(segments of each primitive skill run alone) with sklearn ``SpectralClustering`` on a sparse
+k-nearest-neighbours affinity, features standardised by the references' mean and std, into
+``N + n_other`` clusters. A cluster maps to the skill holding the majority of its references if
+it holds at least ``min_reference_share`` of that skill's references, otherwise to -1; a skill
+may own several clusters (forcing N + 1 clusters on N separated skills splits one). Purity, the
+share of references whose cluster maps to their own skill, is fixed here, before any trial.
+
+``label`` then judges each segment on its own: its ``n_neighbors`` nearest references vote with
+their clusters' skills, and the winner needs ``vote_share`` of the votes; a segment whose mean
+distance to those neighbours exceeds the ``outlier_quantile`` of the references' own
+leave-one-out distances lies outside every skill and is -1 (no skill). One segment's label never
+depends on the others, so a random ending that resembles no primitive fails.
+
+:class:`TransductiveJudge` is the earlier protocol, kept as an ablation: references and the
+segments to judge are clustered together, so labels (and purity) move with the trials.
 """
 
 from __future__ import annotations
@@ -15,14 +24,24 @@ import warnings
 
 import numpy as np
 from sklearn.cluster import SpectralClustering
+from sklearn.neighbors import NearestNeighbors
 
-__all__ = ["NO_SKILL", "SpectralJudge"]
+__all__ = ["JUDGES", "NO_SKILL", "SpectralJudge", "TransductiveJudge", "make_judge"]
 
 NO_SKILL = -1
 
 
-class SpectralJudge:
-    """Labels segments with the skill whose references they cluster with (-1: none)."""
+def _check_references(x: np.ndarray, y: np.ndarray, n_skills: int) -> None:
+    if x.ndim != 2 or y.shape != (len(x),):
+        raise ValueError(f"references must be (n, d) with labels (n,), got {x.shape}, {y.shape}")
+    if len(x) < 2:
+        raise ValueError(f"the judge needs at least 2 references, got {len(x)}")
+    if y.min() < 0 or y.max() >= n_skills:
+        raise ValueError(f"reference labels must lie in 0..{n_skills - 1}")
+
+
+class _ClusteredReferences:
+    """What both judges share: settings, standardisation and the cluster -> skill map."""
 
     def __init__(self, n_skills: int, n_other: int = 1, random_state: int = 0,
                  n_neighbors: int = 20, min_reference_share: float = 0.1):
@@ -36,45 +55,33 @@ class SpectralJudge:
         self.min_reference_share = float(min_reference_share)
         self.purity: float | None = None
         self.cluster_to_skill: np.ndarray | None = None
+        self.missing_skills: list[int] = []
 
-    def fit(self, reference_features: np.ndarray, reference_labels: np.ndarray) -> SpectralJudge:
-        """Keep the references (n, d) and their skill labels (n,); purity of them alone."""
-        x = np.asarray(reference_features, dtype=np.float64)
-        y = np.asarray(reference_labels)
-        if x.ndim != 2 or y.shape != (len(x),):
-            raise ValueError(f"references must be (n, d) with labels (n,), got {x.shape}, {y.shape}")
-        missing = sorted(set(range(self.n_skills)) - set(y.tolist()))
-        if missing:
-            raise ValueError(f"no references for skills {missing}")
-        if y.min() < 0 or y.max() >= self.n_skills:
-            raise ValueError(f"reference labels must lie in 0..{self.n_skills - 1}")
+    def _standardise_fit(self, x: np.ndarray, y: np.ndarray) -> None:
+        _check_references(x, y, self.n_skills)
+        # a skill without references (its every episode ended early) can never be judged
+        self.missing_skills = sorted(set(range(self.n_skills)) - set(y.tolist()))
         self.mean_ = x.mean(axis=0)
-        self.scale_ = np.where(x.std(axis=0) > 1e-12, x.std(axis=0), 1.0)
+        std = x.std(axis=0)
+        self.scale_ = np.where(std > 1e-12, std, 1.0)
         self.references_, self.reference_labels_ = x, y
-        self.label(np.zeros((0, x.shape[1])))
-        return self
+
+    def _standardise(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.mean_) / self.scale_
 
     def _cluster(self, x: np.ndarray) -> np.ndarray:
-        n_clusters = self.n_skills + self.n_other
         model = SpectralClustering(
-            n_clusters=n_clusters, affinity="nearest_neighbors",
-            n_neighbors=min(self.n_neighbors, len(x) - 1), assign_labels="cluster_qr",
-            random_state=self.random_state, n_jobs=1,
+            n_clusters=min(self.n_skills + self.n_other, len(x) - 1),
+            affinity="nearest_neighbors", n_neighbors=min(self.n_neighbors, len(x) - 1),
+            assign_labels="cluster_qr", random_state=self.random_state, n_jobs=1,
         )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "graph is not fully connected" on separated blobs
             return model.fit_predict(x)
 
-    def label(self, features: np.ndarray) -> np.ndarray:
-        """Skill index of each segment (m, d), -1 where its cluster belongs to no skill."""
-        if not hasattr(self, "references_"):
-            raise RuntimeError("fit the judge on references first")
-        f = np.asarray(features, dtype=np.float64).reshape(-1, self.references_.shape[1])
-        x = (np.concatenate([self.references_, f]) - self.mean_) / self.scale_
-        clusters = self._cluster(x)
-        n_ref = len(self.references_)
-        ref_clusters = clusters[:n_ref]
-        n_clusters = self.n_skills + self.n_other
+    def _map_clusters(self, ref_clusters: np.ndarray) -> np.ndarray:
+        """Cluster -> skill by majority of its references (-1 where no skill holds enough)."""
+        n_clusters = int(ref_clusters.max()) + 1
         counts = np.zeros((n_clusters, self.n_skills), dtype=np.int64)
         np.add.at(counts, (ref_clusters, self.reference_labels_), 1)
         per_skill = np.bincount(self.reference_labels_, minlength=self.n_skills)
@@ -87,4 +94,91 @@ class SpectralJudge:
                 mapping[c] = skill
         self.cluster_to_skill = mapping
         self.purity = float(np.mean(mapping[ref_clusters] == self.reference_labels_))
-        return mapping[clusters[n_ref:]]
+        return mapping
+
+    def _features(self, features: np.ndarray) -> np.ndarray:
+        if not hasattr(self, "references_"):
+            raise RuntimeError("fit the judge on references first")
+        return np.asarray(features, dtype=np.float64).reshape(-1, self.references_.shape[1])
+
+
+class SpectralJudge(_ClusteredReferences):
+    """Inductive: clusters fixed on the references; each segment labelled by its neighbours."""
+
+    kind = "inductive"
+
+    def __init__(self, n_skills: int, n_other: int = 1, random_state: int = 0,
+                 n_neighbors: int = 20, min_reference_share: float = 0.1,
+                 vote_share: float = 0.8, outlier_quantile: float = 0.99):
+        super().__init__(n_skills, n_other, random_state, n_neighbors, min_reference_share)
+        if not 0.5 < vote_share <= 1 or not 0 < outlier_quantile <= 1:
+            raise ValueError(f"bad judge settings: vote_share={vote_share} must lie in (0.5, 1], "
+                             f"outlier_quantile={outlier_quantile} in (0, 1]")
+        self.vote_share, self.outlier_quantile = float(vote_share), float(outlier_quantile)
+
+    def fit(self, reference_features: np.ndarray, reference_labels: np.ndarray) -> SpectralJudge:
+        """Cluster the references (n, d) of skills (n,) alone; fixes purity and the radius."""
+        x = np.asarray(reference_features, dtype=np.float64)
+        y = np.asarray(reference_labels)
+        self._standardise_fit(x, y)
+        z = self._standardise(x)
+        self.reference_clusters_ = self._cluster(z)
+        self.reference_skills_ = self._map_clusters(self.reference_clusters_)[
+            self.reference_clusters_]
+        self.k_ = min(self.n_neighbors, len(z) - 1)
+        self.index_ = NearestNeighbors(n_neighbors=self.k_).fit(z)
+        # leave-one-out: each reference's k nearest other references
+        distances, _ = self.index_.kneighbors(z, n_neighbors=self.k_ + 1)
+        self.reference_radius_ = distances[:, 1:].mean(axis=1)
+        self.radius_ = float(np.quantile(self.reference_radius_, self.outlier_quantile))
+        return self
+
+    def label(self, features: np.ndarray) -> np.ndarray:
+        """Skill index of each segment (m, d); -1 for no clear majority or too far away."""
+        f = self._features(features)
+        if len(f) == 0:
+            return np.zeros(0, dtype=np.int64)
+        distances, neighbours = self.index_.kneighbors(self._standardise(f))
+        votes = self.reference_skills_[neighbours]  # (m, k) skills, -1 for unmapped clusters
+        counts = np.stack([(votes == s).sum(axis=1) for s in range(self.n_skills)], axis=1)
+        winner = counts.argmax(axis=1)
+        clear = counts.max(axis=1) >= self.vote_share * self.k_
+        near = distances.mean(axis=1) <= self.radius_
+        return np.where(clear & near, winner, NO_SKILL).astype(np.int64)
+
+
+class TransductiveJudge(_ClusteredReferences):
+    """The ablation: references and segments clustered together; purity moves with them."""
+
+    kind = "transductive"
+
+    def fit(self, reference_features: np.ndarray, reference_labels: np.ndarray
+            ) -> TransductiveJudge:
+        """Keep the references (n, d) and their labels (n,); purity of them clustered alone."""
+        x = np.asarray(reference_features, dtype=np.float64)
+        y = np.asarray(reference_labels)
+        self._standardise_fit(x, y)
+        self.label(np.zeros((0, x.shape[1])))
+        return self
+
+    def label(self, features: np.ndarray) -> np.ndarray:
+        """Cluster references and segments (m, d) together; a segment takes its cluster's skill."""
+        f = self._features(features)
+        x = self._standardise(np.concatenate([self.references_, f]))
+        clusters = self._cluster(x)
+        n_ref = len(self.references_)
+        mapping = self._map_clusters(clusters[:n_ref])
+        if len(mapping) <= clusters.max():  # a cluster of segments only
+            mapping = np.concatenate([mapping, np.full(clusters.max() + 1 - len(mapping),
+                                                       NO_SKILL)])
+        return mapping[clusters[n_ref:]].astype(np.int64)
+
+
+JUDGES = {"inductive": SpectralJudge, "transductive": TransductiveJudge}
+
+
+def make_judge(kind: str, n_skills: int, random_state: int = 0, **settings):
+    """A judge by name: ``inductive`` (default protocol) or ``transductive`` (ablation)."""
+    if kind not in JUDGES:
+        raise ValueError(f"unknown judge {kind!r}; known: {', '.join(JUDGES)}")
+    return JUDGES[kind](n_skills, random_state=random_state, **settings)

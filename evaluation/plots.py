@@ -3,6 +3,8 @@
 - ``skills_boxplot.png``: per-skill feature box plots (paper Fig. 2)
 - ``smooth_transition.png``: the feature over time along a smooth transition (Fig. 3)
 - ``transition_curves.png``: mean feature along ω_i -> ω_j, LTS vs DIAYN (Fig. 5)
+- ``transition_shares.png``: the discriminator's share q(ω_j) / (q(ω_i) + q(ω_j)) along
+  k = 0..K, mean and spread over every pair, LTS beside DIAYN, with the ideal diagonal k/K
 - ``tsne.png``: 2-D t-SNE of primitive states coloured by skill, transitions drawn over (Fig. 8)
 """
 
@@ -81,6 +83,29 @@ def transition_curves(report: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def transition_shares(report: dict, path: Path) -> None:
+    plt = _pyplot()
+    shares = report.get("transition_shares", {})
+    algs = [a for a in ("lts", "diayn") if a in shares]
+    fig, axes = plt.subplots(1, max(1, len(algs)), figsize=(4.5 * max(1, len(algs)), 3.8),
+                             squeeze=False, sharey=True)
+    for ax, alg in zip(axes[0], algs):
+        curves = np.asarray([p["shares"] for p in shares[alg]["pairs"].values()])
+        k = np.arange(curves.shape[1]) / (curves.shape[1] - 1)
+        ax.plot(k, k, color="gray", linestyle="--", label="ideal k/K")
+        ax.fill_between(k, curves.min(axis=0), curves.max(axis=0), alpha=0.25,
+                        label="range over pairs")
+        ax.plot(k, curves.mean(axis=0), marker="o", label="mean over pairs")
+        ax.set_title(f"{alg.upper()}: calibration {shares[alg]['calibration_error']:.2f}, "
+                     f"jump {shares[alg]['largest_jump']:.2f}", fontsize=9)
+        ax.set_xlabel("latent z_{i,j,k}: k/K")
+        ax.legend(fontsize=7)
+    axes[0][0].set_ylabel("q(ω_j) / (q(ω_i) + q(ω_j))")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def tsne(report: dict, path: Path) -> None:
     from sklearn.manifold import TSNE
 
@@ -89,7 +114,7 @@ def tsne(report: dict, path: Path) -> None:
     fig, axes = plt.subplots(1, len(algs), figsize=(5 * len(algs), 4.5), squeeze=False)
     for ax, alg in zip(axes[0], algs):
         groups = [np.asarray(s) for s in report["tsne_states"][alg]]
-        traces = [np.asarray(r["state_trace"])[::10] for r in report["records"]
+        traces = [np.asarray(r["state_trace"]) for r in report["records"]
                   if r["algorithm"] == alg and r["controller"] == "smooth" and "state_trace" in r]
         traces = traces[:2]
         points = np.concatenate(groups + traces)
@@ -116,6 +141,7 @@ FIGURES = {
     "skills_boxplot.png": skills_boxplot,
     "smooth_transition.png": smooth_transition,
     "transition_curves.png": transition_curves,
+    "transition_shares.png": transition_shares,
     "tsne.png": tsne,
 }
 

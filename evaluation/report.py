@@ -25,7 +25,44 @@ def _pct(cell: dict | None) -> str:
         return "—"
     low, high = cell["wilson95_pct"]
     flag = " ⚠" if cell["unreliable"] else ""
-    return f"{cell['success_pct']:.1f} [{low:.0f}, {high:.0f}]{flag}"
+    seeds = ""
+    if len(cell.get("per_library_pct", {})) > 1:
+        lo, hi = cell["per_library_range_pct"]
+        seeds = f" seeds {lo:.0f}–{hi:.0f}"
+    return f"{cell['success_pct']:.1f} [{low:.0f}, {high:.0f}]{seeds}{flag}"
+
+
+def _table_rows(document: dict[str, Any], key: str = "cells", judge: str | None = None
+                ) -> list[str]:
+    rows = []
+    for env, report in document["envs"].items():
+        source = report[key] if judge is None else report.get(key, {}).get(judge)
+        if source is None:
+            continue
+        cells = {(c["algorithm"], c["controller"]): c for c in source}
+        row = [env if judge is None else f"{env} ({judge} judge)"]
+        for alg in ("diayn", "lts"):
+            for controller in CONTROLLER_ORDER:
+                cell = cells.get((alg, controller))
+                row.append(f"{_pct(cell)} ({_paper(cell)})")
+        trials = sorted({c["trials"] for c in source})
+        row.append(", ".join(str(t) for t in trials))
+        rows.append("| " + " | ".join(row) + " |")
+    return rows
+
+
+def _protocol(document: dict[str, Any]) -> list[str]:
+    """The protocol's numbers, from the first env's TrialConfig."""
+    report = next(iter(document["envs"].values()), None)
+    if report is None:
+        return []
+    c = report["config"]
+    return [f"- protocol: warmup {c['warmup']} steps of ω_i, then {c['horizon']} steps under the "
+            f"controller (a decision every {c['hold']}); the last {c['window']} steps are judged "
+            f"as {c['sub_windows']} sub-windows of {c['window'] // c['sub_windows']} steps, every "
+            f"one of which must be labelled j; an episode that terminates early fails; judge: "
+            f"{report.get('judge', 'inductive')}, references {c['reference_episodes']} episodes "
+            f"per primitive, K = {c['K']}"]
 
 
 def _paper(cell: dict | None) -> str:
@@ -39,25 +76,38 @@ def markdown(document: dict[str, Any]) -> str:
               f"- run time (training and trials, before figures): "
               f"{document.get('wall_seconds', float('nan')):.1f} s",
               f"- executor: {document.get('executor', '?')}"]
+    lines += _protocol(document)
     for note in document.get("notes", []):
         lines.append(f"- note: {note}")
     lines += ["", "## Table 1: transition success % [Wilson 95%] (paper's value in brackets)", "",
               "| env | DIAYN random | smooth | master | LTS random | smooth | master | trials/cell |",
               "|---|---|---|---|---|---|---|---|"]
+    lines += _table_rows(document)
+    lines += ["", "⚠: judge purity below 0.9 for a library of the cell; the cell is unreliable. "
+              "With several seeds, a cell pools their trials and shows the per-seed range.", ""]
+    ablation = [row for judge in ("transductive", "inductive")
+                for row in _table_rows(document, "ablation_cells", judge)]
+    if ablation:
+        lines += ["### Ablation: the other judge on the same trials", "",
+                  "| env | DIAYN random | smooth | master | LTS random | smooth | master | "
+                  "trials/cell |", "|---|---|---|---|---|---|---|---|", *ablation, ""]
+    lines += ["### Judged sub-windows labelled \"no skill\" % / trials terminated early %", "",
+              "| env | DIAYN random | smooth | master | LTS random | smooth | master |",
+              "|---|---|---|---|---|---|---|"]
     for env, report in document["envs"].items():
         cells = {(c["algorithm"], c["controller"]): c for c in report["cells"]}
         row = [env]
         for alg in ("diayn", "lts"):
             for controller in CONTROLLER_ORDER:
                 cell = cells.get((alg, controller))
-                row.append(f"{_pct(cell)} ({_paper(cell)})")
-        trials = sorted({c["trials"] for c in report["cells"]})
-        row.append(", ".join(str(t) for t in trials))
+                row.append("—" if cell is None else
+                           f"{cell['no_skill_pct']:.0f} / {cell['terminated_pct']:.0f}")
         lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "⚠: judge purity below 0.9 for that library; the cell is unreliable.", ""]
+    lines.append("")
     lines += ["## Judge, diversity, smoothness", "",
-              "| env | library | judge purity | between-skill var | within-skill var | "
-              "largest relative jump (Fig. 5) | mean final q(target) random/smooth/master |",
+              "| env | library | judge purity (references alone) | between-skill var | "
+              "within-skill var | share calibration error / largest jump | "
+              "mean final q(target) random/smooth/master |",
               "|---|---|---|---|---|---|---|"]
     for env, report in document["envs"].items():
         for alg, lib in report["libraries"].items():
@@ -65,11 +115,17 @@ def markdown(document: dict[str, Any]) -> str:
             posts = {c["controller"]: c["mean_final_target_posterior"] for c in report["cells"]
                      if c["algorithm"] == alg}
             post = " / ".join(f"{posts[c]:.2f}" if c in posts else "—" for c in CONTROLLER_ORDER)
+            versions = lib.get("versions", [lib["version"]])
+            name = lib["name"]
+            purity = ", ".join(f"{report['judge_purity'][f'{name}@{v}']:.3f}" for v in versions)
+            share = report.get("transition_shares", {}).get(alg)
+            share_text = "—" if share is None else (
+                f"{share['calibration_error']:.3f} / {share['largest_jump']:.3f}")
             lines.append(
-                f"| {env} | {lib['name']}@{lib['version']} ({lib['training_steps']} steps) | "
-                f"{report['judge_purity'][alg]:.3f} | {div['between_skill_variance']:.4g} | "
-                f"{div['within_skill_variance']:.4g} | {report['smoothness'][alg]:.3f} | "
-                f"{post} |")
+                f"| {env} | {lib['name']}@{','.join(map(str, versions))} "
+                f"({lib['training_steps']} steps) | {purity} | "
+                f"{div['between_skill_variance']:.4g} | {div['within_skill_variance']:.4g} | "
+                f"{share_text} | {post} |")
     lines += ["", "## Figures", ""]
     for env in document["envs"]:
         for name in document.get("figures", {}).get(env, []):
@@ -114,14 +170,16 @@ def load_report(path: str | Path) -> dict[str, Any]:
 
 
 def rejudge(document: dict[str, Any], random_state: int = 0) -> dict[str, Any]:
-    """Label every stored record again from the stored references, and recompute the cells."""
-    from evaluation.evaluate import judge_records, summarise_cells
+    """Label every stored record again from the stored references, and recompute the cells
+    (and the other judge's ablation cells) with the report's judge."""
+    from evaluation.evaluate import ablation_cells, judged_cells
 
     for env, report in document["envs"].items():
-        purity = judge_records(report["records"], report["references"], report["n_skills"],
-                               random_state)
-        report["judge_purity"] = purity
-        report["cells"] = summarise_cells(report["records"], purity, env)
+        judge = report.get("judge", "inductive")
+        other = "transductive" if judge == "inductive" else "inductive"
+        args = (report["records"], report["references"], report["n_skills"], env)
+        report["ablation_cells"] = {other: ablation_cells(*args, other, random_state)}
+        report["cells"], report["judge_purity"] = judged_cells(*args, random_state, judge)
     return document
 
 

@@ -39,10 +39,12 @@ def _present(lib: SkillLibrary, env: str) -> bool:
 def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=None,
            executor: str = "process", trials: int | None = None, workers: int | None = None,
            address: str | None = None, seed: int = 0,
-           train_missing: Callable[..., None] | None = None, quiet: bool = False) -> Path:
+           train_missing: Callable[..., None] | None = None, quiet: bool = False,
+           judge: str = "inductive", versions: str = "latest") -> Path:
     """Run Table 1 for ``envs`` and write the report into ``out_dir``; returns report.md.
 
-    Unless ``quiet``, a progress bar per env runs on stderr over its trial chunks.
+    Unless ``quiet``, a progress bar per env runs on stderr over its trial chunks. ``versions``
+    "all" judges every version (seed) of each entry, pooled per cell; ``judge`` picks the judge.
     """
     start = time.perf_counter()
     envs = list(envs or TABLE1_ENVS)
@@ -77,12 +79,14 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
                 f"{env}: no trained skills in {source.root}; trained here with "
                 f"{budget['skill_steps']} env steps per skill set and {budget['meta_steps']} "
                 f"meta decisions per master (the paper trains far longer)")
-        refs = {k: (pattern.format(env=env), None) for k, pattern in ENTRIES.items()}
+        version = "all" if versions == "all" else None
+        refs = {k: (pattern.format(env=env), version if k in ("lts", "diayn") else None)
+                for k, pattern in ENTRIES.items()}
         reports[env] = evaluate(
             str(lib.root), {"lts": refs["lts"], "diayn": refs["diayn"]},
             {"lts": refs["lts_master"], "diayn": refs["diayn_master"]}, config,
             executor=executor, workers=workers, address=address,
-            progress=None if quiet else f"table1 {env}")
+            progress=None if quiet else f"table1 {env}", judge=judge)
         reports[env]["library_root"] = str(lib.root)
     write_report(reports, out, notes, {"wall_seconds": time.perf_counter() - start,
                                        "quick": quick})

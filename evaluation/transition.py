@@ -2,7 +2,10 @@
 
 A trial is an ordered pair (i, j), i ≠ j, and a seed: reset(seed); primitive ω_i for
 ``warmup`` steps; the controller then has ``horizon`` steps; the last ``window`` steps are the
-ending segment. All trials of one chunk run in one lockstep vector env (one batched ONNX call
+ending segment, split into ``sub_windows`` sub-windows of ``segment`` steps, each judged alone.
+A trial succeeds when every sub-window is labelled j (the ending "keeps the same label" as the
+target skill's own); an episode that terminates before the horizon fails. The judge's
+references are ``segment``-step windows of each primitive run alone. All trials of one chunk run in one lockstep vector env (one batched ONNX call
 per base step). :func:`run_trial_chunk` is the single task function that the serial, process
 and Ray executors all run; it takes and returns plain data.
 """
@@ -33,7 +36,6 @@ __all__ = ["CONTROLLERS", "MODES", "TrialConfig", "make_chunks", "reference_segm
            "run_trial_chunk"]
 
 CONTROLLERS = ("random", "smooth", "master")
-MIN_SEGMENT = 2  # fewer steps have no spread: such an episode has no segment to judge
 MODES = {"lts": "latent", "diayn": "weights"}
 
 
@@ -49,6 +51,8 @@ class TrialConfig:
     """base steps under the controller"""
     window: int = 100
     """base steps of the ending segment"""
+    sub_windows: int = 2
+    """sub-windows the ending segment is split into; each must carry the target's label"""
     hold: int = 50
     """base steps per controller decision"""
     K: int = 10
@@ -68,6 +72,15 @@ class TrialConfig:
             raise ValueError(f"warmup must be >= 0, got {self.warmup!r}")
         if self.window > self.horizon:
             raise ValueError(f"window={self.window} is longer than horizon={self.horizon}")
+        if self.sub_windows <= 0 or self.window % self.sub_windows:
+            raise ValueError(f"sub_windows={self.sub_windows} must divide window={self.window}")
+        if self.segment < 2:
+            raise ValueError(f"sub-windows of {self.segment} step have no spread to judge")
+
+    @property
+    def segment(self) -> int:
+        """Base steps of one sub-window, and of every reference segment."""
+        return self.window // self.sub_windows
 
     def dims(self, skills) -> list[int]:
         """The feature dims used for ``skills``: this config's, else the env registry's."""
@@ -144,30 +157,34 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
     records = []
     for b, seed in enumerate(seeds):
         trajectory = np.concatenate(trajectories[b])
-        segment = ending_segment(trajectory, config.window)
-        complete = len(segment) >= MIN_SEGMENT
-        features = segment_features(segment, feature_dims) if complete else None
+        # an episode that terminated before the horizon (a fallen CartPole) fails
+        complete = len(trajectory) == config.horizon
+        features = None
+        if complete:
+            ending = ending_segment(trajectory, config.window)
+            features = np.round(segment_features(windows(ending, config.segment), feature_dims),
+                                6).tolist()
         record = {
             "algorithm": chunk["algorithm"], "controller": chunk["controller"],
             "library": f"{skills.name}@{skills.version}", "start": i, "target": j, "seed": seed,
-            "base_steps": int(len(trajectory)), "segment_steps": int(len(segment)),
-            "complete": bool(complete),
-            "features": None if features is None else features.tolist(),
+            "base_steps": int(len(trajectory)), "complete": bool(complete),
+            "features": features,
             "final_posterior": [round(float(q), 6) for q in posteriors[b]],
         }
         if b == 0:  # one feature trace per chunk for the plots (Fig. 3, Fig. 8)
-            record["feature_trace"] = trajectory[:, feature_dims].round(5).tolist()
-            record["state_trace"] = trajectory.round(5).tolist()
+            record["feature_trace"] = trajectory[::2, feature_dims].round(4).tolist()
+            record["state_trace"] = trajectory[::10].round(4).tolist()
         records.append(record)
     vec.close()
     return records
 
 
 def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
-    """Segments of each primitive run alone: windows after the warmup, features and labels.
+    """Segments of each primitive run alone: ``segment``-step windows after the warmup.
 
-    An episode that ends before a window after its warmup gives its last ``window`` steps, or,
-    when shorter than a window (but at least ``MIN_SEGMENT`` steps), all of itself. Also returns the primitive rollouts' feature values per skill (for diversity and plots).
+    Only whole windows of live steps count; a skill whose every episode ends before one has no
+    references (the judge can then never name it). Also returns the primitive rollouts' feature
+    values and states per skill (for diversity and plots).
     """
     n = skills.num_skills
     length = config.warmup + config.horizon
@@ -181,10 +198,7 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
         for e in range(config.reference_episodes):
             alive = rollouts.alive[i, e]
             trajectory = rollouts.observations[i, e][alive]
-            segs = windows(trajectory, config.window, start=min(config.warmup, max(
-                0, len(trajectory) - config.window)))
-            if not len(segs) and len(trajectory) >= MIN_SEGMENT:
-                segs = trajectory[None]  # shorter than a window: the episode is its segment
+            segs = windows(trajectory, config.segment, start=config.warmup)
             if len(segs):
                 features.append(segment_features(segs, dims))
                 labels += [i] * len(segs)

@@ -1,14 +1,19 @@
 """Controllers behind one interface: ``reset(task)`` then ``act(meta_obs) -> meta_action``.
 
 Schedules follow the Table 1 protocol of DESIGN.md, at the meta env's decision points (one
-decision per ``hold`` base steps; ``ramp = horizon - window`` base steps of transition, then
-the target alone for the ``window``). For decision m (base step t = m·hold):
+decision per ``hold`` base steps). The ramp has ``D = (horizon - window) // hold`` decisions, so
+it ends at base step D·hold <= horizon - window, before the ending window starts; from decision
+D on, the target primitive runs alone, through the whole ending window. Both smooth controllers
+share one progress ``a_m = (m + 1) / (D + 1)`` for decisions m < D and ``a_m = 1`` from D on,
+so LTS and DIAYN get the same time on target:
 
-- LTS-smooth (latent mode): k_m = 1 + floor(t·K / ramp), capped at K, so z_{i,j,1} … z_{i,j,K}
-  are spread evenly over the ramp; ω_j (k = K) for the window.
-- DIAYN-smooth (weights mode): w_m = (1 - a_m)·e_i + a_m·e_j with a_m = min(1, (m+1)·hold/ramp),
-  a linear ramp that reaches e_j at the end of the ramp and holds it for the window.
-- random: (i, j, k) with k uniform in 0..K (latent), or w ~ Dirichlet(1) (weights), per decision.
+- LTS-smooth (latent mode): k_m = clip(round(a_m·K), 1, K - 1) during the ramp, the transitional
+  latents z_{i,j,1} … z_{i,j,K-1} in order and spread evenly; ω_j (k = K) from decision D.
+  (Default protocol: horizon 500, window 100, hold 50 -> D = 8, k = 1, 2, 3, 4, 6, 7, 8, 9.)
+- DIAYN-smooth (weights mode): w_m = (1 - a_m)·e_i + a_m·e_j, e_j from decision D.
+- LTS-random: (i, j, k) with k uniform in 1..K-1 per decision, transitional latents only (the
+  paper: "randomly choose transitional skills between two primitive skills").
+- DIAYN-random: w ~ Dirichlet(1) per decision.
 
 Weights are emitted as logits ``log w`` (floored at ``WEIGHT_FLOOR``), which the env softmaxes
 back to w.
@@ -60,7 +65,7 @@ class Controller:
 
 
 class RandomController(Controller):
-    """Random decisions: k uniform on the path start -> target, or Dirichlet(1) weights."""
+    """Random decisions: k uniform in 1..K-1 on the path start -> target, or Dirichlet(1)."""
 
     def __init__(self, mode: str, n_skills: int, K: int = 10, seed: int | None = None):
         super().__init__(mode, n_skills, K)
@@ -68,7 +73,8 @@ class RandomController(Controller):
 
     def _act(self, meta_obs: np.ndarray) -> np.ndarray:
         if self.mode == "latent":
-            return np.array([self.start, self.target, self.rng.integers(self.K + 1)], np.int64)
+            k = self.rng.integers(1, self.K) if self.K > 1 else 0
+            return np.array([self.start, self.target, k], np.int64)
         return weights_to_logits(self.rng.dirichlet(np.ones(self.n)))
 
 
@@ -83,14 +89,20 @@ class SmoothController(Controller):
         if hold <= 0:
             raise ValueError(f"hold must be > 0, got {hold}")
         self.hold, self.horizon, self.window = int(hold), int(horizon), int(window)
-        self.ramp = self.horizon - self.window
+        self.ramp_decisions = (self.horizon - self.window) // self.hold
+
+    @property
+    def target_step(self) -> int:
+        """The base step (after the warmup) from which the target primitive runs alone."""
+        return self.ramp_decisions * self.hold
 
     def schedule(self, decision: int) -> tuple[int, float]:
         """``(k, a)`` of one decision: the latent step and the weight on the target."""
-        t = decision * self.hold
-        k = self.K if t >= self.ramp else min(self.K, 1 + (t * self.K) // self.ramp)
-        a = min(1.0, (decision + 1) * self.hold / self.ramp)
-        return int(k), float(a)
+        d = self.ramp_decisions
+        if decision >= d:
+            return self.K, 1.0
+        a = (decision + 1) / (d + 1)
+        return int(np.clip(round(a * self.K), 1, max(1, self.K - 1))), float(a)
 
     def _act(self, meta_obs: np.ndarray) -> np.ndarray:
         k, a = self.schedule(self.decision)

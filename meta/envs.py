@@ -6,8 +6,9 @@ over them (an option in the sense of Sutton, Precup & Singh, with a fixed durati
 - ``latent`` mode (LTS): action ``MultiDiscrete([N, N, K+1])`` = (i, j, k) -> z_{i,j,k}; i = j
   means ω_i.
 - ``weights`` mode (DIAYN or any library): action ``Box(N)`` of logits -> softmax weights w; the
-  base action is ``Σ_n w_n π(s, ω_n)`` for Box actions, and for Discrete ones an action drawn
-  from (or the argmax of) the w-mixture of the primitives' action probabilities.
+  base action is ``Σ_n w_n π(s, ω_n)`` for Box actions, and for Discrete ones the argmax of the
+  w-mixture of the primitives' action probabilities (deterministic, as the skills act in latent
+  mode and for the judge's references), or a draw from it with ``discrete_mixture="sample"``.
 
 The meta observation is the base observation followed by the task's goal vector. With
 ``record=True`` each step's ``info["base_observations"]`` holds the hold's base observations.
@@ -73,7 +74,7 @@ class SkillMetaEnv(gym.Env):
         hold: int = 50,
         K: int = 10,
         horizon: int = 500,
-        discrete_mixture: str = "sample",
+        discrete_mixture: str = "argmax",
         env_kwargs: dict[str, Any] | None = None,
         record: bool = False,
     ):

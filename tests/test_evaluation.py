@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from evaluation import SpectralJudge, diversity, evaluate, render, wilson_interval, write_report
-from evaluation.evaluate import PURITY_FLOOR, summarise_cells
+from evaluation.evaluate import PURITY_FLOOR, judge_records, summarise_cells
+from evaluation.judge import NO_SKILL, TransductiveJudge, make_judge
 from evaluation.executors import run_chunks
 from evaluation.segments import ending_segment, segment_features, windows
 from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
@@ -19,20 +20,52 @@ def _blobs(rng, counts, spread=0.5):
                            for i, n in enumerate(counts)])
 
 
-def test_judge_on_separated_blobs_gives_the_constructed_rate():
-    rng = np.random.default_rng(0)
-    refs, labels = _blobs(rng, [60] * 4), np.repeat(np.arange(4), 60)
-    judge = SpectralJudge(4, random_state=0).fit(refs, labels)
+def _fitted(seed=0, per_skill=60):
+    rng = np.random.default_rng(seed)
+    refs, labels = _blobs(rng, [per_skill] * 4), np.repeat(np.arange(4), per_skill)
+    return SpectralJudge(4, random_state=0).fit(refs, labels), rng
+
+
+def test_inductive_judge_fixes_purity_from_references_and_labels_blobs():
+    judge, rng = _fitted()
     assert judge.purity == 1.0
-    # 30 segments that end at their target (skill 2), 10 at skill 1, and 30 in the middle of
-    # nowhere (a group larger than n_neighbors, so it forms the "other" cluster)
+    # segments at a reference centre get that skill; a blob between the skills, farther from
+    # every reference than the references lie from each other, is no skill
     segments = np.concatenate([CENTRES[2] + 0.5 * rng.normal(size=(30, 2)),
                                CENTRES[1] + 0.5 * rng.normal(size=(10, 2)),
                                np.array([5.0, 5.0]) + 0.3 * rng.normal(size=(30, 2))])
     labels_out = judge.label(segments)
-    assert np.mean(labels_out == 2) == pytest.approx(30 / 70)
-    assert np.all(labels_out[30:40] == 1) and np.all(labels_out[40:] == -1)
+    np.testing.assert_array_equal(labels_out, [2] * 30 + [1] * 10 + [NO_SKILL] * 30)
+    assert judge.purity == 1.0  # labelling never moves it
+
+
+def test_inductive_judge_rejects_a_far_away_blob_and_an_undecided_one():
+    judge, rng = _fitted()
+    far = np.array([40.0, -30.0]) + 0.5 * rng.normal(size=(25, 2))
+    assert np.all(judge.label(far) == NO_SKILL)
+    # halfway between two skills' references: no clear majority of votes, or too far
+    assert np.all(judge.label(np.array([[5.0, 0.0], [0.0, 5.0]])) == NO_SKILL)
+
+
+def test_one_segment_labelled_alone_equals_it_labelled_among_many():
+    judge, rng = _fitted()
+    many = np.concatenate([_blobs(rng, [250] * 4, spread=1.5),
+                           rng.uniform(-5, 15, size=(1000, 2))])
+    together = judge.label(many)
+    alone = np.array([judge.label(x[None])[0] for x in many[::37]])
+    np.testing.assert_array_equal(alone, together[::37])
+    assert {-1, 0, 1, 2, 3} == set(together.tolist())
+
+
+def test_transductive_judge_is_kept_as_the_ablation():
+    rng = np.random.default_rng(0)
+    refs, labels = _blobs(rng, [60] * 4), np.repeat(np.arange(4), 60)
+    judge = TransductiveJudge(4, random_state=0).fit(refs, labels)
     assert judge.purity == 1.0
+    segments = np.concatenate([CENTRES[2] + 0.5 * rng.normal(size=(30, 2)),
+                               np.array([5.0, 5.0]) + 0.3 * rng.normal(size=(30, 2))])
+    out = judge.label(segments)
+    assert np.all(out[:30] == 2) and np.all(out[30:] == NO_SKILL)
 
 
 def test_judge_overlapping_references_have_low_purity_and_are_flagged():
@@ -41,17 +74,69 @@ def test_judge_overlapping_references_have_low_purity_and_are_flagged():
     labels = np.repeat(np.arange(4), 60)
     judge = SpectralJudge(4).fit(refs, labels)
     assert judge.purity < PURITY_FLOOR
-    records = [{"algorithm": "lts", "controller": "smooth", "success": True, "target": 1,
-                "final_posterior": [0.25] * 4}]
-    (cell,) = summarise_cells(records, {"lts": judge.purity}, "pendulum")
+    records = [_record("pendulum/lts@1", 1, [1, 1])]
+    (cell,) = summarise_cells(records, {"pendulum/lts@1": judge.purity}, "pendulum")
     assert cell["unreliable"] and cell["success_pct"] == 100.0 and cell["paper_pct"] == 100
 
 
+def _record(library, target, labels, complete=True, algorithm="lts", controller="smooth"):
+    return {"algorithm": algorithm, "controller": controller, "library": library,
+            "target": target, "labels": labels, "complete": complete,
+            "success": complete and all(x == target for x in labels),
+            "final_posterior": [0.25] * 4}
+
+
+def test_success_needs_every_sub_window_on_target_and_an_unterminated_episode():
+    judge, rng = _fitted()
+    refs = {"lib@1": {"features": judge.references_.tolist(),
+                      "labels": judge.reference_labels_.tolist()}}
+    at = {s: (CENTRES[s] + 0.1).tolist() for s in range(4)}
+    records = [
+        {"library": "lib@1", "target": 2, "complete": True, "features": [at[2], at[2]]},
+        {"library": "lib@1", "target": 2, "complete": True, "features": [at[2], at[3]]},
+        {"library": "lib@1", "target": 2, "complete": True, "features": [at[1], at[2]]},
+        {"library": "lib@1", "target": 2, "complete": False, "features": None},
+    ]
+    purity = judge_records(records, refs, 4)
+    assert purity == {"lib@1": 1.0}
+    assert [r["labels"] for r in records] == [[2, 2], [2, 3], [1, 2], []]
+    assert [r["success"] for r in records] == [True, False, False, False]
+
+
+def test_pooled_seed_cell_arithmetic_by_hand():
+    records = ([_record("p/lts@1", 1, [1, 1])] * 3 + [_record("p/lts@1", 1, [1, -1])]
+               + [_record("p/lts@2", 1, [1, 1])] + [_record("p/lts@2", 1, [0, 0])] * 2
+               + [_record("p/lts@2", 1, [], complete=False)])
+    (cell,) = summarise_cells(records, {"p/lts@1": 0.95, "p/lts@2": 0.85}, "pendulum")
+    assert cell["trials"] == 8 and cell["successes"] == 4 and cell["success_pct"] == 50.0
+    assert cell["per_library_pct"] == {"p/lts@1": 75.0, "p/lts@2": 25.0}
+    assert cell["per_library_range_pct"] == [25.0, 75.0]
+    assert cell["wilson95_pct"] == pytest.approx([100 * x for x in wilson_interval(4, 8)])
+    assert cell["judge_purity"] == {"p/lts@1": 0.95, "p/lts@2": 0.85} and cell["unreliable"]
+    # 14 judged sub-windows, one of them "no skill"; one trial of eight terminated
+    assert cell["no_skill_pct"] == pytest.approx(100 / 14)
+    assert cell["terminated_pct"] == 12.5
+
+
 def test_judge_bad_input():
-    with pytest.raises(ValueError, match="no references for skills \\[3\\]"):
-        SpectralJudge(4).fit(np.zeros((3, 2)), np.array([0, 1, 2]))
+    with pytest.raises(ValueError, match="at least 2 references"):
+        SpectralJudge(4).fit(np.zeros((1, 2)), np.array([0]))
+    with pytest.raises(ValueError, match="labels must lie in 0..3"):
+        SpectralJudge(4).fit(np.zeros((3, 2)), np.array([0, 1, 4]))
     with pytest.raises(RuntimeError):
         SpectralJudge(4).label(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="vote_share"):
+        SpectralJudge(4, vote_share=0.4)
+    with pytest.raises(ValueError, match="unknown judge 'magic'"):
+        make_judge("magic", 4)
+
+
+def test_a_skill_without_references_is_never_named():
+    rng = np.random.default_rng(0)
+    refs, labels = _blobs(rng, [60, 60, 60, 0]), np.repeat(np.arange(3), 60)
+    judge = SpectralJudge(4).fit(refs, labels)
+    assert judge.missing_skills == [3]
+    assert np.all(judge.label(CENTRES[3] + 0.1 * rng.normal(size=(10, 2))) == NO_SKILL)
 
 
 @pytest.mark.parametrize("k, n, low, high", [(0, 10, 0.0, 0.27753), (5, 10, 0.23659, 0.76341),
@@ -79,7 +164,6 @@ def test_segment_features_and_windows():
     np.testing.assert_allclose(segment_features(trajectory[-4:], [1]), [16.0, np.std([13, 15, 17, 19])])
     assert windows(trajectory, 3).shape == (3, 3, 2)
     np.testing.assert_array_equal(ending_segment(trajectory, 4), trajectory[6:])
-    assert ending_segment(trajectory, 50).shape == (10, 2)  # shorter than a window: all of it
     with pytest.raises(ValueError):
         ending_segment(trajectory, 0)
     with pytest.raises(ValueError):
@@ -140,8 +224,12 @@ def test_report_renders_from_json_alone(two_libraries, tmp_path, capsys):
                  "--rejudge", "0"]) == 0
     rejudged = json.loads((tmp_path / "j" / "report.json").read_text())["envs"]["pendulum"]
     assert rejudged["cells"] == document["envs"]["pendulum"]["cells"]
-    assert [r["label"] for r in rejudged["records"]] == [
-        r["label"] for r in document["envs"]["pendulum"]["records"]]
+    assert [r["labels"] for r in rejudged["records"]] == [
+        r["labels"] for r in document["envs"]["pendulum"]["records"]]
+    assert rejudged["ablation_cells"] == document["envs"]["pendulum"]["ablation_cells"]
+    assert (moved / "pendulum_transition_shares.png").stat().st_size > 0
+    # the other judge as the report's judge: the ablation becomes the table and back
+    assert main(["report", "--from", str(tmp_path / "j" / "report.json"), "--rejudge", "0"]) == 0
 
 
 def test_evaluation_bad_input(published, tmp_path, tiny):
@@ -175,20 +263,32 @@ def test_table1_quick_runs_from_the_shipped_library(tmp_path):
     assert {(c["algorithm"], c["controller"]) for c in report["cells"]} == {
         (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
     assert all(c["trials"] == 12 for c in report["cells"])  # 12 ordered pairs x 1 trial
-    assert report["libraries"]["lts"]["master"]["name"] == "pendulum/lts-master"
+    lts = report["libraries"]["lts"]
+    assert lts["masters"] == {f"pendulum/lts@{lts['version']}": "pendulum/lts-master@1"}
+    assert set(report["judge_purity"]) == {f"pendulum/lts@{lts['version']}",
+                                           f"pendulum/diayn@{report['libraries']['diayn']['version']}"}
     assert not (tmp_path / "t1" / "library").exists() or not any(
         (tmp_path / "t1" / "library").iterdir())  # nothing had to be trained
     assert "| pendulum |" in md.read_text()
 
 
-def test_references_cover_skills_whose_episodes_end_early(published):
+def test_references_are_whole_live_windows_and_fallen_trials_fail(published):
     from evaluation.transition import reference_segments
+    from skilllib.rollout import rollout_latents
 
-    _, skills = published
-    cartpole = skills["cartpole"]  # barely trained: the pole falls long before 200 steps
-    config = TrialConfig(n_trials=1, reference_episodes=3)
+    lib, skills = published
+    cartpole = skills["cartpole"]  # barely trained: the pole falls within tens of steps
+    config = TrialConfig(n_trials=2, warmup=0, horizon=60, window=20, hold=10,
+                         reference_episodes=3)
     refs = reference_segments(cartpole, config)
-    assert set(refs["labels"].tolist()) == {0, 1, 2, 3}
-    assert refs["features"].shape == (len(refs["labels"]), 2)
-    judge = SpectralJudge(4).fit(refs["features"], refs["labels"])
-    assert 0.0 <= judge.purity <= 1.0
+    rollouts = rollout_latents(cartpole.act, "cartpole", np.eye(4, dtype=np.float32), 3,
+                               seed=config.seed + 7_000_000, horizon=60)
+    live = rollouts.alive.sum(axis=2)  # (skill, episode) live steps
+    expected = [int(sum(n // config.segment for n in live[i])) for i in range(4)]
+    assert np.bincount(refs["labels"], minlength=4).tolist() == expected
+    assert refs["features"].shape == (sum(expected), 2)
+    chunk = make_chunks(str(lib.root), ("cartpole/lts", 1), "lts", None, 4, config,
+                        controllers=("smooth",))[0]
+    for record in run_trial_chunk(chunk):
+        assert record["complete"] == (record["base_steps"] == 60)
+        assert (record["features"] is None) == (not record["complete"])

@@ -75,16 +75,17 @@ def test_weights_mode_mixes_primitive_actions(published):
     np.testing.assert_allclose(info["weights"], w, atol=1e-6)
 
 
-def test_discrete_weights_argmax_and_sample(published):
+def test_discrete_weights_argmax_by_default_and_sample_on_request(published):
     _, skills = published
     s = skills["cartpole"]
-    env = SkillMetaEnv(s, ExtrinsicTask(), "weights", hold=1, horizon=5,
-                       discrete_mixture="argmax")
+    env = SkillMetaEnv(s, ExtrinsicTask(), "weights", hold=1, horizon=5)  # the default: argmax
     obs, _ = env.reset(seed=0)
     w = np.array([0.1, 0.2, 0.3, 0.4], np.float32)
     probs = w @ s.action_probs(np.repeat(obs[None], 4, 0), np.eye(4, dtype=np.float32))
-    assert env.base_action(obs, "weights", w) == int(np.argmax(probs))
-    sampler = SkillMetaEnv(s, ExtrinsicTask(), "weights", hold=1, horizon=5)
+    assert env.discrete_mixture == "argmax"
+    assert {env.base_action(obs, "weights", w) for _ in range(50)} == {int(np.argmax(probs))}
+    sampler = SkillMetaEnv(s, ExtrinsicTask(), "weights", hold=1, horizon=5,
+                           discrete_mixture="sample")
     sampler.reset(seed=0)
     draws = [sampler.base_action(obs, "weights", w) for _ in range(4000)]
     assert np.mean(draws) == pytest.approx(probs[1], abs=0.03)
@@ -102,11 +103,27 @@ def test_smooth_schedules_value_by_value():
     weights.reset(TransitionTask(1, 3))
     ws = [softmax(weights.act(np.zeros(7)).astype(np.float64)) for _ in range(10)]
     on_target = [w[3] for w in ws]
-    np.testing.assert_allclose(on_target, [0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1, 1, 1],
-                               atol=1e-5)
+    np.testing.assert_allclose(on_target, [1 / 9, 2 / 9, 3 / 9, 4 / 9, 5 / 9, 6 / 9, 7 / 9, 8 / 9,
+                                           1, 1], atol=1e-5)
     np.testing.assert_allclose([w[1] for w in ws], 1 - np.array(on_target), atol=1e-5)
     np.testing.assert_allclose(softmax(weights_to_logits(np.array([0.2, 0.8, 0, 0]))),
                                [0.2, 0.8, 0, 0], atol=1e-5)
+
+
+@pytest.mark.parametrize("hold, horizon, window", [(50, 500, 100), (30, 500, 100), (10, 60, 20),
+                                                  (7, 100, 30)])
+def test_both_smooth_schedules_reach_the_target_at_the_same_step_before_the_window(
+        hold, horizon, window):
+    latent = SmoothController("latent", 4, K=10, hold=hold, horizon=horizon, window=window)
+    weights = SmoothController("weights", 4, K=10, hold=hold, horizon=horizon, window=window)
+    decisions = -(-horizon // hold)
+    ks = [latent.schedule(m)[0] for m in range(decisions)]
+    on = [weights.schedule(m)[1] for m in range(decisions)]
+    first_k, first_w = ks.index(10), on.index(1.0)
+    assert first_k == first_w == latent.ramp_decisions
+    assert latent.target_step == first_k * hold <= horizon - window
+    assert all(1 <= k <= 9 for k in ks[:first_k])  # transitional latents only, in order
+    assert ks[:first_k] == sorted(ks[:first_k]) and all(k == 10 for k in ks[first_k:])
 
 
 def test_random_controller_is_seeded():
@@ -116,7 +133,8 @@ def test_random_controller_is_seeded():
     c = RandomController("latent", 4, K=10, seed=0)
     c.reset(TransitionTask(2, 0))
     acts = np.array([c.act(None) for _ in range(200)])
-    assert set(acts[:, 0]) == {2} and set(acts[:, 1]) == {0} and set(acts[:, 2]) == set(range(11))
+    # transitional latents only: never k = 0 (ω_i) or k = K (ω_j)
+    assert set(acts[:, 0]) == {2} and set(acts[:, 1]) == {0} and set(acts[:, 2]) == set(range(1, 10))
 
 
 @pytest.mark.parametrize("mode", ["latent", "weights"])

@@ -19,6 +19,10 @@ def _executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ray-address", help="ray.init(address=...) of a running cluster")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
+    p.add_argument("--judge", choices=("inductive", "transductive"), default="inductive",
+                   help="inductive (the protocol) or transductive (the earlier ablation)")
+    p.add_argument("--versions", choices=("latest", "all"), default="latest",
+                   help="all: judge every version (seed) of each skill name, pooled per cell")
 
 
 def add_eval_commands(sub) -> None:
@@ -33,6 +37,8 @@ def add_eval_commands(sub) -> None:
     ev.add_argument("--warmup", type=int, default=200)
     ev.add_argument("--horizon", type=int, default=500)
     ev.add_argument("--window", type=int, default=100)
+    ev.add_argument("--sub-windows", type=int, default=2,
+                    help="sub-windows of the ending window, each must carry the target's label")
     ev.add_argument("--hold", type=int, default=50)
     ev.add_argument("--out", type=Path, required=True, help="report folder")
     _executor_options(ev)
@@ -90,7 +96,8 @@ def run_eval_command(args: argparse.Namespace) -> int:
         md = table1(args.out, envs, quick=args.quick, library_root=args.library,
                     executor=args.executor, trials=args.trials, workers=args.workers,
                     address=args.ray_address, seed=args.seed,
-                    train_missing=train_env_entries, quiet=args.quiet)
+                    train_missing=train_env_entries, quiet=args.quiet, judge=args.judge,
+                    versions=args.versions)
         print(md.read_text())
         return 0
     from evaluation.evaluate import evaluate
@@ -98,14 +105,17 @@ def run_eval_command(args: argparse.Namespace) -> int:
     from evaluation.transition import TrialConfig
 
     config = TrialConfig(n_trials=args.trials, warmup=args.warmup, horizon=args.horizon,
-                         window=args.window, hold=args.hold, seed=args.seed)
+                         window=args.window, sub_windows=args.sub_windows, hold=args.hold,
+                         seed=args.seed)
     masters = {"lts": parse_reference(args.skills_master) if args.skills_master else None,
                "diayn": parse_reference(args.baseline_master) if args.baseline_master else None}
     start = time.perf_counter()
-    report = evaluate(str(args.library), {"lts": parse_reference(args.skills),
-                                          "diayn": parse_reference(args.baseline)},
-                      masters, config, executor=args.executor, workers=args.workers,
-                      address=args.ray_address, progress=None if args.quiet else "evaluate")
+    skills = {"lts": parse_reference(args.skills), "diayn": parse_reference(args.baseline)}
+    if args.versions == "all":
+        skills = {alg: (name, "all") for alg, (name, _) in skills.items()}
+    report = evaluate(str(args.library), skills, masters, config, executor=args.executor,
+                      workers=args.workers, address=args.ray_address,
+                      progress=None if args.quiet else "evaluate", judge=args.judge)
     write_report({report["env"]: report}, args.out,
                  extra={"wall_seconds": time.perf_counter() - start})
     print((args.out / "report.md").read_text())
