@@ -17,7 +17,7 @@ import numpy as np
 
 from evaluation.diversity import diversity, transition_curve, wilson_interval
 from evaluation.executors import run_chunks
-from evaluation.judge import NO_SKILL, make_judge
+from evaluation.judge import NO_SKILL, TooFewReferences, make_judge
 from evaluation.paper import PAPER_TABLE1
 from evaluation.transition import (
     CONTROLLERS,
@@ -64,8 +64,15 @@ def judge_records(records: list[dict], references: dict[str, dict], n_skills: in
     purity = {}
     for library, ref in references.items():
         judged = make_judge(judge, n_skills, random_state=random_state)
-        judged.fit(np.asarray(ref["features"]), np.asarray(ref["labels"]))
         mine = [r for r in records if r["library"] == library and r["complete"]]
+        try:
+            judged.fit(np.asarray(ref["features"]), np.asarray(ref["labels"]))
+        except TooFewReferences:
+            # skills that never run a whole segment: nothing can be named, every trial fails
+            for record in mine:
+                record["labels"] = [NO_SKILL] * len(record["features"])
+            purity[library] = 0.0
+            continue
         if mine:
             width = len(mine[0]["features"])
             flat = np.concatenate([np.asarray(r["features"], np.float64) for r in mine])
@@ -231,7 +238,7 @@ def evaluate(
             if s is not seeds[0]:
                 continue  # figures and diversity describe the first (latest) version
             div[alg] = {**diversity(ref["feature_values"]),
-                        "feature_values": [np.round(v[::5], 4).tolist()
+                        "feature_values": [np.round(v[::10], 4).tolist()
                                            for v in ref["feature_values"]]}
             curves[alg] = [transition_curve(s, i, j, config.K, seed=config.seed + 31,
                                             feature_dims=config.dims(s)) for i, j in pairs]

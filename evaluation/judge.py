@@ -26,16 +26,22 @@ import numpy as np
 from sklearn.cluster import SpectralClustering
 from sklearn.neighbors import NearestNeighbors
 
-__all__ = ["JUDGES", "NO_SKILL", "SpectralJudge", "TransductiveJudge", "make_judge"]
+__all__ = ["JUDGES", "NO_SKILL", "SpectralJudge", "TooFewReferences", "TransductiveJudge",
+           "make_judge"]
 
 NO_SKILL = -1
 
 
-def _check_references(x: np.ndarray, y: np.ndarray, n_skills: int) -> None:
+class TooFewReferences(ValueError):
+    """Fewer references than clusters: the library's skills barely run (a falling CartPole)."""
+
+
+def _check_references(x: np.ndarray, y: np.ndarray, n_clusters: int, n_skills: int) -> None:
+    if len(x) <= n_clusters and len(x) == len(y):
+        raise TooFewReferences(f"the judge needs more than {n_clusters} references (one per "
+                               f"cluster), got {len(x)}")
     if x.ndim != 2 or y.shape != (len(x),):
         raise ValueError(f"references must be (n, d) with labels (n,), got {x.shape}, {y.shape}")
-    if len(x) < 2:
-        raise ValueError(f"the judge needs at least 2 references, got {len(x)}")
     if y.min() < 0 or y.max() >= n_skills:
         raise ValueError(f"reference labels must lie in 0..{n_skills - 1}")
 
@@ -58,7 +64,7 @@ class _ClusteredReferences:
         self.missing_skills: list[int] = []
 
     def _standardise_fit(self, x: np.ndarray, y: np.ndarray) -> None:
-        _check_references(x, y, self.n_skills)
+        _check_references(x, y, self.n_skills + self.n_other, self.n_skills)
         # a skill without references (its every episode ended early) can never be judged
         self.missing_skills = sorted(set(range(self.n_skills)) - set(y.tolist()))
         self.mean_ = x.mean(axis=0)
@@ -71,7 +77,7 @@ class _ClusteredReferences:
 
     def _cluster(self, x: np.ndarray) -> np.ndarray:
         model = SpectralClustering(
-            n_clusters=min(self.n_skills + self.n_other, len(x) - 1),
+            n_clusters=self.n_skills + self.n_other,
             affinity="nearest_neighbors", n_neighbors=min(self.n_neighbors, len(x) - 1),
             assign_labels="cluster_qr", random_state=self.random_state, n_jobs=1,
         )

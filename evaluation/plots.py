@@ -54,8 +54,8 @@ def smooth_transition(report: dict, path: Path) -> None:
         if record["controller"] == "smooth" and "feature_trace" in record:
             if (record["start"], record["target"]) != (0, 1):
                 continue
-            trace = np.asarray(record["feature_trace"])[:, 0]
-            ax.plot(trace, label=f"{record['algorithm'].upper()} ω0→ω1")
+            trace = np.asarray(record["feature_trace"])[:, 0]  # every second base step
+            ax.plot(2 * np.arange(len(trace)), trace, label=f"{record['algorithm'].upper()} ω0→ω1")
     ax.set_xlabel("base step under the controller")
     ax.set_ylabel(_feature_name(report, next(iter(report["libraries"]))))
     ax.set_title("feature along a smooth transition")

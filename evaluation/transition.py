@@ -171,9 +171,10 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
             "features": features,
             "final_posterior": [round(float(q), 6) for q in posteriors[b]],
         }
-        if b == 0:  # one feature trace per chunk for the plots (Fig. 3, Fig. 8)
+        if b == 0 and chunk["controller"] == "smooth":  # traces for Fig. 3 and Fig. 8
             record["feature_trace"] = trajectory[::2, feature_dims].round(4).tolist()
-            record["state_trace"] = trajectory[::10].round(4).tolist()
+            if i == 0 and j in (1, 2):
+                record["state_trace"] = trajectory[::10].round(4).tolist()
         records.append(record)
     vec.close()
     return records

@@ -6,7 +6,7 @@ import pytest
 
 from evaluation import SpectralJudge, diversity, evaluate, render, wilson_interval, write_report
 from evaluation.evaluate import PURITY_FLOOR, judge_records, summarise_cells
-from evaluation.judge import NO_SKILL, TransductiveJudge, make_judge
+from evaluation.judge import NO_SKILL, TooFewReferences, TransductiveJudge, make_judge
 from evaluation.executors import run_chunks
 from evaluation.segments import ending_segment, segment_features, windows
 from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
@@ -119,16 +119,23 @@ def test_pooled_seed_cell_arithmetic_by_hand():
 
 
 def test_judge_bad_input():
-    with pytest.raises(ValueError, match="at least 2 references"):
-        SpectralJudge(4).fit(np.zeros((1, 2)), np.array([0]))
+    with pytest.raises(TooFewReferences, match="more than 5 references"):
+        SpectralJudge(4).fit(np.zeros((5, 2)), np.array([0, 1, 2, 3, 0]))
     with pytest.raises(ValueError, match="labels must lie in 0..3"):
-        SpectralJudge(4).fit(np.zeros((3, 2)), np.array([0, 1, 4]))
+        SpectralJudge(4).fit(np.zeros((6, 2)), np.array([0, 1, 4, 0, 1, 2]))
     with pytest.raises(RuntimeError):
         SpectralJudge(4).label(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="vote_share"):
         SpectralJudge(4, vote_share=0.4)
     with pytest.raises(ValueError, match="unknown judge 'magic'"):
         make_judge("magic", 4)
+
+
+def test_a_library_with_too_few_references_fails_every_trial():
+    refs = {"lib@1": {"features": [[0.0, 0.0]] * 3, "labels": [0, 1, 2]}}
+    records = [{"library": "lib@1", "target": 1, "complete": True, "features": [[0, 0], [0, 0]]}]
+    assert judge_records(records, refs, 4) == {"lib@1": 0.0}
+    assert records[0]["labels"] == [NO_SKILL, NO_SKILL] and not records[0]["success"]
 
 
 def test_a_skill_without_references_is_never_named():
