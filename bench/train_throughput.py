@@ -1,11 +1,19 @@
-"""Env-steps/s of the LTS trainer against plain SB3 SAC with the same networks and settings.
+"""Env-steps/s of the skill trainer against plain SB3 SAC with the same networks and settings.
 
     python bench/train_throughput.py [--steps 6000] [--n-envs 4] [--gradient-steps 1]
 
-Both run on the same skill-conditioned vector env (obs + z), with the same networks, batch size,
-n_envs, learning_starts and gradient steps; the LTS trainer adds the discriminator update,
-relabelling and reward recomputation on every sampled batch. Prints one JSON line.
-Target: ratio >= 0.9.
+Every side runs on the same skill-conditioned vector env (obs + z) with the same networks,
+batch size, n_envs, learning_starts and gradient steps, one torch thread, best of
+``--repeats`` runs, all in this one process:
+
+- Box envs: the LTS and the DIAYN trainer (FastSAC with the skill objective: discriminator
+  update, relabelling and reward on every sampled batch) against plain
+  ``stable_baselines3.SAC`` (no objective);
+- Discrete envs: the trainer (FastDiscreteSAC + objective) against the previous
+  ``DiscreteSAC`` with the same objective hook, and the two SAC updates alone.
+
+Prints one JSON line. Target (issue 9): trainer >= 2.0x plain SB3 SAC on Pendulum and
+HalfCheetah.
 """
 
 from __future__ import annotations
@@ -14,62 +22,91 @@ import argparse
 import json
 import time
 
+import torch
+from gymnasium import spaces
 from stable_baselines3 import SAC
 
 from skilllib.seeding import seed_everything
 from skilllib.train.config import SkillConfig
+from skilllib.train.discrete_sac import DiscreteSAC, FastDiscreteSAC
 from skilllib.train.trainer import SkillTrainer, make_skill_vec_env
 
 
-def _rate(learn, steps: int, repeats: int) -> float:
+def _rate(build, steps: int, repeats: int) -> float:
     best = 0.0
     for _ in range(repeats):
-        model = learn()
+        model = build()
         start = time.perf_counter()
         model.learn(steps)
         best = max(best, steps / (time.perf_counter() - start))
-    return best
+    return round(best, 1)
+
+
+def _plain(cls, config: SkillConfig):
+    def build():
+        seed_everything(config.seed)
+        return cls("MlpPolicy", make_skill_vec_env(config), learning_rate=config.learning_rate,
+                   buffer_size=config.buffer_size, learning_starts=config.learning_starts,
+                   batch_size=config.batch_size, tau=config.tau, gamma=config.gamma,
+                   train_freq=config.train_freq, gradient_steps=config.gradient_steps,
+                   policy_kwargs={"net_arch": [config.net_hidden] * config.layers},
+                   seed=config.seed, device="cpu")
+    return build
+
+
+def _trainer(config: SkillConfig, algo_cls=None):
+    def build():
+        trainer = SkillTrainer(config)
+        if algo_cls is None:
+            return trainer.model
+        # the same trainer (objective hook included) on another SAC class
+        hooked = _plain(algo_cls, config)()
+        hooked.replay_buffer.__class__ = type(trainer.model.replay_buffer)
+        hooked.replay_buffer.batch_hook = trainer.objective.__class__(
+            trainer.discriminator, hooked.replay_buffer, config.n_skills,
+            config.effective_p_transition, config.train_mixes, seed=config.seed)
+        return hooked
+    return build
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--envs", default="pendulum,halfcheetah")
+    parser.add_argument("--envs", default="pendulum,halfcheetah,cartpole")
     parser.add_argument("--steps", type=int, default=6000)
     parser.add_argument("--n-envs", type=int, default=4)
     parser.add_argument("--gradient-steps", type=int, default=1)
     parser.add_argument("--learning-starts", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=2, help="best of this many runs")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
 
     results = {}
     for env in args.envs.split(","):
-        config = SkillConfig(
-            env=env, algorithm="lts", total_steps=args.steps, n_envs=args.n_envs,
+        configs = {algo: SkillConfig(
+            env=env, algorithm=algo, total_steps=args.steps, n_envs=args.n_envs,
             gradient_steps=args.gradient_steps, learning_starts=args.learning_starts,
-            tensorboard=False,
-        )
-
-        def lts():
-            return SkillTrainer(config).model
-
-        def sac():
-            seed_everything(config.seed)
-            return SAC(
-                "MlpPolicy", make_skill_vec_env(config), learning_rate=config.learning_rate,
-                buffer_size=config.buffer_size, learning_starts=config.learning_starts,
-                batch_size=config.batch_size, tau=config.tau, gamma=config.gamma,
-                train_freq=config.train_freq, gradient_steps=config.gradient_steps,
-                policy_kwargs={"net_arch": [config.net_hidden] * config.layers},
-                seed=config.seed, device="cpu",
-            )
-
-        lts_rate = _rate(lts, args.steps, args.repeats)
-        sac_rate = _rate(sac, args.steps, args.repeats)
-        results[env] = {
-            "lts_steps_per_s": round(lts_rate, 1),
-            "sac_steps_per_s": round(sac_rate, 1),
-            "ratio": round(lts_rate / sac_rate, 3),
-        }
+            tensorboard=False) for algo in ("lts", "diayn")}
+        lts = configs["lts"]
+        discrete = isinstance(make_skill_vec_env(lts).action_space, spaces.Discrete)
+        row = {"lts_steps_per_s": _rate(_trainer(lts), args.steps, args.repeats),
+               "diayn_steps_per_s": _rate(_trainer(configs["diayn"]), args.steps, args.repeats)}
+        if discrete:
+            row["previous_lts_steps_per_s"] = _rate(_trainer(lts, DiscreteSAC), args.steps,
+                                                    args.repeats)
+            row["fast_discrete_sac_steps_per_s"] = _rate(_plain(FastDiscreteSAC, lts),
+                                                         args.steps, args.repeats)
+            row["discrete_sac_steps_per_s"] = _rate(_plain(DiscreteSAC, lts), args.steps,
+                                                    args.repeats)
+            row["lts_ratio_vs_previous"] = round(row["lts_steps_per_s"]
+                                                 / row["previous_lts_steps_per_s"], 3)
+            row["sac_update_ratio"] = round(row["fast_discrete_sac_steps_per_s"]
+                                            / row["discrete_sac_steps_per_s"], 3)
+        else:
+            row["sb3_sac_steps_per_s"] = _rate(_plain(SAC, lts), args.steps, args.repeats)
+            row["lts_ratio"] = round(row["lts_steps_per_s"] / row["sb3_sac_steps_per_s"], 3)
+            row["diayn_ratio"] = round(row["diayn_steps_per_s"] / row["sb3_sac_steps_per_s"], 3)
+        results[env] = row
     print(json.dumps({"bench": "train_throughput", **vars(args), "results": results}))
 
 

@@ -134,16 +134,25 @@ def test_extra_discriminator_updates_draw_raw_batches_from_the_buffer():
     assert calls == []  # the extra batches came from sample_raw, not through the hook
 
 
-def test_metrics_are_recorded_per_batch():
-    seen: dict[str, list[float]] = {}
-    objective = _objective(record=lambda k, v: seen.setdefault(k, []).append(v))
-    z = np.eye(N, dtype=np.float32)[np.arange(256) % N]
-    batch = _batch(256, z)
-    with torch.no_grad():
-        log_q = objective.discriminator(batch.next_observations[:, :OBS])
-    accuracy = (log_q.argmax(1) == torch.as_tensor(z).argmax(1)).float().mean().item()
-    loss = soft_cross_entropy(log_q, torch.as_tensor(z)).item()
-    objective(batch)
-    assert seen["train/discriminator_accuracy"] == [pytest.approx(accuracy)]
-    assert seen["train/discriminator_loss"] == [pytest.approx(loss, rel=1e-6)]
-    assert len(seen["train/intrinsic_reward"]) == 1
+def test_metrics_are_summed_per_batch_and_flushed():
+    objective = _objective(relabel_fraction=0.0)
+    expected = {"train/discriminator_accuracy": [], "train/discriminator_loss": [],
+                "train/intrinsic_reward": []}
+    for seed in range(3):
+        z = np.eye(N, dtype=np.float32)[np.arange(256) % N]
+        batch = _batch(256, z, seed=seed)
+        with torch.no_grad():
+            log_q = objective.discriminator(batch.next_observations[:, :OBS])
+        zt = torch.as_tensor(z)
+        expected["train/discriminator_accuracy"].append(
+            (log_q.argmax(1) == zt.argmax(1)).float().mean().item())
+        expected["train/discriminator_loss"].append(soft_cross_entropy(log_q, zt).item())
+        expected["train/intrinsic_reward"].append(
+            REWARDS["kl"](log_q, zt, 1.0).mean().item())
+        objective(batch)
+    flushed = objective.flush_metrics()
+    for key, values in expected.items():
+        assert flushed[key] == pytest.approx(np.mean(values), rel=1e-5), key
+        assert objective.totals.counts[key] == 3
+    assert objective.flush_metrics() == {}  # flushed means are forgotten, totals kept
+    assert objective.totals.means() == pytest.approx(flushed)

@@ -18,16 +18,14 @@ def _params(trainer):
 @pytest.mark.parametrize("env", sorted(ENVS))
 def test_tiny_training_runs(tiny, env, algorithm):
     trainer = SkillTrainer(tiny(env=env, algorithm=algorithm))
-    seen: dict[str, list[float]] = {}
-    record = trainer.objective.record
-    trainer.objective.record = lambda k, v: seen.setdefault(k, []).append(v) or record(k, v)
     before = _params(trainer)
     metrics = trainer.train()
     assert trainer.num_timesteps == 300
+    totals = trainer.objective.totals
     for key in ("train/discriminator_loss", "train/discriminator_accuracy", "train/intrinsic_reward"):
-        # one value per gradient step: (300 - 100) / n_envs 2, averaged over training
-        assert len(seen[key]) == 100, key
-        assert metrics[key] == pytest.approx(np.mean(seen[key]), rel=1e-9), key
+        # one value per gradient step, (300 - 100) / n_envs 2, averaged over all of training
+        assert totals.counts[key] == 100, key
+        assert metrics[key] == totals.sums[key].item() / 100, key
     changed = [not torch.equal(a, b) for a, b in zip(before, _params(trainer))]
     assert all(changed), "every policy, critic and discriminator tensor should have been trained"
     obs = trainer.env.envs[0].unwrapped.observation_space.sample()[None]

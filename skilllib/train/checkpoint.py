@@ -36,9 +36,7 @@ class Checkpointable(Protocol):
     env: DummyVecEnv
     discriminator: torch.nn.Module
     objective: Any
-    metrics: dict[str, float]
-    metric_sums: dict[str, float]
-    metric_counts: dict[str, int]
+    timing: dict[str, float]
 
 
 _BUFFER_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -155,9 +153,8 @@ def save_checkpoint(trainer: Checkpointable, folder: Path) -> None:
         "objective_rng": trainer.objective.rng.bit_generator.state,
         "action_space_rng": model.action_space.np_random.bit_generator.state,
         "envs": [_env_state(env) for env in trainer.env.envs],
-        "metrics": trainer.metrics,
-        "metric_sums": trainer.metric_sums,
-        "metric_counts": trainer.metric_counts,
+        "metric_totals": trainer.objective.totals.state(),
+        "timing": trainer.timing,
     }
     (tmp / "state.json").write_text(json.dumps(state))
     old = folder.with_name(folder.name + ".old")
@@ -203,9 +200,8 @@ def load_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     for env, env_state in zip(trainer.env.envs, state["envs"]):
         _set_env_state(env, env_state)
     model._last_obs = last_obs
-    trainer.metrics.update(state["metrics"])
-    trainer.metric_sums.update(state["metric_sums"])
-    trainer.metric_counts.update(state["metric_counts"])
+    trainer.objective.totals.load(state["metric_totals"])
+    trainer.timing.update(state["timing"])
     trainer.objective.rng.bit_generator.state = state["objective_rng"]
     model.action_space.np_random.bit_generator.state = state["action_space_rng"]
     kind, key, *rest = state["numpy_global"]

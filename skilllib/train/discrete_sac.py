@@ -8,6 +8,7 @@ actions are exact: ``V(s) = Σ_a π(a|s) (min_i Q_i(s, a) - α log π(a|s))``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -16,7 +17,7 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BaseModel, BasePolicy
-from stable_baselines3.common.torch_layers import (
+from stable_baselines3.common.torch_layers import (  # noqa: I001
     BaseFeaturesExtractor,
     FlattenExtractor,
     create_mlp,
@@ -24,7 +25,19 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
 
-__all__ = ["DiscreteActor", "DiscreteCritic", "DiscreteSAC", "DiscreteSACPolicy"]
+from skilllib.train.grads import (
+    linear_stack_backward,
+    linear_stack_forward,
+    linears,
+    stacked_backward,
+    stacked_forward,
+)
+from skilllib.train.metrics import MetricSums, flush_hook_metrics
+from skilllib.train.optim import FusedAdamStep
+from skilllib.train.sac import set_training_mode_fast
+
+__all__ = ["DiscreteActor", "DiscreteCritic", "DiscreteSAC", "DiscreteSACPolicy",
+           "FastDiscreteSAC", "FastDiscreteSACPolicy", "StackedDiscreteCritic"]
 
 
 class DiscreteActor(BasePolicy):
@@ -342,3 +355,178 @@ class DiscreteSAC(OffPolicyAlgorithm):
         if self.ent_coef_optimizer is not None:
             return [*state_dicts, "ent_coef_optimizer"], ["log_ent_coef"]
         return state_dicts, ["ent_coef_tensor"]
+
+
+class StackedDiscreteCritic(BaseModel):
+    """``n_critics`` discrete Q-networks as stacked weights: ``q_values`` is (n_critics, B, n).
+
+    ``forward`` returns the tuple of (B, n) that :class:`DiscreteCritic` returns.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Discrete,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+        n_critics: int = 2,
+    ):
+        super().__init__(observation_space, action_space, features_extractor=features_extractor,
+                         normalize_images=normalize_images)
+        if activation_fn is not nn.ReLU:
+            raise ValueError(f"StackedDiscreteCritic supports ReLU, got {activation_fn}")
+        self.n_critics = int(n_critics)
+        sizes = [features_dim, *net_arch, int(action_space.n)]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes, sizes[1:]):
+            w = th.empty(self.n_critics, fan_out, fan_in)
+            for c in range(self.n_critics):
+                nn.init.kaiming_uniform_(w[c], a=math.sqrt(5))  # nn.Linear's initialisation
+            bound = 1.0 / math.sqrt(fan_in)
+            self.weights.append(nn.Parameter(w.transpose(1, 2).contiguous()))
+            self.biases.append(nn.Parameter(th.empty(self.n_critics, 1, fan_out).uniform_(
+                -bound, bound)))
+
+    def q_values(self, obs: th.Tensor) -> th.Tensor:
+        features = self.extract_features(obs, self.features_extractor)
+        return stacked_forward(self.weights, self.biases, features, self.n_critics)[0]
+
+    def forward(self, obs: th.Tensor) -> tuple[th.Tensor, ...]:
+        h = self.extract_features(obs, self.features_extractor)
+        h = h.unsqueeze(0).expand(self.n_critics, -1, -1)
+        last = len(self.weights) - 1
+        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = th.baddbmm(b, h, w)
+            if layer < last:
+                h = th.relu(h)
+        return tuple(h.unbind(0))
+
+    @th.no_grad()
+    def load_from(self, critic: DiscreteCritic) -> StackedDiscreteCritic:
+        """Copy the weights of a :class:`DiscreteCritic` into this one."""
+        for c, q_net in enumerate(critic.q_networks):
+            for layer, linear in enumerate(linears(q_net)):
+                self.weights[layer][c].copy_(linear.weight.T)
+                self.biases[layer][c, 0].copy_(linear.bias)
+        return self
+
+
+class FastDiscreteSACPolicy(DiscreteSACPolicy):
+    """:class:`DiscreteSACPolicy` with stacked twin critics."""
+
+    def set_training_mode(self, mode: bool) -> None:
+        set_training_mode_fast(self, mode, super().set_training_mode)
+
+    def make_critic(self) -> StackedDiscreteCritic:
+        return self._make(StackedDiscreteCritic, n_critics=self.n_critics)
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        with th.inference_mode():
+            logits = self.actor.logits(observation)
+            if deterministic:
+                return logits.argmax(dim=-1)
+            # inverse-CDF draw from the categorical: one uniform per row
+            probs = th.softmax(logits, dim=-1)
+            u = th.rand(len(probs), 1, dtype=probs.dtype)
+            return (probs.cumsum(dim=-1) < u).sum(dim=-1).clamp(max=probs.shape[-1] - 1)
+
+
+class FastDiscreteSAC(DiscreteSAC):
+    """:class:`DiscreteSAC` with the update written as :class:`skilllib.train.sac.FastSAC`'s:
+    stacked critics, hand-written gradients, fused Adam without ``torch.optim``'s overhead,
+    metrics logged once per ``train()``. The same mathematics (tests/test_sac.py)."""
+
+    policy_aliases = {"MlpPolicy": FastDiscreteSACPolicy}  # noqa: RUF012
+    policy: FastDiscreteSACPolicy
+
+    def __init__(self, policy="MlpPolicy", env=None, **kwargs: Any):
+        policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
+        policy_kwargs.setdefault("optimizer_kwargs", {"fused": True})
+        super().__init__(policy, env, policy_kwargs=policy_kwargs, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if not isinstance(self.actor.features_extractor, FlattenExtractor):
+            raise TypeError("FastDiscreteSAC needs SB3's FlattenExtractor")
+        if self.ent_coef_optimizer is not None:
+            self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1),
+                                                    fused=True)
+        self._steps = {"actor": FusedAdamStep(self.actor.optimizer),
+                       "critic": FusedAdamStep(self.critic.optimizer)}
+        if self.ent_coef_optimizer is not None:
+            self._steps["ent_coef"] = FusedAdamStep(self.ent_coef_optimizer)
+        self._actor_layers = linears(self.actor.logits_net)
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.ent_coef_optimizer is not None:
+            optimizers.append(self.ent_coef_optimizer)
+        self._update_learning_rate(optimizers)
+        metrics = MetricSums()
+        steps, n_critics = self._steps, self.critic.n_critics
+        # plain lists: indexing an nn.ParameterList costs more than the arithmetic here
+        critic = (list(self.critic.weights), list(self.critic.biases))
+        target = (list(self.critic_target.weights), list(self.critic_target.biases))
+        online_params, target_params = critic[0] + critic[1], target[0] + target[1]
+        layers = self._actor_layers
+        with th.no_grad():
+            for gradient_step in range(gradient_steps):
+                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+                discounts = data.discounts if data.discounts is not None else self.gamma
+                n = len(data.observations)
+                logits, inputs = linear_stack_forward(
+                    layers, th.cat([data.observations, data.next_observations]),
+                    relu_last=False)
+                log_probs_all = th.log_softmax(logits, dim=-1)
+                probs_all = log_probs_all.exp()
+                probs, log_probs = probs_all[:n], log_probs_all[:n]
+                entropy = -(probs * log_probs).sum(dim=1, keepdim=True)
+
+                if self.ent_coef_optimizer is not None:
+                    ent_coef = th.exp(self.log_ent_coef.detach())
+                    shifted = entropy - self.target_entropy
+                    metrics.add("train/ent_coef_loss", (self.log_ent_coef * shifted).mean())
+                    self.log_ent_coef.grad = shifted.mean().reshape(1)
+                    steps["ent_coef"].step()
+                else:
+                    ent_coef = self.ent_coef_tensor
+                metrics.add("train/ent_coef", ent_coef)
+
+                next_q = stacked_forward(*target, data.next_observations, n_critics)[0]
+                next_q = next_q.min(dim=0).values
+                next_probs, next_log_probs = probs_all[n:], log_probs_all[n:]
+                next_v = (next_probs * (next_q - ent_coef * next_log_probs)).sum(dim=1,
+                                                                                 keepdim=True)
+                target_q = data.rewards + (1 - data.dones) * discounts * next_v
+
+                actions = data.actions.long().reshape(1, -1, 1).expand(n_critics, -1, -1)
+                q_all, critic_inputs = stacked_forward(*critic, data.observations, n_critics)
+                error = q_all.gather(2, actions) - target_q
+                metrics.add("train/critic_loss", 0.5 * error.square().mean(dim=(1, 2)).sum())
+                grad_q = th.zeros_like(q_all).scatter_(2, actions, error / n)
+                stacked_backward(*critic, critic_inputs, grad_q)
+                steps["critic"].step()
+
+                min_q = stacked_forward(*critic, data.observations, n_critics)[0]
+                min_q = min_q.min(dim=0).values
+                f = ent_coef * log_probs - min_q
+                metrics.add("train/actor_loss", (probs * f).sum(dim=1).mean())
+                # d/dlogits of Σ_a p_a (α log p_a - m_a): p ⊙ (f - Σ p f)
+                grad_logits = probs * (f - (probs * f).sum(dim=1, keepdim=True)) / n
+                linear_stack_backward(layers, inputs, logits, grad_logits, relu_last=False,
+                                      rows=n)
+                steps["actor"].step()
+
+                if gradient_step % self.target_update_interval == 0:
+                    th._foreach_lerp_(target_params, online_params, self.tau)
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, value in metrics.means().items():
+            self.logger.record(key, value)
+        flush_hook_metrics(self, self.replay_buffer)

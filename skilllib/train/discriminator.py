@@ -40,10 +40,13 @@ class Discriminator(nn.Module):
         modules.append(nn.Linear(width, n_skills))
         self.net = nn.Sequential(*modules)
 
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        """What the MLP sees of observations (B, obs_dim): the selected dims."""
+        return obs.index_select(-1, self.input_dims)
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Log-posterior (B, N) over the primitives for observations (B, obs_dim)."""
-        x = obs.index_select(-1, self.input_dims)
-        return torch.log_softmax(self.net(x), dim=-1)
+        return torch.log_softmax(self.net(self.features(obs)), dim=-1)
 
 
 def soft_cross_entropy(log_q: torch.Tensor, z: torch.Tensor) -> torch.Tensor:

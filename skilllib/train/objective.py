@@ -1,10 +1,12 @@
 """The skill-discovery hook on SB3's replay sampling: discriminator updates, relabelling, rewards.
 
-SB3's SAC ``train()`` stays untouched; every batch it samples passes through
-:class:`SkillObjective`, which (1) updates the discriminator on the batch's own latents,
-(2) relabels a share of the batch with fresh latents from ``p_z`` (hindsight relabelling: the
-dynamics do not depend on z) and (3) recomputes the intrinsic reward from the discriminator as it
-stands when the batch is sampled (stored rewards would go stale as q_φ learns).
+Every batch the SAC update samples passes through :class:`SkillObjective`, which (1) updates the
+discriminator on the batch's own latents, (2) relabels a share of the batch with fresh latents
+from ``p_z`` (hindsight relabelling: the dynamics do not depend on z) and (3) recomputes the
+intrinsic reward from the discriminator as it stands when the batch is sampled (stored rewards
+would go stale as q_φ learns). The discriminator's forward on the batch's next states serves
+both its update and the reward (relabelling changes z, not s'); its gradient is written out
+(:mod:`skilllib.train.grads`), no autograd graph.
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from skilllib.latents import sample_latents
-from skilllib.train.discriminator import Discriminator, soft_cross_entropy
+from skilllib.train.discriminator import Discriminator
+from skilllib.train.grads import linear_stack_backward, linear_stack_forward, linears
+from skilllib.train.metrics import MetricSums
+from skilllib.train.optim import FusedAdamStep
 from skilllib.train.rewards import REWARDS
 
 __all__ = ["SkillObjective", "SkillReplayBuffer"]
@@ -42,8 +47,10 @@ class SkillReplayBuffer(ReplayBuffer):
 class SkillObjective:
     """Discriminator, relabelling and reward for skill-conditioned observations ``concat(s, z)``.
 
-    Metrics are averaged by the ``record`` callable (SB3's ``logger.record_mean``) under
-    ``train/discriminator_*`` and ``train/intrinsic_reward``.
+    Metrics (``train/discriminator_loss``, ``train/discriminator_accuracy`` on one-hot rows,
+    ``train/intrinsic_reward``) are summed as tensors: ``totals`` over all of training,
+    ``flush_metrics()`` the means since its last call (the SAC update logs them once per
+    ``train()`` call).
     """
 
     def __init__(
@@ -60,11 +67,11 @@ class SkillObjective:
         disc_lr: float = 5e-4,
         primitive_only: bool = False,
         seed: int = 0,
-        record: Callable[[str, float], None] | None = None,
     ):
         self.discriminator = discriminator
-        # fused Adam: the unfused step costs more than the discriminator's forward and backward
         self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr, fused=True)
+        self._step = FusedAdamStep(self.optimizer)
+        self._layers = linears(discriminator.net)
         self.buffer = buffer
         self.n_skills = int(n_skills)
         self.obs_dim = discriminator.obs_dim
@@ -76,38 +83,51 @@ class SkillObjective:
         self.disc_updates = int(disc_updates)
         self.primitive_only = bool(primitive_only)
         self.rng = np.random.default_rng([int(seed), 0x0B1])
-        self.record = record or (lambda key, value: None)
+        self.totals = MetricSums()
+        self.window = MetricSums()
+
+    def _add(self, key: str, value: torch.Tensor) -> None:
+        self.totals.add(key, value)
+        self.window.add(key, value)
+
+    def flush_metrics(self) -> dict[str, float]:
+        """Means of the metrics since the last call (then forgotten; ``totals`` keeps them)."""
+        means = self.window.means()
+        self.window.clear()
+        return means
 
     def split(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``concat(s, z)`` -> ``(s, z)``."""
         return obs[:, : self.obs_dim], obs[:, self.obs_dim :]
 
-    def update_discriminator(
-        self, batch: ReplayBufferSamples, log_q: torch.Tensor | None = None
-    ) -> dict[str, float]:
-        """One gradient step of the soft-label cross-entropy on ``(s', z)`` as collected.
+    def _forward(self, state: torch.Tensor):
+        logits, inputs = linear_stack_forward(self._layers, self.discriminator.features(state),
+                                              relu_last=False)
+        return torch.log_softmax(logits, dim=-1), logits, inputs
 
-        ``log_q`` may pass the discriminator's output on the batch's ``s'``, already computed.
+    def update_discriminator(self, state: torch.Tensor, z: torch.Tensor, forward=None) -> None:
+        """One Adam step of the soft-label cross-entropy ``-E[Σ z log q(ω|s')]`` on ``(s', z)``.
+
+        ``forward`` may pass :meth:`_forward`'s output on ``state``, already computed.
         """
-        state, z = self.split(batch.next_observations)
-        if log_q is None:
-            log_q = self.discriminator(state)
+        log_q, logits, inputs = self._forward(state) if forward is None else forward
+        primitive = z.max(dim=1).values > 0.999
         if self.primitive_only:
-            keep = z.max(dim=1).values > 0.999
-            if not bool(keep.any()):
-                return {}
-            log_q, z = log_q[keep], z[keep]
-        loss = soft_cross_entropy(log_q, z)
-        self.optimizer.zero_grad()
-        loss.backward()
-        self.optimizer.step()
-        metrics = {"train/discriminator_loss": float(loss.item())}
+            if not bool(primitive.any()):
+                return
+            log_q, logits, z = log_q[primitive], logits[primitive], z[primitive]
+            inputs = [h[primitive] for h in inputs]
+            primitive = primitive[primitive]
         with torch.no_grad():
-            primitive = z.max(dim=1).values > 0.999
+            rows = len(z)
+            self._add("train/discriminator_loss", -(z * log_q).sum(dim=1).mean())
             if bool(primitive.any()):
-                hits = log_q[primitive].argmax(1) == z[primitive].argmax(1)
-                metrics["train/discriminator_accuracy"] = float(hits.float().mean().item())
-        return metrics
+                hits = log_q[primitive].argmax(dim=1) == z[primitive].argmax(dim=1)
+                self._add("train/discriminator_accuracy", hits.float().mean())
+            # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z (Σz = 1), per row / rows
+            grad = (log_q.exp() * z.sum(dim=1, keepdim=True) - z) / rows
+            linear_stack_backward(self._layers, inputs, logits, grad, relu_last=False)
+            self._step.step()
 
     def relabel(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:
         """Replace the latent of a ``relabel_fraction`` share of the rows by a draw from p_z."""
@@ -125,19 +145,16 @@ class SkillObjective:
         return batch._replace(observations=obs, next_observations=next_obs)
 
     def __call__(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:
-        state, _ = self.split(batch.next_observations)
+        state, z = self.split(batch.next_observations)
         # one forward serves the first update and the reward: relabelling changes z, not s'
-        log_q = self.discriminator(state)
-        for update in range(self.disc_updates):
-            metrics = (
-                self.update_discriminator(batch, log_q)
-                if update == 0
-                else self.update_discriminator(self.buffer.sample_raw(len(batch.observations)))
-            )
-            for key, value in metrics.items():
-                self.record(key, value)
+        forward = self._forward(state)
+        self.update_discriminator(state, z, forward)
+        for _ in range(self.disc_updates - 1):
+            extra = self.buffer.sample_raw(len(batch.observations))
+            self.update_discriminator(*self.split(extra.next_observations))
         batch = self.relabel(batch)
-        _, z = self.split(batch.next_observations)
-        reward = self.reward_fn(log_q.detach(), z, self.alpha).reshape(-1, 1)
-        self.record("train/intrinsic_reward", float(reward.mean().item()))
+        with torch.no_grad():
+            reward = self.reward_fn(forward[0], self.split(batch.next_observations)[1],
+                                    self.alpha).reshape(-1, 1)
+            self._add("train/intrinsic_reward", reward.mean())
         return batch._replace(rewards=reward)

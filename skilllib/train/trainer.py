@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 import torch
 from gymnasium import spaces
-from stable_baselines3 import SAC
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -25,9 +24,10 @@ from skilllib.envs import SkillObservationWrapper, env_info, make_env
 from skilllib.seeding import seed_everything
 from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
 from skilllib.train.config import SkillConfig
-from skilllib.train.discrete_sac import DiscreteSAC
+from skilllib.train.discrete_sac import FastDiscreteSAC
 from skilllib.train.discriminator import Discriminator
 from skilllib.train.objective import SkillObjective, SkillReplayBuffer
+from skilllib.train.sac import FastSAC
 
 __all__ = ["SkillTrainer", "make_skill_vec_env"]
 
@@ -59,15 +59,12 @@ class SkillTrainer:
     def __init__(self, config: SkillConfig, run_dir: str | Path | None = None, verbose: int = 0):
         self.config = config
         self.run_dir = None if run_dir is None else Path(run_dir)
-        self.metrics: dict[str, float] = {}
-        # train/* metrics are means over all of training: sums and counts survive a resume
-        self.metric_sums: dict[str, float] = {}
-        self.metric_counts: dict[str, int] = {}
+        self.timing: dict[str, float] = {}
         seed_everything(config.seed)
         self.env = make_skill_vec_env(config)
         self.obs_dim = int(self.env.observation_space.shape[0]) - config.n_skills
         discrete = isinstance(self.env.action_space, spaces.Discrete)
-        algo_cls = DiscreteSAC if discrete else SAC
+        algo_cls = FastDiscreteSAC if discrete else FastSAC
         extra = {"target_entropy_ratio": config.target_entropy_ratio} if discrete else {}
         tb = None
         if self.run_dir is not None and config.tensorboard:
@@ -111,15 +108,14 @@ class SkillTrainer:
             disc_lr=config.disc_lr,
             primitive_only=config.disc_primitive_only,
             seed=config.seed,
-            record=self._record,
         )
         self.model.replay_buffer.batch_hook = self.objective
 
-    def _record(self, key: str, value: float) -> None:
-        self.metric_sums[key] = self.metric_sums.get(key, 0.0) + value
-        self.metric_counts[key] = self.metric_counts.get(key, 0) + 1
-        self.metrics[key] = self.metric_sums[key] / self.metric_counts[key]
-        self.model.logger.record_mean(key, value)
+    @property
+    def metrics(self) -> dict[str, float]:
+        """``train/*``: the objective's metrics averaged over all of training (a resume keeps
+        their sums); ``time/*``: the last ``train()`` call's wall time and the step count."""
+        return {**self.objective.totals.means(), **self.timing}
 
     @property
     def num_timesteps(self) -> int:
@@ -152,8 +148,8 @@ class SkillTrainer:
             )
             if self.run_dir is not None:
                 self.save()
-        self.metrics["time/train_seconds"] = time.perf_counter() - start
-        self.metrics["time/total_timesteps"] = float(self.num_timesteps)
+        self.timing["time/train_seconds"] = time.perf_counter() - start
+        self.timing["time/total_timesteps"] = float(self.num_timesteps)
         if self.run_dir is not None:
             (self.run_dir / METRICS_FILE).write_text(json.dumps(self.metrics, indent=2))
         return dict(self.metrics)

@@ -1,0 +1,125 @@
+"""Hand-written backward passes for the small MLPs of SAC and the discriminator.
+
+On this project's networks (3 hidden layers of 32 or 64 units, batch 256) a torch op costs a few
+microseconds of dispatch and an autograd backward node several more, far more than the
+arithmetic. The gradients of a Linear-ReLU stack are three matmuls and a mask per layer, so
+writing them out, with the forward's activations kept, halves the work of a gradient step and
+needs no autograd graph. Every function here computes exactly the gradient autograd would
+(tests/test_sac.py and tests/test_objective.py compare them against it and against SB3).
+
+Weights follow ``nn.Linear`` (out, in) for :func:`linear_stack_forward`, and are stacked
+(n, in, out) for the twin critics in :func:`stacked_forward`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+# dL/dx of ReLU given dL/dy and y: the aten kernel autograd itself uses, several times faster
+# here than multiplying by a boolean mask (a comparison and a type promotion)
+_relu_backward = torch.ops.aten.threshold_backward
+
+__all__ = [
+    "linear_stack_backward",
+    "linear_stack_forward",
+    "linears",
+    "stacked_backward",
+    "stacked_forward",
+]
+
+
+def linears(module: nn.Module) -> list[nn.Linear]:
+    """The ``nn.Linear`` layers of a Linear-ReLU ``nn.Sequential``, checked to be just that."""
+    layers = []
+    for m in module:
+        if isinstance(m, nn.Linear):
+            layers.append(m)
+        elif not isinstance(m, nn.ReLU):
+            raise TypeError(f"hand-written gradients cover Linear and ReLU layers, got {m}")
+    return layers
+
+
+def linear_stack_forward(layers: Sequence[nn.Linear], x: torch.Tensor, relu_last: bool
+                         ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """``x`` through Linear layers with ReLU between them (and after the last if ``relu_last``).
+
+    Returns the output and the input of every layer (what the backward pass needs).
+    """
+    inputs = []
+    h = x
+    last = len(layers) - 1
+    with torch.no_grad():
+        for index, layer in enumerate(layers):
+            inputs.append(h)
+            h = torch.addmm(layer.bias, h, layer.weight.t())
+            if index < last or relu_last:
+                h = torch.relu(h)
+    return h, inputs
+
+
+def linear_stack_backward(layers: Sequence[nn.Linear], inputs: list[torch.Tensor],
+                          output: torch.Tensor, grad: torch.Tensor, relu_last: bool,
+                          rows: int | None = None, input_grad: bool = False
+                          ) -> torch.Tensor | None:
+    """Set ``.grad`` of every layer from ``grad`` = dL/d(output) of :func:`linear_stack_forward`.
+
+    ``rows`` limits the pass to the first rows of the batch the forward saw (the rest had no
+    gradient). Returns dL/dx when ``input_grad``.
+    """
+    with torch.no_grad():
+        n = grad.shape[0] if rows is None else rows
+        if relu_last:
+            grad = _relu_backward(grad, output[:n], 0.0)
+        for index in range(len(layers) - 1, -1, -1):
+            layer, h = layers[index], inputs[index][:n]
+            layer.weight.grad = torch.mm(grad.t(), h)
+            layer.bias.grad = grad.sum(dim=0)
+            if index == 0 and not input_grad:
+                return None
+            grad = torch.mm(grad, layer.weight)
+            if index > 0:
+                grad = _relu_backward(grad, h, 0.0)  # h is the previous layer's ReLU output
+        return grad
+
+
+def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
+                    x: torch.Tensor, n: int) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """``n`` MLPs with stacked weights (n, in, out) on one shared input (B, in): (n, B, out).
+
+    ReLU between layers, none after the last. Returns the output and each layer's input.
+    """
+    inputs = []
+    h = x.unsqueeze(0).expand(n, -1, -1)
+    last = len(weights) - 1
+    with torch.no_grad():
+        for index, (w, b) in enumerate(zip(weights, biases)):
+            inputs.append(h)
+            h = torch.baddbmm(b, h, w)
+            if index < last:
+                h = torch.relu(h)
+    return h, inputs
+
+
+def stacked_backward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
+                     inputs: list[torch.Tensor], grad: torch.Tensor, weight_grads: bool = True,
+                     input_grad: bool = False) -> torch.Tensor | None:
+    """Backward of :func:`stacked_forward` from ``grad`` (n, B, out).
+
+    ``weight_grads`` sets ``.grad`` of the stacked weights and biases; ``input_grad`` returns
+    dL/dx (B, in), summed over the n networks that share the input.
+    """
+    with torch.no_grad():
+        for index in range(len(weights) - 1, -1, -1):
+            h = inputs[index]
+            if weight_grads:
+                weights[index].grad = torch.bmm(h.transpose(1, 2), grad)
+                biases[index].grad = grad.sum(dim=1, keepdim=True)
+            if index == 0 and not input_grad:
+                return None
+            grad = torch.bmm(grad, weights[index].transpose(1, 2))
+            if index > 0:
+                grad = _relu_backward(grad, h, 0.0)
+        return grad.sum(dim=0)

@@ -1,0 +1,64 @@
+"""Adam steps without ``torch.optim``'s per-call Python overhead.
+
+On the small networks of this project a ``torch.optim.Adam(fused=True).step()`` spends ~150 µs
+in Python (grouping tensors by device, reading state) around a ~15 µs fused kernel, and it runs
+three or four times per gradient step. :class:`FusedAdamStep` keeps the optimiser (its state,
+``state_dict`` and learning-rate schedule stay torch's and SB3's) and calls the same kernel,
+``torch._fused_adam_``, on lists bound once: the same update, bit for bit.
+"""
+
+from __future__ import annotations
+
+import torch
+
+__all__ = ["FusedAdamStep"]
+
+
+class FusedAdamStep:
+    """``step()`` and ``zero_grad()`` of one ``torch.optim.Adam(fused=True)`` optimiser, fast.
+
+    The first step (and any step after the optimiser's state was replaced, e.g. by
+    ``load_state_dict`` on resume) runs ``optimizer.step()`` itself, which creates the state;
+    later steps call the fused kernel on the bound state tensors directly. Every parameter must
+    have a gradient when ``step()`` runs.
+    """
+
+    def __init__(self, optimizer: torch.optim.Adam):
+        if not isinstance(optimizer, torch.optim.Adam) or len(optimizer.param_groups) != 1:
+            raise TypeError(f"FusedAdamStep wraps an Adam with one param group, got {optimizer}")
+        group = optimizer.param_groups[0]
+        if not group.get("fused") or group["amsgrad"] or group["maximize"] or group.get(
+                "decoupled_weight_decay", False):
+            raise ValueError("FusedAdamStep needs Adam(fused=True) without amsgrad or maximize")
+        self.optimizer = optimizer
+        self.group = group
+        self.params: list[torch.Tensor] = list(group["params"])
+        self._state: list[list[torch.Tensor]] | None = None
+
+    def zero_grad(self) -> None:
+        """Set every gradient to None (``zero_grad(set_to_none=True)``)."""
+        for p in self.params:
+            p.grad = None
+
+    def _bound(self) -> bool:
+        if self._state is None:
+            return False
+        first = self.optimizer.state.get(self.params[0])
+        return first is not None and first.get("exp_avg") is self._state[0][0]
+
+    def step(self) -> None:
+        """One Adam update of every parameter from its ``.grad``."""
+        if not self._bound():
+            self.optimizer.step()
+            states = [self.optimizer.state[p] for p in self.params]
+            self._state = [[s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states],
+                           [s["step"] for s in states]]
+            return
+        exp_avgs, exp_avg_sqs, steps = self._state
+        group = self.group
+        beta1, beta2 = group["betas"]
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(self.params, [p.grad for p in self.params], exp_avgs, exp_avg_sqs,
+                           [], steps, amsgrad=False, lr=group["lr"], beta1=beta1, beta2=beta2,
+                           weight_decay=group["weight_decay"], eps=group["eps"],
+                           maximize=False, grad_scale=None, found_inf=None)

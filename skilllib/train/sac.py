@@ -1,0 +1,327 @@
+"""A faster SAC update in stable-baselines3's structure: the same mathematics, fewer operations.
+
+:class:`FastSAC` subclasses ``stable_baselines3.SAC`` and overrides ``train()`` only, so
+``learn()``, callbacks, the logger, TensorBoard, the replay buffer and the progress bar stay
+SB3's. On the small networks of this project every torch call costs more in dispatch than in
+arithmetic, and an autograd backward node more again, so the update is written to make few
+calls:
+
+- the twin critics are one :class:`StackedCritic` (each layer's weights stacked, one batched
+  matmul per layer for both Q-networks), the online pair and the target pair alike;
+- the actor runs once on ``[obs; next_obs]``; its squashed Gaussian is sampled and scored in a
+  few fused operations, without ``torch.distributions`` objects, drawing the same normal noise
+  in the same order as SB3;
+- the gradients of actor, critics and entropy coefficient are written out
+  (:mod:`skilllib.train.grads`): no autograd graph is built, and the actor loss reads the
+  critics without computing critic gradients that SB3 would throw away;
+- fused Adam steps without ``torch.optim``'s per-call overhead
+  (:class:`skilllib.train.optim.FusedAdamStep`), one ``torch._foreach_lerp_`` for the target
+  update, and metrics summed as tensors and logged once per ``train()`` call;
+- collection samples its actions with the same fused sampler under ``torch.inference_mode``.
+
+The update is SB3's SAC, step for step: tests/test_sac.py starts both from the same weights,
+batch and seeds and compares every parameter after gradient steps.
+
+A replay buffer whose batches pass through a skill objective (``batch_hook`` with
+``flush_metrics``) has its metrics logged at the end of each ``train()`` call too.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.policies import BaseModel
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
+from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, Actor, SACPolicy
+from torch import nn
+
+from skilllib.train.grads import (
+    linear_stack_backward,
+    linear_stack_forward,
+    linears,
+    stacked_backward,
+    stacked_forward,
+)
+from skilllib.train.metrics import MetricSums, flush_hook_metrics
+from skilllib.train.optim import FusedAdamStep
+
+__all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "same_start", "sample_squashed",
+           "set_training_mode_fast"]
+
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+_SQUASH_EPS = 1e-6  # SB3's SquashedDiagGaussianDistribution epsilon
+
+
+class StackedCritic(BaseModel):
+    """``n_critics`` Q-networks of one architecture as stacked weights, one matmul per layer.
+
+    Layer l holds ``weights[l]`` (n_critics, in, out) and ``biases[l]`` (n_critics, 1, out); the
+    input ``concat(features, action)`` is shared by all critics. ``q_values`` returns
+    (n_critics, B, 1); ``forward`` returns the tuple of (B, 1) that SB3's ``ContinuousCritic``
+    returns, so SB3 code that calls a critic still works.
+    """
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Box,
+                 net_arch: list[int], features_extractor: BaseFeaturesExtractor,
+                 features_dim: int, activation_fn: type[nn.Module] = nn.ReLU,
+                 normalize_images: bool = True, n_critics: int = 2,
+                 share_features_extractor: bool = False):
+        super().__init__(observation_space, action_space, features_extractor=features_extractor,
+                         normalize_images=normalize_images)
+        if activation_fn is not nn.ReLU:
+            raise ValueError(f"StackedCritic supports ReLU activations, got {activation_fn}")
+        if share_features_extractor:
+            raise ValueError("StackedCritic does not share the actor's features extractor")
+        self.n_critics = int(n_critics)
+        self.share_features_extractor = False
+        sizes = [features_dim + int(np.prod(action_space.shape)), *net_arch, 1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes, sizes[1:]):
+            # nn.Linear's default initialisation, for each critic
+            w = torch.empty(self.n_critics, fan_out, fan_in)
+            for c in range(self.n_critics):
+                nn.init.kaiming_uniform_(w[c], a=math.sqrt(5))
+            bound = 1.0 / math.sqrt(fan_in)
+            self.weights.append(nn.Parameter(w.transpose(1, 2).contiguous()))
+            self.biases.append(nn.Parameter(torch.empty(self.n_critics, 1, fan_out).uniform_(
+                -bound, bound)))
+
+    def q_values(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q-values (n_critics, B, 1) through autograd (the training step uses its own pass)."""
+        h = torch.cat([self.extract_features(obs, self.features_extractor), actions], dim=1)
+        h = h.unsqueeze(0).expand(self.n_critics, -1, -1)
+        last = len(self.weights) - 1
+        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b, h, w)
+            if layer < last:
+                h = torch.relu(h)
+        return h
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return tuple(self.q_values(obs, actions).unbind(0))
+
+    @torch.no_grad()
+    def load_from_sb3(self, critic: nn.Module) -> StackedCritic:
+        """Copy the weights of SB3's ``ContinuousCritic`` (``qf0``, ``qf1``, ...) into this one."""
+        for c, q_net in enumerate(critic.q_networks):
+            for layer, linear in enumerate(linears(q_net)):
+                self.weights[layer][c].copy_(linear.weight.T)
+                self.biases[layer][c, 0].copy_(linear.bias)
+        return self
+
+
+def set_training_mode_fast(policy: nn.Module, mode: bool, full) -> None:
+    """SB3 switches the policy's mode around every collection step and every ``train()``;
+    walking all modules costs ~0.1 ms each time, and without batch norm or dropout the mode
+    changes nothing, so only the flags are set then (``full(mode)`` otherwise)."""
+    if not hasattr(policy, "_mode_free"):
+        policy._mode_free = not any(isinstance(m, (nn.modules.batchnorm._BatchNorm,
+                                                   nn.modules.dropout._DropoutNd))
+                                    for m in policy.modules())
+    if not policy._mode_free:
+        full(mode)
+        return
+    policy.training = mode
+    for name in ("actor", "critic"):
+        getattr(policy, name).training = mode
+
+
+def _mean_log_std(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    latent = actor.latent_pi(actor.extract_features(obs, actor.features_extractor))
+    return actor.mu(latent), torch.clamp(actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
+
+
+def sample_squashed(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(tanh(u), log π)`` with ``u ~ N(mean, std)``: SB3's ``action_log_prob`` in fewer ops.
+
+    The noise is drawn as ``torch.distributions.Normal.rsample`` draws it (``normal_`` on a
+    tensor of the mean's shape); ``log π`` (B,) is SB3's squashed-Gaussian log-probability.
+    """
+    mean, log_std = _mean_log_std(actor, obs)
+    eps = torch.empty_like(mean).normal_()
+    action = torch.tanh(torch.addcmul(mean, eps, log_std.exp()))
+    gaussian = (-0.5 * eps.square() - log_std).sum(dim=1) - _HALF_LOG_2PI * mean.shape[1]
+    return action, gaussian - torch.log(1 - action.square() + _SQUASH_EPS).sum(dim=1)
+
+
+class _ActorPass:
+    """The actor's forward on a batch with what its hand-written backward needs."""
+
+    def __init__(self, actor: Actor, obs: torch.Tensor, hidden: list[nn.Linear]):
+        self.actor = actor
+        self.hidden = hidden  # linears(actor.latent_pi), bound once
+        with torch.no_grad():
+            self.latent, self.inputs = linear_stack_forward(self.hidden, obs, relu_last=True)
+            self.mean = torch.addmm(actor.mu.bias, self.latent, actor.mu.weight.t())
+            self.raw_log_std = torch.addmm(actor.log_std.bias, self.latent,
+                                           actor.log_std.weight.t())
+            log_std = torch.clamp(self.raw_log_std, LOG_STD_MIN, LOG_STD_MAX)
+            self.std = log_std.exp()
+            self.eps = torch.empty_like(self.mean).normal_()
+            self.action = torch.tanh(torch.addcmul(self.mean, self.eps, self.std))
+            self.one_minus = 1 - self.action.square()
+            gaussian = (-0.5 * self.eps.square() - log_std).sum(dim=1)
+            self.log_prob = (gaussian - _HALF_LOG_2PI * self.mean.shape[1]
+                             - torch.log(self.one_minus + _SQUASH_EPS).sum(dim=1))
+
+    def backward(self, rows: int, grad_action: torch.Tensor, grad_log_prob: torch.Tensor) -> None:
+        """Set the actor's ``.grad`` from dL/d(action) (rows, A) and dL/d(log π) per row."""
+        with torch.no_grad():
+            a, om = self.action[:rows], self.one_minus[:rows]
+            # d/du of tanh(u) and of -log(1 - tanh(u)^2 + eps); the Gaussian term's u-path
+            # cancels (u - mean = eps·std), leaving -log_std
+            grad_u = grad_action * om + grad_log_prob * (2 * a * om / (om + _SQUASH_EPS))
+            grad_log_std = grad_u * self.eps[:rows] * self.std[:rows] - grad_log_prob
+            raw = self.raw_log_std[:rows]
+            grad_log_std = grad_log_std * ((raw >= LOG_STD_MIN) & (raw <= LOG_STD_MAX))
+            latent = self.latent[:rows]
+            mu, log_std = self.actor.mu, self.actor.log_std
+            mu.weight.grad, mu.bias.grad = torch.mm(grad_u.t(), latent), grad_u.sum(dim=0)
+            log_std.weight.grad = torch.mm(grad_log_std.t(), latent)
+            log_std.bias.grad = grad_log_std.sum(dim=0)
+            grad_latent = torch.addmm(torch.mm(grad_u, mu.weight), grad_log_std, log_std.weight)
+            linear_stack_backward(self.hidden, self.inputs, self.latent, grad_latent,
+                                  relu_last=True, rows=rows)
+
+
+class FastSACPolicy(SACPolicy):
+    """SB3's ``SACPolicy`` with a :class:`StackedCritic` and a fused action sampler."""
+
+    def set_training_mode(self, mode: bool) -> None:
+        set_training_mode_fast(self, mode, super().set_training_mode)
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None
+                    ) -> StackedCritic:
+        kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return StackedCritic(**kwargs).to(self.device)
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        with torch.inference_mode():
+            if deterministic:
+                return torch.tanh(_mean_log_std(self.actor, observation)[0])
+            return sample_squashed(self.actor, observation)[0]
+
+
+def _check_flat(model) -> None:
+    """The hand-written passes assume flat Box observations and SB3's Flatten extractor."""
+    space = model.observation_space
+    if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+        raise TypeError(f"{type(model).__name__} needs a flat Box observation space, got {space}")
+    extractors = [model.actor.features_extractor, model.critic.features_extractor]
+    if not all(isinstance(e, FlattenExtractor) for e in extractors):
+        raise TypeError(f"{type(model).__name__} needs SB3's FlattenExtractor")
+
+
+class FastSAC(SAC):
+    """``stable_baselines3.SAC`` with the update of this module (see its docstring).
+
+    Everything but ``train()`` is SB3's. The optimisers are fused Adam; the critic and its
+    target are :class:`StackedCritic`. Not supported: gSDE and n-step ``discounts`` other than a
+    scalar gamma per row (both raise).
+    """
+
+    policy_aliases = {"MlpPolicy": FastSACPolicy}  # noqa: RUF012
+    policy: FastSACPolicy
+
+    def __init__(self, policy: str | type[FastSACPolicy] = "MlpPolicy", env=None,
+                 **kwargs: Any):
+        if kwargs.get("use_sde"):
+            raise ValueError("FastSAC does not support gSDE (use_sde=True)")
+        policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
+        policy_kwargs.setdefault("optimizer_kwargs", {"fused": True})
+        super().__init__(policy, env, policy_kwargs=policy_kwargs, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        _check_flat(self)
+        if self.ent_coef_optimizer is not None:
+            self.ent_coef_optimizer = torch.optim.Adam([self.log_ent_coef],
+                                                       lr=self.lr_schedule(1), fused=True)
+        self._steps = {"actor": FusedAdamStep(self.actor.optimizer),
+                       "critic": FusedAdamStep(self.critic.optimizer)}
+        if self.ent_coef_optimizer is not None:
+            self._steps["ent_coef"] = FusedAdamStep(self.ent_coef_optimizer)
+        self._actor_hidden = linears(self.actor.latent_pi)
+
+    def _critic_pass(self, layers, obs: torch.Tensor, actions: torch.Tensor):
+        return stacked_forward(*layers, torch.cat([obs, actions], dim=1), len(layers[0][0]))
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.ent_coef_optimizer is not None:
+            optimizers.append(self.ent_coef_optimizer)
+        self._update_learning_rate(optimizers)
+        metrics = MetricSums()
+        steps, hidden = self._steps, self._actor_hidden
+        # plain lists: indexing an nn.ParameterList costs more than the arithmetic here
+        critic = (list(self.critic.weights), list(self.critic.biases))
+        target = (list(self.critic_target.weights), list(self.critic_target.biases))
+        online_params, target_params = critic[0] + critic[1], target[0] + target[1]
+        obs_dim = int(self.observation_space.shape[0])
+        for gradient_step in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            discounts = data.discounts if data.discounts is not None else self.gamma
+            n = len(data.observations)
+            # one actor pass for the sampled and the next states (the same actor parameters)
+            actor = _ActorPass(self.actor, torch.cat([data.observations,
+                                                      data.next_observations]), hidden)
+            log_prob = actor.log_prob[:n].reshape(-1, 1)
+
+            with torch.no_grad():
+                if self.ent_coef_optimizer is not None:
+                    ent_coef = torch.exp(self.log_ent_coef.detach())
+                    shifted = log_prob + self.target_entropy
+                    metrics.add("train/ent_coef_loss", -(self.log_ent_coef * shifted).mean())
+                    self.log_ent_coef.grad = -shifted.mean().reshape(1)
+                    steps["ent_coef"].step()
+                else:
+                    ent_coef = self.ent_coef_tensor
+                metrics.add("train/ent_coef", ent_coef)
+
+                next_q, _ = self._critic_pass(target, data.next_observations,
+                                              actor.action[n:])
+                next_q = next_q.min(dim=0).values - ent_coef * actor.log_prob[n:].reshape(-1, 1)
+                target_q = data.rewards + (1 - data.dones) * discounts * next_q
+
+                # SB3: 0.5 * sum over critics of mse(current_q, target_q)
+                current_q, inputs = self._critic_pass(critic, data.observations, data.actions)
+                error = current_q - target_q
+                metrics.add("train/critic_loss", 0.5 * error.square().mean(dim=(1, 2)).sum())
+                stacked_backward(*critic, inputs, error / n)
+                steps["critic"].step()
+
+                # the actor loss reads the critics as updated, without their gradients
+                q_pi, inputs = self._critic_pass(critic, data.observations, actor.action[:n])
+                min_q, which = q_pi.min(dim=0)
+                metrics.add("train/actor_loss", (ent_coef * log_prob - min_q).mean())
+                grad_q = torch.zeros_like(q_pi).scatter_(0, which.unsqueeze(0), -1.0 / n)
+                grad_x = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
+                                          input_grad=True)
+                actor.backward(n, grad_x[:, obs_dim:], ent_coef / n)
+                steps["actor"].step()
+
+                if gradient_step % self.target_update_interval == 0:
+                    torch._foreach_lerp_(target_params, online_params, self.tau)
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, value in metrics.means().items():
+            self.logger.record(key, value)
+        flush_hook_metrics(self, self.replay_buffer)
+
+
+def same_start(fast: FastSAC, reference: SAC) -> None:
+    """Give ``fast`` exactly the actor, critics and entropy coefficient of an SB3 ``reference``."""
+    fast.actor.load_state_dict(reference.actor.state_dict())
+    fast.critic.load_from_sb3(reference.critic)
+    fast.critic_target.load_from_sb3(reference.critic_target)
+    if reference.log_ent_coef is not None:
+        with torch.no_grad():
+            fast.log_ent_coef.copy_(reference.log_ent_coef)

@@ -1,0 +1,192 @@
+"""The fast SAC updates are SB3's SAC (and the reference DiscreteSAC), step for step."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from torch import nn
+
+from skilllib.train.config import SkillConfig
+from skilllib.train.discrete_sac import DiscreteSAC, FastDiscreteSAC
+from skilllib.train.grads import (
+    linear_stack_backward,
+    linear_stack_forward,
+    stacked_backward,
+    stacked_forward,
+)
+from skilllib.train.optim import FusedAdamStep
+from skilllib.train.sac import FastSAC, same_start, sample_squashed
+from skilllib.train.trainer import make_skill_vec_env
+
+B = 256  # a multiple of 16: SB3's two noise draws and FastSAC's one give the same numbers
+
+
+class _Fixed:
+    """A replay buffer that returns one batch, so both algorithms see the same data."""
+
+    def __init__(self, batch):
+        self.batch = batch
+
+    def sample(self, *args, **kwargs):
+        return self.batch
+
+
+def _batch(obs_dim: int, actions: torch.Tensor, seed: int = 1) -> ReplayBufferSamples:
+    g = torch.Generator().manual_seed(seed)
+    return ReplayBufferSamples(
+        torch.randn(B, obs_dim, generator=g), actions, torch.randn(B, obs_dim, generator=g),
+        (torch.rand(B, 1, generator=g) < 0.1).float(), torch.randn(B, 1, generator=g), None)
+
+
+def _max_diff(a, b) -> float:
+    return max(float((x - y).detach().abs().max()) for x, y in zip(a, b))
+
+
+@pytest.mark.parametrize("env, hidden, ent_coef", [("pendulum", 32, "auto"),
+                                                   ("halfcheetah", 64, "auto"),
+                                                   ("pendulum", 32, 0.1)])
+def test_fast_sac_equals_sb3_sac_step_for_step(env, hidden, ent_coef):
+    config = SkillConfig(env=env, n_envs=1, tensorboard=False)
+    kw = dict(batch_size=B, learning_starts=0, policy_kwargs={"net_arch": [hidden] * 3},
+              device="cpu", seed=0, ent_coef=ent_coef)
+    reference = SAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    fast = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    same_start(fast, reference)
+    act_dim = reference.action_space.shape[0]
+    g = torch.Generator().manual_seed(2)
+    batch = _batch(reference.observation_space.shape[0], torch.rand(B, act_dim, generator=g) * 2 - 1)
+    for model in (reference, fast):
+        model.replay_buffer = _Fixed(batch)
+        model.set_logger(configure(None, []))
+        torch.manual_seed(5)
+        model.train(3, B)
+    assert _max_diff(reference.actor.parameters(), fast.actor.parameters()) < 1e-5
+    expected = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    expected.critic.load_from_sb3(reference.critic)
+    expected.critic_target.load_from_sb3(reference.critic_target)
+    assert _max_diff(expected.critic.parameters(), fast.critic.parameters()) < 1e-5
+    assert _max_diff(expected.critic_target.parameters(), fast.critic_target.parameters()) < 1e-5
+    if ent_coef == "auto":
+        assert float((reference.log_ent_coef - fast.log_ent_coef).abs()) < 1e-6
+    # and the updates moved every tensor: the comparison is not of untouched weights
+    start = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    same_start(start, SAC("MlpPolicy", make_skill_vec_env(config), **kw))
+    assert all(not torch.equal(a, b) for a, b in zip(start.actor.parameters(),
+                                                    fast.actor.parameters()))
+
+
+def test_fast_discrete_sac_equals_discrete_sac_step_for_step():
+    config = SkillConfig(env="cartpole", n_envs=1, tensorboard=False)
+    kw = dict(batch_size=B, learning_starts=0, policy_kwargs={"net_arch": [32] * 3},
+              device="cpu", seed=0)
+    reference = DiscreteSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    fast = FastDiscreteSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    fast.actor.load_state_dict(reference.actor.state_dict())
+    fast.critic.load_from(reference.critic)
+    fast.critic_target.load_from(reference.critic_target)
+    with torch.no_grad():
+        fast.log_ent_coef.copy_(reference.log_ent_coef)
+    g = torch.Generator().manual_seed(3)
+    batch = _batch(reference.observation_space.shape[0],
+                   torch.randint(0, 2, (B, 1), generator=g).float())
+    for model in (reference, fast):
+        model.replay_buffer = _Fixed(batch)
+        model.set_logger(configure(None, []))
+        model.train(3, B)
+    assert _max_diff(reference.actor.parameters(), fast.actor.parameters()) < 1e-5
+    expected = FastDiscreteSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    expected.critic.load_from(reference.critic)
+    expected.critic_target.load_from(reference.critic_target)
+    assert _max_diff(expected.critic.parameters(), fast.critic.parameters()) < 1e-5
+    assert _max_diff(expected.critic_target.parameters(), fast.critic_target.parameters()) < 1e-5
+    assert float((reference.log_ent_coef - fast.log_ent_coef).abs()) < 1e-6
+
+
+def test_hand_written_gradients_equal_autograd():
+    torch.manual_seed(0)
+    layers = [nn.Linear(5, 8), nn.Linear(8, 8), nn.Linear(8, 3)]
+    x = torch.randn(40, 5)
+    out, inputs = linear_stack_forward(layers, x, relu_last=True)
+    upstream = torch.randn(30, 3)
+    grad_x = linear_stack_backward(layers, inputs, out, upstream, relu_last=True, rows=30,
+                                   input_grad=True)
+    mine = [(layer.weight.grad, layer.bias.grad) for layer in layers]
+    xr = x[:30].clone().requires_grad_(True)
+    h = xr
+    for layer in layers:
+        layer.weight.grad = layer.bias.grad = None
+        h = torch.relu(layer(h))
+    (h * upstream).sum().backward()
+    for layer, (w, b) in zip(layers, mine):
+        torch.testing.assert_close(w, layer.weight.grad)
+        torch.testing.assert_close(b, layer.bias.grad)
+    torch.testing.assert_close(grad_x, xr.grad)
+
+    weights = [torch.randn(2, 5, 8, requires_grad=True), torch.randn(2, 8, 1, requires_grad=True)]
+    biases = [torch.randn(2, 1, 8, requires_grad=True), torch.randn(2, 1, 1, requires_grad=True)]
+    q, inputs = stacked_forward(weights, biases, x, 2)
+    upstream = torch.randn(2, 40, 1)
+    grad_x = stacked_backward(weights, biases, inputs, upstream, input_grad=True)
+    mine = [w.grad for w in weights] + [b.grad for b in biases]
+    for t in weights + biases:
+        t.grad = None
+    xr = x.clone().requires_grad_(True)
+    h = torch.baddbmm(biases[1], torch.relu(torch.baddbmm(biases[0], xr.expand(2, -1, -1),
+                                                          weights[0])), weights[1])
+    (h * upstream).sum().backward()
+    for got, t in zip(mine, weights + biases):
+        torch.testing.assert_close(got, t.grad)
+    torch.testing.assert_close(grad_x, xr.grad)
+
+
+def test_fused_adam_step_is_torchs_adam_bit_for_bit():
+    torch.manual_seed(0)
+    a, b = nn.Linear(4, 3), nn.Linear(4, 3)
+    b.load_state_dict(a.state_dict())
+    opt_a = torch.optim.Adam(a.parameters(), lr=1e-2, fused=True)
+    opt_b = torch.optim.Adam(b.parameters(), lr=1e-2, fused=True)
+    fast = FusedAdamStep(opt_b)
+    for step in range(4):
+        x = torch.randn(8, 4)
+        for model in (a, b):
+            model.zero_grad()
+            model(x).square().sum().backward()
+        opt_a.step()
+        fast.step()
+        for p, q in zip(a.parameters(), b.parameters()):
+            assert torch.equal(p, q), step
+    # a replaced state (a resumed checkpoint) is picked up, not the stale tensors
+    opt_b.load_state_dict(copy.deepcopy(opt_a.state_dict()))
+    for model in (a, b):
+        model.zero_grad()
+        model(torch.ones(2, 4)).sum().backward()
+    opt_a.step()
+    fast.step()
+    assert all(torch.equal(p, q) for p, q in zip(a.parameters(), b.parameters()))
+    with pytest.raises(ValueError, match="fused=True"):
+        FusedAdamStep(torch.optim.Adam(a.parameters()))
+
+
+def test_fused_sampler_has_sb3s_distribution():
+    config = SkillConfig(env="pendulum", n_envs=1, tensorboard=False)
+    model = SAC("MlpPolicy", make_skill_vec_env(config), policy_kwargs={"net_arch": [32] * 3},
+                device="cpu", seed=0)
+    obs = torch.randn(B, model.observation_space.shape[0])
+    torch.manual_seed(7)
+    expected_actions, expected_log_prob = model.actor.action_log_prob(obs)
+    torch.manual_seed(7)
+    actions, log_prob = sample_squashed(model.actor, obs)
+    torch.testing.assert_close(actions, expected_actions)
+    torch.testing.assert_close(log_prob, expected_log_prob, atol=1e-5, rtol=1e-5)
+
+
+def test_fast_sac_rejects_what_it_does_not_implement():
+    config = SkillConfig(env="pendulum", n_envs=1, tensorboard=False)
+    with pytest.raises(ValueError, match="gSDE"):
+        FastSAC("MlpPolicy", make_skill_vec_env(config), use_sde=True)
+    assert np.isfinite(FastSAC("MlpPolicy", make_skill_vec_env(config)).predict(
+        np.zeros((1, 7), np.float32))[0]).all()
