@@ -30,6 +30,7 @@ __all__ = ["JUDGES", "NO_SKILL", "SpectralJudge", "TooFewReferences", "Transduct
            "make_judge"]
 
 NO_SKILL = -1
+MIN_RADIUS = 1e-6  # in standardised feature units
 
 
 class TooFewReferences(ValueError):
@@ -136,7 +137,10 @@ class SpectralJudge(_ClusteredReferences):
         # leave-one-out: each reference's k nearest other references
         distances, _ = self.index_.kneighbors(z, n_neighbors=self.k_ + 1)
         self.reference_radius_ = distances[:, 1:].mean(axis=1)
-        self.radius_ = float(np.quantile(self.reference_radius_, self.outlier_quantile))
+        # floored: references of a static skill coincide, and float noise must not exile a
+        # segment that sits exactly on them
+        self.radius_ = max(float(np.quantile(self.reference_radius_, self.outlier_quantile)),
+                           MIN_RADIUS)
         return self
 
     def label(self, features: np.ndarray) -> np.ndarray:

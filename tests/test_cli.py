@@ -54,6 +54,32 @@ def test_train_then_resume(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["time/total_timesteps"] == 300
 
 
+def test_train_seeds_in_parallel_processes(tmp_path, capsys):
+    out = tmp_path / "seeds"
+    args = ["train", "--env", "pendulum", "--out", str(out), "--seeds", "3,5", "--jobs", "2", *TINY]
+    assert main(args) == 0
+    rows = _json_lines(capsys.readouterr().out)
+    assert sorted(r["seed"] for r in rows) == [3, 5]
+    for seed in (3, 5):
+        config = json.loads((out / f"seed{seed}" / "config.json").read_text())
+        assert config["seed"] == seed and config["total_steps"] == 200
+        assert (out / f"seed{seed}" / "checkpoint" / "model.pt").is_file()
+    # the same seed trained alone in this process gives the same numbers
+    alone = tmp_path / "alone"
+    assert main(["train", "--env", "pendulum", "--out", str(alone), "--seed", "5", *TINY]) == 0
+    single = _json_lines(capsys.readouterr().out)[-1]
+    parallel = next(r for r in rows if r["seed"] == 5)
+    assert single["train/discriminator_loss"] == parallel["train/discriminator_loss"]
+    # refused before anything is written
+    assert main(args) == 2 and "--overwrite" in capsys.readouterr().err
+    assert main(["train", "--out", str(tmp_path / "x"), "--seeds", "1,1", *TINY]) == 2
+    assert main(["train", "--out", str(tmp_path / "x"), "--seeds", "1,2", "--seed", "3",
+                 *TINY]) == 2
+    assert main(["train", "--out", str(tmp_path / "x"), "--seeds", "1,2", "--jobs", "0",
+                 *TINY]) == 2
+    assert not (tmp_path / "x").exists()
+
+
 def _json_lines(text):
     return [json.loads(line) for line in text.strip().splitlines()]
 

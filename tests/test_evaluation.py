@@ -299,3 +299,11 @@ def test_references_are_whole_live_windows_and_fallen_trials_fail(published):
     for record in run_trial_chunk(chunk):
         assert record["complete"] == (record["base_steps"] == 60)
         assert (record["features"] is None) == (not record["complete"])
+
+
+def test_static_references_still_name_a_segment_on_them():
+    refs = np.repeat(CENTRES, 30, axis=0)  # four static skills: identical references each
+    judge = SpectralJudge(4).fit(refs, np.repeat(np.arange(4), 30))
+    assert judge.purity >= 0.95  # coinciding points make a degenerate neighbour graph
+    np.testing.assert_array_equal(judge.label(CENTRES + 1e-9), [0, 1, 2, 3])
+    assert np.all(judge.label(CENTRES + 0.5) == NO_SKILL)

@@ -66,7 +66,7 @@ def test_discriminator_learns_from_the_collected_latents_never_relabelled_ones()
     batch = _batch(256, z)
     expected = _expected_step(objective.discriminator, 5e-4, batch.next_observations[:, :OBS],
                               batch.next_observations[:, OBS:])
-    out = objective(batch)
+    out = objective.apply(batch)
     # every row was relabelled (to transitional latents: p_transition = 1), the update was not
     assert not torch.equal(out.next_observations[:, OBS:], batch.next_observations[:, OBS:])
     for key, value in objective.discriminator.state_dict().items():
@@ -77,7 +77,7 @@ def test_relabelled_rows_share_one_latent_in_obs_and_next_obs_at_the_asked_share
     objective = _objective(relabel_fraction=0.3)
     rows = 20_000
     batch = _batch(rows, _one_hot(rows))
-    out = objective(batch)
+    out = objective.apply(batch)
     z, z_next = out.observations[:, OBS:], out.next_observations[:, OBS:]
     torch.testing.assert_close(z, z_next, rtol=0, atol=0)
     # the states are untouched
@@ -94,7 +94,7 @@ def test_reward_is_the_reward_function_of_the_discriminator_on_next_state_and_re
     objective = _objective(reward=reward, alpha=0.7)
     before = copy.deepcopy(objective.discriminator)
     batch = _batch(512, _one_hot(512), reward=1e6)  # the env's stored reward must not leak
-    out = objective(batch)
+    out = objective.apply(batch)
     with torch.no_grad():
         log_q = before(batch.next_observations[:, :OBS])
     expected = REWARDS[reward](log_q, out.next_observations[:, OBS:], 0.7).reshape(-1, 1)
@@ -109,14 +109,14 @@ def test_primitive_only_trains_on_one_hot_rows_only():
     batch = _batch(200, mixed)
     expected = _expected_step(objective.discriminator, 5e-4, batch.next_observations[:100, :OBS],
                               batch.next_observations[:100, OBS:])
-    objective(batch)
+    objective.apply(batch)
     for key, value in objective.discriminator.state_dict().items():
         torch.testing.assert_close(value, expected[key], rtol=0, atol=1e-7)
 
     # a batch without any primitive row leaves the discriminator as it was
     only_mixed = _batch(100, mixed[100:])
     before = copy.deepcopy(objective.discriminator.state_dict())
-    out = objective(only_mixed)
+    out = objective.apply(only_mixed)
     for key, value in objective.discriminator.state_dict().items():
         torch.testing.assert_close(value, before[key], rtol=0, atol=0)
     assert out.rewards.shape == (100, 1)
@@ -126,9 +126,16 @@ def test_extra_discriminator_updates_draw_raw_batches_from_the_buffer():
     buffer = _buffer(rows=500)
     objective = _objective(buffer=buffer, disc_updates=3)
     calls = []
-    objective_call = objective.__call__
-    buffer.batch_hook = lambda b: calls.append(1) or objective_call(b)  # would recurse if hooked
-    objective(_batch(64, _one_hot(64)))
+
+    class Spy:  # the extra batches would pass through here if they were hooked
+        relabel = staticmethod(objective.relabel)
+
+        def __call__(self, batch, collected):
+            calls.append(1)
+            return objective(batch, collected)
+
+    buffer.batch_hook = Spy()
+    objective.apply(_batch(64, _one_hot(64)))
     state = objective.optimizer.state_dict()["state"]
     assert {int(s["step"]) for s in state.values()} == {3}
     assert calls == []  # the extra batches came from sample_raw, not through the hook
@@ -149,10 +156,32 @@ def test_metrics_are_summed_per_batch_and_flushed():
         expected["train/discriminator_loss"].append(soft_cross_entropy(log_q, zt).item())
         expected["train/intrinsic_reward"].append(
             REWARDS["kl"](log_q, zt, 1.0).mean().item())
-        objective(batch)
+        objective.apply(batch)
     flushed = objective.flush_metrics()
     for key, values in expected.items():
         assert flushed[key] == pytest.approx(np.mean(values), rel=1e-5), key
         assert objective.totals.counts[key] == 3
     assert objective.flush_metrics() == {}  # flushed means are forgotten, totals kept
     assert objective.totals.means() == pytest.approx(flushed)
+
+
+def test_buffer_relabels_a_copy_and_samples_the_rows_sb3_would():
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    buffer = _buffer(rows=300)
+    stored = buffer.observations.copy()
+    np.random.seed(4)
+    plain = ReplayBuffer.sample(buffer, 64)  # SB3's own sampling, no hook
+    objective = _objective(buffer=buffer, relabel_fraction=0.5)
+    buffer.batch_hook = objective
+    np.random.seed(4)
+    hooked = buffer.sample(64)
+    np.testing.assert_array_equal(buffer.observations, stored)  # the buffer is untouched
+    torch.testing.assert_close(hooked.actions, plain.actions)
+    torch.testing.assert_close(hooked.next_observations[:, :OBS], plain.next_observations[:, :OBS])
+    changed = (hooked.observations[:, OBS:] != plain.observations[:, OBS:]).any(dim=1)
+    assert 0 < changed.float().mean().item() < 1  # some rows relabelled, the rest as stored
+    torch.testing.assert_close(hooked.observations[:, OBS:], hooked.next_observations[:, OBS:])
+    np.random.seed(4)
+    raw = buffer.sample_raw(64)
+    torch.testing.assert_close(raw.observations, plain.observations)

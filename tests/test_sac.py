@@ -112,9 +112,9 @@ def test_hand_written_gradients_equal_autograd():
     x = torch.randn(40, 5)
     out, inputs = linear_stack_forward(layers, x, relu_last=True)
     upstream = torch.randn(30, 3)
-    grad_x = linear_stack_backward(layers, inputs, out, upstream, relu_last=True, rows=30,
-                                   input_grad=True)
-    mine = [(layer.weight.grad, layer.bias.grad) for layer in layers]
+    grads, grad_x = linear_stack_backward(layers, inputs, out, upstream, relu_last=True, rows=30,
+                                          input_grad=True)
+    mine = list(zip(grads[::2], grads[1::2]))
     xr = x[:30].clone().requires_grad_(True)
     h = xr
     for layer in layers:
@@ -130,8 +130,7 @@ def test_hand_written_gradients_equal_autograd():
     biases = [torch.randn(2, 1, 8, requires_grad=True), torch.randn(2, 1, 1, requires_grad=True)]
     q, inputs = stacked_forward(weights, biases, x, 2)
     upstream = torch.randn(2, 40, 1)
-    grad_x = stacked_backward(weights, biases, inputs, upstream, input_grad=True)
-    mine = [w.grad for w in weights] + [b.grad for b in biases]
+    mine, grad_x = stacked_backward(weights, biases, inputs, upstream, input_grad=True)
     for t in weights + biases:
         t.grad = None
     xr = x.clone().requires_grad_(True)

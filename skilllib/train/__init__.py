@@ -1,22 +1,45 @@
-"""The torch training stack: config, rewards, discriminator, skill objective, SAC, checkpoints.
+"""The torch training stack: config and recipes, rewards, discriminator, skill objective, SAC
+(FastSAC, DiscreteSAC, FastDiscreteSAC), checkpoints, the trainer and parallel seeds.
 
-``import skilllib`` never loads this package (nor torch); import it to train:
+``import skilllib`` never loads this package. Its names are imported on first use, so
+``skilllib.train.config`` (the command line's ``--help``) does not pull in torch:
 
     from skilllib.train import SkillConfig, SkillTrainer
 """
 
-from skilllib.train.config import SkillConfig
-from skilllib.train.discrete_sac import DiscreteSAC
-from skilllib.train.discriminator import Discriminator
-from skilllib.train.objective import SkillObjective, SkillReplayBuffer
-from skilllib.train.trainer import SkillTrainer, make_skill_vec_env
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __all__ = [
     "DiscreteSAC",
     "Discriminator",
+    "FastDiscreteSAC",
+    "FastSAC",
     "SkillConfig",
     "SkillObjective",
     "SkillReplayBuffer",
     "SkillTrainer",
     "make_skill_vec_env",
+    "train_seeds",
 ]
+
+_WHERE = {
+    "DiscreteSAC": "discrete_sac",
+    "FastDiscreteSAC": "discrete_sac",
+    "Discriminator": "discriminator",
+    "FastSAC": "sac",
+    "SkillConfig": "config",
+    "SkillObjective": "objective",
+    "SkillReplayBuffer": "objective",
+    "SkillTrainer": "trainer",
+    "make_skill_vec_env": "trainer",
+    "train_seeds": "parallel",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'skilllib.train' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"skilllib.train.{_WHERE[name]}"), name)

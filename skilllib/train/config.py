@@ -14,9 +14,10 @@ from skilllib.envs import ENVS
 from skilllib.latents import validate_mixes
 from skilllib.train.rewards import REWARDS
 
-__all__ = ["ALGORITHMS", "SkillConfig", "field_docs"]
+__all__ = ["ALGORITHMS", "CONFIG_FILE", "SkillConfig", "field_docs"]
 
 ALGORITHMS = ("lts", "diayn")
+CONFIG_FILE = "config.json"  # a run folder's config
 
 
 @dataclass(frozen=True)

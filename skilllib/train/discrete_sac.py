@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from torch import from_numpy as torch_from_numpy
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -32,9 +33,9 @@ from skilllib.train.grads import (
     stacked_backward,
     stacked_forward,
 )
-from skilllib.train.metrics import MetricSums, flush_hook_metrics
+from skilllib.train.metrics import LogAtDump
 from skilllib.train.optim import FusedAdamStep
-from skilllib.train.sac import set_training_mode_fast
+from skilllib.train.sac import _is_flat_batch, set_training_mode_fast
 
 __all__ = ["DiscreteActor", "DiscreteCritic", "DiscreteSAC", "DiscreteSACPolicy",
            "FastDiscreteSAC", "FastDiscreteSACPolicy", "StackedDiscreteCritic"]
@@ -434,8 +435,14 @@ class FastDiscreteSACPolicy(DiscreteSACPolicy):
             u = th.rand(len(probs), 1, dtype=probs.dtype)
             return (probs.cumsum(dim=-1) < u).sum(dim=-1).clamp(max=probs.shape[-1] - 1)
 
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        """``predict``; a float32 batch (B, obs_dim) goes through without conversions."""
+        if not _is_flat_batch(observation, self.observation_space):
+            return super().predict(observation, state, episode_start, deterministic)
+        return self._predict(torch_from_numpy(observation), deterministic).numpy(), state
 
-class FastDiscreteSAC(DiscreteSAC):
+
+class FastDiscreteSAC(LogAtDump, DiscreteSAC):
     """:class:`DiscreteSAC` with the update written as :class:`skilllib.train.sac.FastSAC`'s:
     stacked critics, hand-written gradients, fused Adam without ``torch.optim``'s overhead,
     metrics logged once per ``train()``. The same mathematics (tests/test_sac.py)."""
@@ -467,7 +474,7 @@ class FastDiscreteSAC(DiscreteSAC):
         if self.ent_coef_optimizer is not None:
             optimizers.append(self.ent_coef_optimizer)
         self._update_learning_rate(optimizers)
-        metrics = MetricSums()
+        metrics = self.train_metrics
         steps, n_critics = self._steps, self.critic.n_critics
         # plain lists: indexing an nn.ParameterList costs more than the arithmetic here
         critic = (list(self.critic.weights), list(self.critic.biases))
@@ -491,8 +498,7 @@ class FastDiscreteSAC(DiscreteSAC):
                     ent_coef = th.exp(self.log_ent_coef.detach())
                     shifted = entropy - self.target_entropy
                     metrics.add("train/ent_coef_loss", (self.log_ent_coef * shifted).mean())
-                    self.log_ent_coef.grad = shifted.mean().reshape(1)
-                    steps["ent_coef"].step()
+                    steps["ent_coef"].step([shifted.mean().reshape(1)])
                 else:
                     ent_coef = self.ent_coef_tensor
                 metrics.add("train/ent_coef", ent_coef)
@@ -509,8 +515,7 @@ class FastDiscreteSAC(DiscreteSAC):
                 error = q_all.gather(2, actions) - target_q
                 metrics.add("train/critic_loss", 0.5 * error.square().mean(dim=(1, 2)).sum())
                 grad_q = th.zeros_like(q_all).scatter_(2, actions, error / n)
-                stacked_backward(*critic, critic_inputs, grad_q)
-                steps["critic"].step()
+                steps["critic"].step(stacked_backward(*critic, critic_inputs, grad_q)[0])
 
                 min_q = stacked_forward(*critic, data.observations, n_critics)[0]
                 min_q = min_q.min(dim=0).values
@@ -518,15 +523,11 @@ class FastDiscreteSAC(DiscreteSAC):
                 metrics.add("train/actor_loss", (probs * f).sum(dim=1).mean())
                 # d/dlogits of Σ_a p_a (α log p_a - m_a): p ⊙ (f - Σ p f)
                 grad_logits = probs * (f - (probs * f).sum(dim=1, keepdim=True)) / n
-                linear_stack_backward(layers, inputs, logits, grad_logits, relu_last=False,
-                                      rows=n)
-                steps["actor"].step()
+                steps["actor"].step(linear_stack_backward(layers, inputs, logits, grad_logits,
+                                                          relu_last=False, rows=n)[0])
 
                 if gradient_step % self.target_update_interval == 0:
                     th._foreach_lerp_(target_params, online_params, self.tau)
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, value in metrics.means().items():
-            self.logger.record(key, value)
-        flush_hook_metrics(self, self.replay_buffer)

@@ -32,6 +32,7 @@ class Discriminator(nn.Module):
         self.obs_dim = int(obs_dim)
         self.n_skills = int(n_skills)
         self.register_buffer("input_dims", torch.tensor(dims, dtype=torch.long))
+        self.all_dims = dims == list(range(obs_dim))
         modules: list[nn.Module] = []
         width = len(dims)
         for _ in range(layers):
@@ -42,6 +43,8 @@ class Discriminator(nn.Module):
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """What the MLP sees of observations (B, obs_dim): the selected dims."""
+        if self.all_dims:
+            return obs
         return obs.index_select(-1, self.input_dims)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:

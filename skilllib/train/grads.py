@@ -4,7 +4,8 @@ On this project's networks (3 hidden layers of 32 or 64 units, batch 256) a torc
 microseconds of dispatch and an autograd backward node several more, far more than the
 arithmetic. The gradients of a Linear-ReLU stack are three matmuls and a mask per layer, so
 writing them out, with the forward's activations kept, halves the work of a gradient step and
-needs no autograd graph. Every function here computes exactly the gradient autograd would
+needs no autograd graph. The gradients are returned as lists in the parameters' order, for
+:meth:`skilllib.train.optim.FusedAdamStep.step` (no ``.grad`` assignments). Every function here computes exactly the gradient autograd would
 (tests/test_sac.py and tests/test_objective.py compare them against it and against SB3).
 
 Weights follow ``nn.Linear`` (out, in) for :func:`linear_stack_forward`, and are stacked
@@ -20,7 +21,7 @@ from torch import nn
 
 # dL/dx of ReLU given dL/dy and y: the aten kernel autograd itself uses, several times faster
 # here than multiplying by a boolean mask (a comparison and a type promotion)
-_relu_backward = torch.ops.aten.threshold_backward
+_relu_backward = torch.ops.aten.threshold_backward.default
 
 __all__ = [
     "linear_stack_backward",
@@ -63,26 +64,28 @@ def linear_stack_forward(layers: Sequence[nn.Linear], x: torch.Tensor, relu_last
 def linear_stack_backward(layers: Sequence[nn.Linear], inputs: list[torch.Tensor],
                           output: torch.Tensor, grad: torch.Tensor, relu_last: bool,
                           rows: int | None = None, input_grad: bool = False
-                          ) -> torch.Tensor | None:
-    """Set ``.grad`` of every layer from ``grad`` = dL/d(output) of :func:`linear_stack_forward`.
+                          ) -> tuple[list[torch.Tensor], torch.Tensor | None]:
+    """The gradients of every layer from ``grad`` = dL/d(output) of :func:`linear_stack_forward`.
 
-    ``rows`` limits the pass to the first rows of the batch the forward saw (the rest had no
-    gradient). Returns dL/dx when ``input_grad``.
+    Returns ``([dW_0, db_0, dW_1, db_1, ...], dL/dx or None)``: the layers' parameters in their
+    ``parameters()`` order. ``rows`` limits the pass to the first rows of the batch the forward
+    saw (the rest had no gradient); dL/dx is computed when ``input_grad``.
     """
+    grads: list[torch.Tensor] = [None] * (2 * len(layers))  # type: ignore[list-item]
     with torch.no_grad():
         n = grad.shape[0] if rows is None else rows
         if relu_last:
             grad = _relu_backward(grad, output[:n], 0.0)
         for index in range(len(layers) - 1, -1, -1):
             layer, h = layers[index], inputs[index][:n]
-            layer.weight.grad = torch.mm(grad.t(), h)
-            layer.bias.grad = grad.sum(dim=0)
+            grads[2 * index] = torch.mm(grad.t(), h)
+            grads[2 * index + 1] = grad.sum(dim=0)
             if index == 0 and not input_grad:
-                return None
+                return grads, None
             grad = torch.mm(grad, layer.weight)
             if index > 0:
                 grad = _relu_backward(grad, h, 0.0)  # h is the previous layer's ReLU output
-        return grad
+        return grads, grad
 
 
 def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
@@ -105,21 +108,25 @@ def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tens
 
 def stacked_backward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
                      inputs: list[torch.Tensor], grad: torch.Tensor, weight_grads: bool = True,
-                     input_grad: bool = False) -> torch.Tensor | None:
+                     input_grad: bool = False
+                     ) -> tuple[list[torch.Tensor], torch.Tensor | None]:
     """Backward of :func:`stacked_forward` from ``grad`` (n, B, out).
 
-    ``weight_grads`` sets ``.grad`` of the stacked weights and biases; ``input_grad`` returns
-    dL/dx (B, in), summed over the n networks that share the input.
+    Returns ``([dW_0, dW_1, ..., db_0, db_1, ...] or [], dL/dx or None)``: the weight gradients
+    when ``weight_grads`` (weights first, then biases, as a :class:`StackedCritic` registers
+    them), and when ``input_grad`` dL/dx (B, in), summed over the n networks sharing the input.
     """
+    layers = len(weights)
+    grads: list[torch.Tensor] = [None] * (2 * layers) if weight_grads else []  # type: ignore
     with torch.no_grad():
-        for index in range(len(weights) - 1, -1, -1):
+        for index in range(layers - 1, -1, -1):
             h = inputs[index]
             if weight_grads:
-                weights[index].grad = torch.bmm(h.transpose(1, 2), grad)
-                biases[index].grad = grad.sum(dim=1, keepdim=True)
+                grads[index] = torch.bmm(h.transpose(1, 2), grad)
+                grads[layers + index] = grad.sum(dim=1, keepdim=True)
             if index == 0 and not input_grad:
-                return None
+                return grads, None
             grad = torch.bmm(grad, weights[index].transpose(1, 2))
             if index > 0:
                 grad = _relu_backward(grad, h, 0.0)
-        return grad.sum(dim=0)
+        return grads, grad.sum(dim=0)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["MetricSums", "flush_hook_metrics"]
+__all__ = ["LogAtDump", "MetricSums", "flush_hook_metrics"]
 
 
 class MetricSums:
@@ -75,3 +75,26 @@ def flush_hook_metrics(model, replay_buffer) -> None:
     if hook is not None and hasattr(hook, "flush_metrics"):
         for key, value in hook.flush_metrics().items():
             model.logger.record(key, value)
+
+
+class LogAtDump:
+    """Mixin for an SB3 algorithm whose ``train()`` adds to ``self.train_metrics``.
+
+    SB3 records losses in every ``train()`` call (once per collection round here) and writes
+    the last values when it dumps its logs; this records, right before each dump, the means
+    over every gradient step since the previous dump (and the replay hook's metrics), which is
+    both cheaper and more informative.
+    """
+
+    @property
+    def train_metrics(self) -> MetricSums:
+        if not hasattr(self, "_train_metric_sums"):
+            self._train_metric_sums = MetricSums()
+        return self._train_metric_sums
+
+    def dump_logs(self) -> None:
+        for key, value in self.train_metrics.means().items():
+            self.logger.record(key, value)
+        self.train_metrics.clear()
+        flush_hook_metrics(self, self.replay_buffer)
+        super().dump_logs()

@@ -1,24 +1,23 @@
 """The skill-discovery hook on SB3's replay sampling: discriminator updates, relabelling, rewards.
 
-Every batch the SAC update samples passes through :class:`SkillObjective`, which (1) updates the
-discriminator on the batch's own latents, (2) relabels a share of the batch with fresh latents
-from ``p_z`` (hindsight relabelling: the dynamics do not depend on z) and (3) recomputes the
-intrinsic reward from the discriminator as it stands when the batch is sampled (stored rewards
-would go stale as q_φ learns). The discriminator's forward on the batch's next states serves
-both its update and the reward (relabelling changes z, not s'); its gradient is written out
-(:mod:`skilllib.train.grads`), no autograd graph.
+Every batch the SAC update samples passes through :class:`SkillObjective`, which (1) relabels a
+share of the batch with fresh latents from ``p_z`` (hindsight relabelling: the dynamics do not
+depend on z), on the sampled numpy rows before they become tensors, (2) updates the
+discriminator on the latents the batch was collected with (never relabelled ones) and (3)
+recomputes the intrinsic reward from the discriminator as it stands when the batch is sampled
+(stored rewards would go stale as q_φ learns), with the relabelled latents. The
+discriminator's forward on the batch's next states serves both its update and the reward
+(relabelling changes z, not s'); its gradient is written out (:mod:`skilllib.train.grads`).
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import numpy as np
 import torch
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-from skilllib.latents import sample_latents
+from skilllib.latents import sample_latents, validate_mixes
 from skilllib.train.discriminator import Discriminator
 from skilllib.train.grads import linear_stack_backward, linear_stack_forward, linears
 from skilllib.train.metrics import MetricSums
@@ -27,30 +26,52 @@ from skilllib.train.rewards import REWARDS
 
 __all__ = ["SkillObjective", "SkillReplayBuffer"]
 
-BatchHook = Callable[[ReplayBufferSamples], ReplayBufferSamples]
-
-
 class SkillReplayBuffer(ReplayBuffer):
-    """SB3's replay buffer whose sampled batches pass through ``batch_hook`` when one is set."""
+    """SB3's replay buffer whose sampled batches pass through ``batch_hook`` when one is set.
 
-    batch_hook: BatchHook | None = None
+    The hook (a :class:`SkillObjective`) first relabels the sampled numpy rows in place
+    (``relabel(obs, next_obs) -> collected z``), then gets the tensor batch and the collected
+    latents (``hook(batch, collected)``). Sampling draws the same random numbers as SB3's.
+    """
+
+    batch_hook: SkillObjective | None = None
+
+    def _indices(self, batch_size: int) -> np.ndarray:
+        # BaseBuffer.sample's draw (this buffer never uses optimize_memory_usage)
+        return np.random.randint(0, self.buffer_size if self.full else self.pos, size=batch_size)
 
     def sample_raw(self, batch_size: int, env=None) -> ReplayBufferSamples:
         """A batch exactly as stored, without the hook."""
-        return super().sample(batch_size, env=env)
+        return super()._get_samples(self._indices(batch_size), env=env)
 
     def sample(self, batch_size: int, env=None) -> ReplayBufferSamples:
-        batch = super().sample(batch_size, env=env)
-        return batch if self.batch_hook is None else self.batch_hook(batch)
+        if self.optimize_memory_usage:
+            raise ValueError("SkillReplayBuffer does not support optimize_memory_usage")
+        return self._get_samples(self._indices(batch_size), env=env)
+
+    def _get_samples(self, batch_inds: np.ndarray, env=None) -> ReplayBufferSamples:
+        if self.batch_hook is None:
+            return super()._get_samples(batch_inds, env=env)
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        # fancy indexing copies: relabelling these rows leaves the buffer as it is
+        obs = self._normalize_obs(self.observations[batch_inds, env_indices, :], env)
+        next_obs = self._normalize_obs(self.next_observations[batch_inds, env_indices, :], env)
+        collected = self.batch_hook.relabel(obs, next_obs)
+        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        batch = ReplayBufferSamples(
+            self.to_torch(obs), self.to_torch(self.actions[batch_inds, env_indices, :]),
+            self.to_torch(next_obs), self.to_torch(dones.reshape(-1, 1)),
+            self.to_torch(self.rewards[batch_inds, env_indices].reshape(-1, 1)), None)
+        return self.batch_hook(batch, collected)
 
 
 class SkillObjective:
     """Discriminator, relabelling and reward for skill-conditioned observations ``concat(s, z)``.
 
-    Metrics (``train/discriminator_loss``, ``train/discriminator_accuracy`` on one-hot rows,
-    ``train/intrinsic_reward``) are summed as tensors: ``totals`` over all of training,
-    ``flush_metrics()`` the means since its last call (the SAC update logs them once per
-    ``train()`` call).
+    Metrics (``train/discriminator_loss``, ``train/discriminator_accuracy`` on the collected
+    one-hot rows, ``train/intrinsic_reward``) are summed as tensors: ``totals`` over all of
+    training, ``flush_metrics()`` the means since its last call (the SAC update records them
+    when SB3 dumps its logs).
     """
 
     def __init__(
@@ -76,7 +97,7 @@ class SkillObjective:
         self.n_skills = int(n_skills)
         self.obs_dim = discriminator.obs_dim
         self.p_transition = float(p_transition)
-        self.mixes = tuple(mixes)
+        self.mixes = validate_mixes(mixes)
         self.alpha = float(alpha)
         self.reward_fn = REWARDS[reward]
         self.relabel_fraction = float(relabel_fraction)
@@ -100,6 +121,17 @@ class SkillObjective:
         """``concat(s, z)`` -> ``(s, z)``."""
         return obs[:, : self.obs_dim], obs[:, self.obs_dim :]
 
+    def relabel(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        """Redraw the latent of a ``relabel_fraction`` share of the rows from p_z, in place and
+        the same in ``obs`` and ``next_obs``; returns the latents as collected (a copy)."""
+        collected = next_obs[:, self.obs_dim :].copy()
+        rows = np.flatnonzero(self.rng.random(len(obs)) < self.relabel_fraction)
+        if rows.size:
+            z = sample_latents(self.rng, rows.size, self.n_skills, self.p_transition, self.mixes)
+            obs[rows, self.obs_dim :] = z
+            next_obs[rows, self.obs_dim :] = z
+        return collected
+
     def _forward(self, state: torch.Tensor):
         logits, inputs = linear_stack_forward(self._layers, self.discriminator.features(state),
                                               relu_last=False)
@@ -120,41 +152,36 @@ class SkillObjective:
             primitive = primitive[primitive]
         with torch.no_grad():
             rows = len(z)
-            self._add("train/discriminator_loss", -(z * log_q).sum(dim=1).mean())
-            if bool(primitive.any()):
-                hits = log_q[primitive].argmax(dim=1) == z[primitive].argmax(dim=1)
-                self._add("train/discriminator_accuracy", hits.float().mean())
-            # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z (Σz = 1), per row / rows
-            grad = (log_q.exp() * z.sum(dim=1, keepdim=True) - z) / rows
-            linear_stack_backward(self._layers, inputs, logits, grad, relu_last=False)
-            self._step.step()
+            self._add("train/discriminator_loss", (z * log_q).sum() / -rows)
+            # accuracy on the batch's one-hot rows (a batch without any counts as 0; with
+            # batch 256 and p_transition 0.5 that has probability 2^-256)
+            hits = (logits.argmax(dim=1) == z.argmax(dim=1)) & primitive
+            self._add("train/discriminator_accuracy", hits.sum() / primitive.sum().clamp(min=1))
+            # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z, and Σz = 1 (latents
+            # lie on the simplex), per row / rows
+            grad = (log_q.exp() - z) / rows
+            self._step.step(linear_stack_backward(self._layers, inputs, logits, grad,
+                                                  relu_last=False)[0])
 
-    def relabel(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:
-        """Replace the latent of a ``relabel_fraction`` share of the rows by a draw from p_z."""
-        rows = np.flatnonzero(self.rng.random(len(batch.observations)) < self.relabel_fraction)
-        if rows.size == 0:
-            return batch
-        z = torch.as_tensor(
-            sample_latents(self.rng, rows.size, self.n_skills, self.p_transition, self.mixes),
-            device=batch.observations.device,
-        )
-        idx = torch.as_tensor(rows, device=batch.observations.device)
-        obs, next_obs = batch.observations.clone(), batch.next_observations.clone()
-        obs[idx, self.obs_dim :] = z
-        next_obs[idx, self.obs_dim :] = z
-        return batch._replace(observations=obs, next_observations=next_obs)
-
-    def __call__(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:
+    def __call__(self, batch: ReplayBufferSamples, collected: np.ndarray) -> ReplayBufferSamples:
+        """The batch (already relabelled by :meth:`relabel`) with its intrinsic reward; the
+        discriminator learns from the ``collected`` latents."""
         state, z = self.split(batch.next_observations)
         # one forward serves the first update and the reward: relabelling changes z, not s'
         forward = self._forward(state)
-        self.update_discriminator(state, z, forward)
+        self.update_discriminator(state, torch.from_numpy(collected), forward)
         for _ in range(self.disc_updates - 1):
             extra = self.buffer.sample_raw(len(batch.observations))
             self.update_discriminator(*self.split(extra.next_observations))
-        batch = self.relabel(batch)
         with torch.no_grad():
-            reward = self.reward_fn(forward[0], self.split(batch.next_observations)[1],
-                                    self.alpha).reshape(-1, 1)
+            reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
             self._add("train/intrinsic_reward", reward.mean())
         return batch._replace(rewards=reward)
+
+    def apply(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:
+        """The whole hook on a tensor batch (relabel, update, reward), for use outside a buffer."""
+        obs, next_obs = batch.observations.numpy().copy(), batch.next_observations.numpy().copy()
+        collected = self.relabel(obs, next_obs)
+        batch = batch._replace(observations=torch.from_numpy(obs),
+                               next_observations=torch.from_numpy(next_obs))
+        return self(batch, collected)

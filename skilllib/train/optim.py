@@ -20,7 +20,7 @@ class FusedAdamStep:
     The first step (and any step after the optimiser's state was replaced, e.g. by
     ``load_state_dict`` on resume) runs ``optimizer.step()`` itself, which creates the state;
     later steps call the fused kernel on the bound state tensors directly. Every parameter must
-    have a gradient when ``step()`` runs.
+    have a gradient when ``step()`` runs: passed in, or in its ``.grad``.
     """
 
     def __init__(self, optimizer: torch.optim.Adam):
@@ -46,9 +46,15 @@ class FusedAdamStep:
         first = self.optimizer.state.get(self.params[0])
         return first is not None and first.get("exp_avg") is self._state[0][0]
 
-    def step(self) -> None:
-        """One Adam update of every parameter from its ``.grad``."""
+    def step(self, grads: list[torch.Tensor] | None = None) -> None:
+        """One Adam update of every parameter from ``grads`` (in the parameters' order) or,
+        when None, from each parameter's ``.grad``."""
+        if grads is not None and len(grads) != len(self.params):
+            raise ValueError(f"{len(grads)} gradients for {len(self.params)} parameters")
         if not self._bound():
+            if grads is not None:
+                for p, g in zip(self.params, grads):
+                    p.grad = g
             self.optimizer.step()
             states = [self.optimizer.state[p] for p in self.params]
             self._state = [[s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states],
@@ -58,7 +64,9 @@ class FusedAdamStep:
         group = self.group
         beta1, beta2 = group["betas"]
         torch._foreach_add_(steps, 1)
-        torch._fused_adam_(self.params, [p.grad for p in self.params], exp_avgs, exp_avg_sqs,
+        if grads is None:
+            grads = [p.grad for p in self.params]
+        torch._fused_adam_(self.params, grads, exp_avgs, exp_avg_sqs,
                            [], steps, amsgrad=False, lr=group["lr"], beta1=beta1, beta2=beta2,
                            weight_decay=group["weight_decay"], eps=group["eps"],
                            maximize=False, grad_scale=None, found_inf=None)

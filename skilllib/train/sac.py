@@ -16,14 +16,17 @@ calls:
   critics without computing critic gradients that SB3 would throw away;
 - fused Adam steps without ``torch.optim``'s per-call overhead
   (:class:`skilllib.train.optim.FusedAdamStep`), one ``torch._foreach_lerp_`` for the target
-  update, and metrics summed as tensors and logged once per ``train()`` call;
-- collection samples its actions with the same fused sampler under ``torch.inference_mode``.
+  update, and metrics summed as tensors and recorded as means when SB3 dumps its logs
+  (:class:`skilllib.train.metrics.LogAtDump`);
+- collection: the policy's ``predict`` takes the vector env's float32 batch without copies and
+  samples with the same fused sampler under ``torch.inference_mode``; the mode switches SB3
+  makes around every collection step only set flags (no batch norm or dropout here).
 
 The update is SB3's SAC, step for step: tests/test_sac.py starts both from the same weights,
 batch and seeds and compares every parameter after gradient steps.
 
 A replay buffer whose batches pass through a skill objective (``batch_hook`` with
-``flush_metrics``) has its metrics logged at the end of each ``train()`` call too.
+``flush_metrics``) has its metrics logged at each dump too.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ from skilllib.train.grads import (
     stacked_backward,
     stacked_forward,
 )
-from skilllib.train.metrics import MetricSums, flush_hook_metrics
+from skilllib.train.metrics import LogAtDump
 from skilllib.train.optim import FusedAdamStep
 
 __all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "same_start", "sample_squashed",
@@ -132,9 +135,23 @@ def set_training_mode_fast(policy: nn.Module, mode: bool, full) -> None:
         getattr(policy, name).training = mode
 
 
+def _is_flat_batch(observation, space: spaces.Space) -> bool:
+    return (isinstance(observation, np.ndarray) and observation.dtype == np.float32
+            and observation.ndim == 2 and observation.shape[1:] == space.shape)
+
+
 def _mean_log_std(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     latent = actor.latent_pi(actor.extract_features(obs, actor.features_extractor))
     return actor.mu(latent), torch.clamp(actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
+
+
+def _sample_fast(actor: Actor, hidden: list[nn.Linear], obs: torch.Tensor) -> torch.Tensor:
+    """The action of :func:`sample_squashed` without module calls or the log-probability."""
+    latent, _ = linear_stack_forward(hidden, obs, relu_last=True)
+    mean = torch.addmm(actor.mu.bias, latent, actor.mu.weight.t())
+    log_std = torch.clamp(torch.addmm(actor.log_std.bias, latent, actor.log_std.weight.t()),
+                          LOG_STD_MIN, LOG_STD_MAX)
+    return torch.tanh(torch.addcmul(mean, torch.empty_like(mean).normal_(), log_std.exp()))
 
 
 def sample_squashed(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -170,8 +187,10 @@ class _ActorPass:
             self.log_prob = (gaussian - _HALF_LOG_2PI * self.mean.shape[1]
                              - torch.log(self.one_minus + _SQUASH_EPS).sum(dim=1))
 
-    def backward(self, rows: int, grad_action: torch.Tensor, grad_log_prob: torch.Tensor) -> None:
-        """Set the actor's ``.grad`` from dL/d(action) (rows, A) and dL/d(log π) per row."""
+    def backward(self, rows: int, grad_action: torch.Tensor, grad_log_prob: torch.Tensor
+                 ) -> list[torch.Tensor]:
+        """The actor's gradients (in ``actor.parameters()`` order: the hidden layers, ``mu``,
+        ``log_std``) from dL/d(action) (rows, A) and dL/d(log π) per row."""
         with torch.no_grad():
             a, om = self.action[:rows], self.one_minus[:rows]
             # d/du of tanh(u) and of -log(1 - tanh(u)^2 + eps); the Gaussian term's u-path
@@ -182,12 +201,12 @@ class _ActorPass:
             grad_log_std = grad_log_std * ((raw >= LOG_STD_MIN) & (raw <= LOG_STD_MAX))
             latent = self.latent[:rows]
             mu, log_std = self.actor.mu, self.actor.log_std
-            mu.weight.grad, mu.bias.grad = torch.mm(grad_u.t(), latent), grad_u.sum(dim=0)
-            log_std.weight.grad = torch.mm(grad_log_std.t(), latent)
-            log_std.bias.grad = grad_log_std.sum(dim=0)
+            heads = [torch.mm(grad_u.t(), latent), grad_u.sum(dim=0),
+                     torch.mm(grad_log_std.t(), latent), grad_log_std.sum(dim=0)]
             grad_latent = torch.addmm(torch.mm(grad_u, mu.weight), grad_log_std, log_std.weight)
-            linear_stack_backward(self.hidden, self.inputs, self.latent, grad_latent,
-                                  relu_last=True, rows=rows)
+            grads, _ = linear_stack_backward(self.hidden, self.inputs, self.latent, grad_latent,
+                                             relu_last=True, rows=rows)
+            return grads + heads
 
 
 class FastSACPolicy(SACPolicy):
@@ -207,6 +226,21 @@ class FastSACPolicy(SACPolicy):
                 return torch.tanh(_mean_log_std(self.actor, observation)[0])
             return sample_squashed(self.actor, observation)[0]
 
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        """SB3's ``predict``; a float32 batch (B, obs_dim), what collection passes, goes
+        through without conversions."""
+        if not _is_flat_batch(observation, self.observation_space):
+            return super().predict(observation, state, episode_start, deterministic)
+        obs = torch.from_numpy(observation)
+        if deterministic or not isinstance(self.actor.features_extractor, FlattenExtractor):
+            actions = self._predict(obs, deterministic)
+        else:
+            if getattr(self, "_hidden", None) is None:
+                self._hidden = linears(self.actor.latent_pi)
+            with torch.no_grad():
+                actions = _sample_fast(self.actor, self._hidden, obs)
+        return self.unscale_action(actions.numpy()), state
+
 
 def _check_flat(model) -> None:
     """The hand-written passes assume flat Box observations and SB3's Flatten extractor."""
@@ -218,7 +252,7 @@ def _check_flat(model) -> None:
         raise TypeError(f"{type(model).__name__} needs SB3's FlattenExtractor")
 
 
-class FastSAC(SAC):
+class FastSAC(LogAtDump, SAC):
     """``stable_baselines3.SAC`` with the update of this module (see its docstring).
 
     Everything but ``train()`` is SB3's. The optimisers are fused Adam; the critic and its
@@ -258,7 +292,7 @@ class FastSAC(SAC):
         if self.ent_coef_optimizer is not None:
             optimizers.append(self.ent_coef_optimizer)
         self._update_learning_rate(optimizers)
-        metrics = MetricSums()
+        metrics = self.train_metrics
         steps, hidden = self._steps, self._actor_hidden
         # plain lists: indexing an nn.ParameterList costs more than the arithmetic here
         critic = (list(self.critic.weights), list(self.critic.biases))
@@ -279,8 +313,7 @@ class FastSAC(SAC):
                     ent_coef = torch.exp(self.log_ent_coef.detach())
                     shifted = log_prob + self.target_entropy
                     metrics.add("train/ent_coef_loss", -(self.log_ent_coef * shifted).mean())
-                    self.log_ent_coef.grad = -shifted.mean().reshape(1)
-                    steps["ent_coef"].step()
+                    steps["ent_coef"].step([-shifted.mean().reshape(1)])
                 else:
                     ent_coef = self.ent_coef_tensor
                 metrics.add("train/ent_coef", ent_coef)
@@ -294,27 +327,22 @@ class FastSAC(SAC):
                 current_q, inputs = self._critic_pass(critic, data.observations, data.actions)
                 error = current_q - target_q
                 metrics.add("train/critic_loss", 0.5 * error.square().mean(dim=(1, 2)).sum())
-                stacked_backward(*critic, inputs, error / n)
-                steps["critic"].step()
+                steps["critic"].step(stacked_backward(*critic, inputs, error / n)[0])
 
                 # the actor loss reads the critics as updated, without their gradients
                 q_pi, inputs = self._critic_pass(critic, data.observations, actor.action[:n])
                 min_q, which = q_pi.min(dim=0)
                 metrics.add("train/actor_loss", (ent_coef * log_prob - min_q).mean())
                 grad_q = torch.zeros_like(q_pi).scatter_(0, which.unsqueeze(0), -1.0 / n)
-                grad_x = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
-                                          input_grad=True)
-                actor.backward(n, grad_x[:, obs_dim:], ent_coef / n)
-                steps["actor"].step()
+                _, grad_x = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
+                                             input_grad=True)
+                steps["actor"].step(actor.backward(n, grad_x[:, obs_dim:], ent_coef / n))
 
                 if gradient_step % self.target_update_interval == 0:
                     torch._foreach_lerp_(target_params, online_params, self.tau)
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, value in metrics.means().items():
-            self.logger.record(key, value)
-        flush_hook_metrics(self, self.replay_buffer)
 
 
 def same_start(fast: FastSAC, reference: SAC) -> None:

@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from skilllib.envs import SkillObservationWrapper, env_info, make_env
 from skilllib.seeding import seed_everything
 from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
-from skilllib.train.config import SkillConfig
+from skilllib.train.config import CONFIG_FILE, SkillConfig
 from skilllib.train.discrete_sac import FastDiscreteSAC
 from skilllib.train.discriminator import Discriminator
 from skilllib.train.objective import SkillObjective, SkillReplayBuffer
@@ -31,7 +31,6 @@ from skilllib.train.sac import FastSAC
 
 __all__ = ["SkillTrainer", "make_skill_vec_env"]
 
-CONFIG_FILE = "config.json"
 CHECKPOINT_DIR = "checkpoint"
 METRICS_FILE = "metrics.json"
 

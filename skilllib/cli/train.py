@@ -1,0 +1,138 @@
+"""``skilllib train``: one run, a resumed run, or several seeds at once (``--seeds``, ``--jobs``)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from skilllib.cli.usage import UsageError
+from skilllib.train.config import CONFIG_FILE, SkillConfig, field_docs
+
+__all__ = ["add_train_command", "run_train_command"]
+
+
+def _parse_bool(text: str) -> bool:
+    value = text.strip().lower()
+    if value in ("1", "true", "yes", "on"):
+        return True
+    if value in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
+def _parse_floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _add_config_options(parser: argparse.ArgumentParser) -> None:
+    """One option per SkillConfig field, its help the field's docstring."""
+    docs = field_docs(SkillConfig)
+    for f in dataclasses.fields(SkillConfig):
+        name = f.metadata.get("cli", f.name).replace("_", "-")
+        kind = {int: int, float: float, str: str, bool: _parse_bool}.get(type(f.default))
+        if isinstance(f.default, tuple):
+            kind = _parse_floats
+        default = f.default.__class__.__name__ if kind is None else f.default
+        parser.add_argument(
+            f"--{name}",
+            dest=f.name,
+            type=kind,
+            default=None,
+            metavar=type(f.default).__name__.upper() if kind is not _parse_floats else "M1,M2,...",
+            help=f"{docs.get(f.name, '')} (default: {default})",
+        )
+
+
+def _parse_seeds(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}"
+                                         ) from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"expected distinct seeds, got {text!r}")
+    return seeds
+
+
+def add_train_command(sub) -> None:
+    """Register ``train`` on an argparse subparsers object."""
+    train = sub.add_parser(
+        "train",
+        help="discover skills with LTS or DIAYN",
+        description="Train N primitive skills (and for LTS the transitions between them).",
+    )
+    train.add_argument("--out", type=Path, help="run folder (config, checkpoint, TensorBoard); "
+                                                "with --seeds, one seedS folder per seed in it")
+    train.add_argument("--resume", type=Path, help="continue the run in this folder")
+    train.add_argument(
+        "--overwrite", action="store_true", help="replace an existing --out folder"
+    )
+    train.add_argument("--progress", type=_parse_bool, default=True, help="progress bar")
+    train.add_argument("--seeds", type=_parse_seeds, metavar="S1,S2,...",
+                       help="train these seeds of the same config (instead of --seed)")
+    train.add_argument("--jobs", type=int, default=1,
+                       help="with --seeds: processes at once, one torch thread each")
+    _add_config_options(train)
+
+
+def run_train_command(args: argparse.Namespace) -> int:
+    """Run ``train``; prints one JSON line per run; returns the exit code."""
+    given = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(SkillConfig)
+        if getattr(args, f.name) is not None
+    }
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.resume is not None:
+        if args.seeds:
+            raise UsageError("--resume continues one run; it takes no --seeds")
+        if not (args.resume / CONFIG_FILE).is_file():
+            raise UsageError(f"--resume {args.resume}: no {CONFIG_FILE} there")
+        overrides = {k: v for k, v in given.items() if k in ("total_steps", "checkpoint_every")}
+        if set(given) - set(overrides):
+            bad = ", ".join(sorted(set(given) - set(overrides)))
+            raise UsageError(f"--resume takes only --steps and --checkpoint-every, not {bad}")
+        if "total_steps" in overrides:
+            SkillConfig(total_steps=overrides["total_steps"])  # validates the value
+        from skilllib.train.trainer import SkillTrainer  # torch is only needed from here
+
+        trainer = SkillTrainer.resume(args.resume, **overrides)
+        metrics = trainer.train(progress_bar=args.progress)
+        print(json.dumps({"run_dir": str(trainer.run_dir), **metrics}, sort_keys=True))
+        return 0
+    if args.seeds and "seed" in given:
+        raise UsageError("give --seed or --seeds, not both")
+    seeds = args.seeds or (given.get("seed", SkillConfig.seed),)
+    # every value is validated, and every folder checked, before anything is written
+    configs = [SkillConfig(**{**given, "seed": seed}) for seed in seeds]
+    base = configs[0]
+    if args.seeds:
+        root = args.out or Path("runs") / f"{base.env}-{base.algorithm}"
+        outs = [root / f"seed{c.seed}" for c in configs]
+    else:
+        outs = [args.out or Path("runs") / f"{base.env}-{base.algorithm}-seed{base.seed}"]
+    for out in outs:
+        if out.exists() and any(out.iterdir()) and not args.overwrite:
+            raise UsageError(f"--out {out} exists and is not empty; use --resume {out} or "
+                             f"--overwrite")
+    for out in outs:
+        if args.overwrite and out.exists():
+            shutil.rmtree(out)
+    from skilllib.train.parallel import train_seeds
+
+    def report(result: dict) -> None:
+        print(json.dumps(result, sort_keys=True), flush=True)
+
+    # bars of several processes would interleave: a line per finished seed instead
+    progress = args.progress and (args.jobs == 1 or len(configs) == 1)
+    train_seeds(configs, outs, jobs=args.jobs, progress_bar=progress, on_done=report)
+    sys.stdout.flush()
+    return 0
