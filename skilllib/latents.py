@@ -13,6 +13,7 @@ import numpy as np
 
 __all__ = [
     "check_latent",
+    "draw_latents",
     "is_latent",
     "path",
     "primitive",
@@ -160,7 +161,14 @@ def sample_latents(
     _check_n(n)
     if not 0.0 <= p_transition <= 1.0:
         raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
-    mix_values = np.asarray(validate_mixes(mixes), dtype=np.float32)
+    return draw_latents(rng, size, n, p_transition,
+                        np.asarray(validate_mixes(mixes), dtype=np.float32))
+
+
+def draw_latents(rng: np.random.Generator, size: int, n: int, p_transition: float,
+                 mix_values: np.ndarray) -> np.ndarray:
+    """:func:`sample_latents` without its argument checks, for a caller that made them once
+    (hindsight relabelling draws a batch of latents on every gradient step)."""
     i = rng.integers(n, size=size)
     j = rng.integers(n - 1, size=size)
     j += j >= i

@@ -17,7 +17,7 @@ import torch
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-from skilllib.latents import sample_latents, validate_mixes
+from skilllib.latents import draw_latents, validate_mixes
 from skilllib.train.discriminator import Discriminator
 from skilllib.train.grads import linear_stack_backward, linear_stack_forward, linears
 from skilllib.train.metrics import MetricSums
@@ -98,6 +98,10 @@ class SkillObjective:
         self.obs_dim = discriminator.obs_dim
         self.p_transition = float(p_transition)
         self.mixes = validate_mixes(mixes)
+        self._mix_values = np.asarray(self.mixes, dtype=np.float32)
+        if self.n_skills < 2 or not 0.0 <= self.p_transition <= 1.0:
+            raise ValueError(f"n_skills={n_skills!r} must be >= 2 and p_transition="
+                             f"{p_transition!r} lie in [0, 1]")
         self.alpha = float(alpha)
         self.reward_fn = REWARDS[reward]
         self.relabel_fraction = float(relabel_fraction)
@@ -127,7 +131,8 @@ class SkillObjective:
         collected = next_obs[:, self.obs_dim :].copy()
         rows = np.flatnonzero(self.rng.random(len(obs)) < self.relabel_fraction)
         if rows.size:
-            z = sample_latents(self.rng, rows.size, self.n_skills, self.p_transition, self.mixes)
+            z = draw_latents(self.rng, rows.size, self.n_skills, self.p_transition,
+                             self._mix_values)
             obs[rows, self.obs_dim :] = z
             next_obs[rows, self.obs_dim :] = z
         return collected
