@@ -213,4 +213,5 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
         "labels": np.asarray(labels, dtype=np.int64),
         "feature_values": values,
         "states": states,
+        "live_steps": rollouts.alive.sum(axis=2),  # (N, episodes) of warmup + horizon steps
     }

@@ -32,6 +32,7 @@ EXPORT_FILE = "export.json"
 POLICY_FILE = "policy.onnx"
 DISCRIMINATOR_FILE = "discriminator.onnx"
 PARITY_ATOL = 1e-5
+HELDOUT_EPISODES = 4  # fresh episodes per skill for the held-out accuracy (as the quality bench)
 DEFAULT_K = 10  # evaluation granularity of transitions: the paper's 0.1 steps
 
 
@@ -117,7 +118,7 @@ def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[
     if evaluate:
         held_out = primitive_accuracy(
             trainer.predict, trainer.discriminate, config.env, config.n_skills,
-            episodes=2, horizon=config.horizon,
+            episodes=HELDOUT_EPISODES, horizon=config.horizon,
         )
         metrics["heldout_discriminator_accuracy"] = held_out["accuracy"]
         metrics["heldout_per_skill_accuracy"] = held_out["per_skill_accuracy"]
@@ -138,7 +139,12 @@ def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[
         "reward": config.reward,
         "p_transition": config.effective_p_transition,
         "relabel_fraction": config.relabel_fraction,
-        "discriminator_input_dims": list(info.disc_dims or range(trainer.obs_dim)),
+        "discriminator_input_dims": trainer.disc_dims,
+        "discriminator_normalisation": {
+            "kind": config.disc_norm,
+            "shift": trainer.discriminator.shift.tolist(),
+            "scale": trainer.discriminator.scale.tolist(),
+        },
         "feature_dims": list(info.feature_dims),
         "feature_names": list(info.feature_names),
         "training": {

@@ -56,7 +56,7 @@ def test_export_json_fields(trained):
     from skilllib.quality import primitive_accuracy
 
     held_out = primitive_accuracy(trainer.predict, trainer.discriminate, "halfcheetah", 4,
-                                  episodes=2, horizon=trainer.config.horizon)
+                                  episodes=4, horizon=trainer.config.horizon)
     assert fields["metrics"]["heldout_discriminator_accuracy"] == held_out["accuracy"]
     assert fields["metrics"]["heldout_per_skill_accuracy"] == held_out["per_skill_accuracy"]
     assert fields["package_versions"]["torch"].startswith("2.")

@@ -185,3 +185,10 @@ def test_buffer_relabels_a_copy_and_samples_the_rows_sb3_would():
     np.random.seed(4)
     raw = buffer.sample_raw(64)
     torch.testing.assert_close(raw.observations, plain.observations)
+
+
+def test_reward_shift_is_added_to_every_reward():
+    plain = _objective(relabel_fraction=0.0)
+    shifted = _objective(relabel_fraction=0.0, reward_shift=1.5)
+    batch = _batch(64, _one_hot(64))
+    torch.testing.assert_close(shifted.apply(batch).rewards, plain.apply(batch).rewards + 1.5)

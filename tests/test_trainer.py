@@ -99,3 +99,70 @@ def test_resume_refuses_network_changes(tiny, tmp_path):
     SkillTrainer(tiny(), run_dir=tmp_path).train()
     with pytest.raises(ValueError, match="cannot override hidden"):
         SkillTrainer.resume(tmp_path, hidden=64)
+
+
+@pytest.mark.parametrize("env", ["pendulum", "cartpole"])
+def test_fixed_entropy_coefficient_reaches_sb3_as_a_constant(tiny, env):
+    trainer = SkillTrainer(tiny(env=env, ent_coef="0.1"))
+    assert trainer.model.ent_coef_optimizer is None and trainer.model.log_ent_coef is None
+    assert float(trainer.model.ent_coef_tensor) == pytest.approx(0.1)
+    trainer.train()
+    assert float(trainer.model.ent_coef_tensor) == pytest.approx(0.1)
+    learned = SkillTrainer(tiny(env=env, ent_coef="auto_0.5"))
+    assert float(learned.model.log_ent_coef.exp()) == pytest.approx(0.5)
+
+
+def test_discriminator_dims_and_normalisation_change_what_it_sees(tiny, tmp_path):
+    from export import export_trainer
+    from skilllib import SkillLibrary
+
+    trainer = SkillTrainer(tiny(env="pendulum", disc_dims=(1, 2), disc_norm="bounds"))
+    disc = trainer.discriminator
+    # Pendulum's bounds: sin in [-1, 1] (already), angular velocity in [-8, 8]
+    np.testing.assert_allclose(disc.shift.numpy(), [0, 0])
+    np.testing.assert_allclose(disc.scale.numpy(), [1, 8])
+    obs = torch.tensor([[0.3, -0.5, 4.0], [0.9, 0.1, -8.0]])
+    torch.testing.assert_close(disc.features(obs), torch.tensor([[-0.5, 0.5], [0.1, -1.0]]))
+    trainer.train()
+    export_trainer(trainer, tmp_path / "e", evaluate=False)
+    lib = SkillLibrary(tmp_path / "lib")
+    skills = lib.load("p/dims", lib.publish(tmp_path / "e", "p/dims"))
+    assert skills.manifest["discriminator_input_dims"] == [1, 2]
+    assert skills.manifest["discriminator_normalisation"]["scale"] == [1.0, 8.0]
+    x = np.array([[0.3, -0.5, 4.0], [0.9, 0.1, -8.0]], np.float32)
+    with torch.no_grad():
+        np.testing.assert_allclose(skills.discriminate(x), disc(torch.as_tensor(x)).numpy(),
+                                   atol=1e-5)
+    # dim 0 is not seen: changing it changes nothing, through ONNX too
+    moved = x.copy()
+    moved[:, 0] = -0.7
+    np.testing.assert_allclose(skills.discriminate(moved), skills.discriminate(x), atol=1e-6)
+
+
+def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
+    trainer = SkillTrainer(tiny(env="pendulum", disc_norm="warmup"))
+    assert not bool(trainer.discriminator.normalised)
+    trainer.train()
+    disc, buffer = trainer.discriminator, trainer.model.replay_buffer
+    assert bool(disc.normalised)
+    # fitted on what the buffer held at the first update: 51 rounds of 2 envs (SB3 trains
+    # once num_timesteps exceeds learning_starts = 100)
+    states = buffer.next_observations[:51, :, :3].reshape(-1, 3).astype(np.float64)
+    np.testing.assert_allclose(disc.shift.numpy(), states.mean(axis=0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(disc.scale.numpy(), np.maximum(states.std(axis=0), 1e-3),
+                               rtol=1e-5)
+
+
+@pytest.mark.parametrize("field, value, needle", [
+    ("ent_coef", "-1", "ent_coef"), ("ent_coef", "hot", "ent_coef"),
+    ("ent_coef", "auto_0", "ent_coef"), ("disc_norm", "zscore", "disc_norm"),
+    ("disc_dims", (1, 1), "distinct"),
+])
+def test_bad_new_config_fields(tiny, field, value, needle):
+    with pytest.raises(ValueError, match=needle):
+        tiny(**{field: value})
+
+
+def test_disc_dims_outside_the_observation_are_refused(tiny):
+    with pytest.raises(ValueError, match="do not fit obs_dim=3"):
+        SkillTrainer(tiny(env="pendulum", disc_dims=(0, 5)))

@@ -1,4 +1,4 @@
-"""The ``skilllib`` command line: train, export, library, run, meta, evaluate, table1, report.
+"""The ``skilllib`` command line: train, ship, export, library, run, meta, evaluate, table1, report.
 
 Bad input prints one line naming the bad value to stderr and exits with code 2, before anything
 is written; a library that fails its checks exits with 1. ``SKILLLIB_DEBUG=1`` shows the
@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from skilllib.cli.evaluation import add_eval_commands, run_eval_command
 from skilllib.cli.library import add_library_commands, run_library_command
 from skilllib.cli.meta import add_meta_commands, run_meta_command
+from skilllib.cli.ship import add_ship_command, ship
 from skilllib.cli.train import add_train_command, run_train_command
 from skilllib.cli.usage import UsageError
 from skilllib.errors import (
@@ -39,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="skilllib", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     add_train_command(sub)
+    add_ship_command(sub)
     add_library_commands(sub)
     add_meta_commands(sub)
     add_eval_commands(sub)
@@ -52,6 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if args.command == "train":
             return run_train_command(args)
+        if args.command == "ship":
+            return ship(args)
         if args.command == "meta":
             return run_meta_command(args)
         if args.command in ("evaluate", "table1", "report"):

@@ -66,7 +66,10 @@ def add_train_command(sub) -> None:
     train = sub.add_parser(
         "train",
         help="discover skills with LTS or DIAYN",
-        description="Train N primitive skills (and for LTS the transitions between them).",
+        description="Train N primitive skills (and for LTS the transitions between them). "
+                    "A run starts from the recipe of its --env and --algo (the settings and "
+                    "budget of the shipped library, in skilllib/train/recipes.py, "
+                    "skilllib.train.recipes.RECIPES); every option given overrides it.",
     )
     train.add_argument("--out", type=Path, help="run folder (config, checkpoint, TensorBoard); "
                                                 "with --seeds, one seedS folder per seed in it")
@@ -79,7 +82,44 @@ def add_train_command(sub) -> None:
                        help="train these seeds of the same config (instead of --seed)")
     train.add_argument("--jobs", type=int, default=1,
                        help="with --seeds: processes at once, one torch thread each")
+    train.add_argument("--recipe", choices=("env", "none"), default="env",
+                       help="env: start from the env's recipe (skilllib/train/recipes.py); "
+                            "none: from the plain config defaults")
+    train.add_argument("--set", dest="sets", action="append", default=[],
+                       metavar="FIELD=VALUE",
+                       help="override any config field by its name, e.g. --set "
+                            "disc_dims=[8,9] --set ent_coef=0.1 (JSON values)")
     _add_config_options(train)
+
+
+def _parse_sets(items: list[str]) -> dict:
+    names = {f.name for f in dataclasses.fields(SkillConfig)}
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in names:
+            raise UsageError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of "
+                             f"{', '.join(sorted(names))}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text  # a bare string, e.g. --set disc_norm=warmup
+        out[key] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
+def config_for(given: dict, use_recipe: bool) -> SkillConfig:
+    """The run's config: the recipe of its env and algorithm (unless not wanted), then what
+    the command line gave."""
+    if not use_recipe:
+        return SkillConfig(**given)
+    from skilllib.train.recipes import config_from_recipe
+
+    env = given.get("env", SkillConfig.env)
+    algorithm = given.get("algorithm", SkillConfig.algorithm)
+    rest = {k: v for k, v in given.items() if k not in ("env", "algorithm")}
+    return config_from_recipe(env, algorithm, **rest)
 
 
 def run_train_command(args: argparse.Namespace) -> int:
@@ -89,6 +129,7 @@ def run_train_command(args: argparse.Namespace) -> int:
         for f in dataclasses.fields(SkillConfig)
         if getattr(args, f.name) is not None
     }
+    given.update(_parse_sets(args.sets))
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     if args.resume is not None:
@@ -112,7 +153,7 @@ def run_train_command(args: argparse.Namespace) -> int:
         raise UsageError("give --seed or --seeds, not both")
     seeds = args.seeds or (given.get("seed", SkillConfig.seed),)
     # every value is validated, and every folder checked, before anything is written
-    configs = [SkillConfig(**{**given, "seed": seed}) for seed in seeds]
+    configs = [config_for({**given, "seed": seed}, args.recipe == "env") for seed in seeds]
     base = configs[0]
     if args.seeds:
         root = args.out or Path("runs") / f"{base.env}-{base.algorithm}"

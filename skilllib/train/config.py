@@ -17,6 +17,7 @@ from skilllib.train.rewards import REWARDS
 __all__ = ["ALGORITHMS", "CONFIG_FILE", "SkillConfig", "field_docs"]
 
 ALGORITHMS = ("lts", "diayn")
+DISC_NORMS = ("none", "bounds", "warmup")
 CONFIG_FILE = "config.json"  # a run folder's config
 
 
@@ -42,6 +43,9 @@ class SkillConfig:
     """weight α of the latent-entropy compensation H(z) in the reward"""
     reward: str = "kl"
     """intrinsic reward: kl (log N - KL(z || q)) or paper-eq10 (ablation)"""
+    reward_shift: float = 0.0
+    """a constant added to every intrinsic reward: an alive bonus where an episode can end early
+    (a falling CartPole), so that living longer pays; 0 is the paper's reward"""
     relabel_fraction: float = 0.5
     """share of every sampled batch whose latent is redrawn from p_z (hindsight relabelling)"""
     disc_updates: int = 1
@@ -50,6 +54,15 @@ class SkillConfig:
     """train the discriminator on states of primitive (one-hot) latents only"""
     disc_lr: float = 5e-4
     """discriminator learning rate (paper Table 2 dc_lr)"""
+    disc_dims: tuple[int, ...] = field(default=(), metadata={"cli": "disc-dims"})
+    """observation dims the discriminator sees, comma separated (empty: the env's default, the
+    full state); a chosen subset is a prior (DIAYN's x-y prior), a stated deviation"""
+    disc_norm: str = "none"
+    """discriminator input normalisation: none, bounds (the observation space's finite bounds
+    to [-1, 1]) or warmup (mean and std of the states collected before learning starts)"""
+    ent_coef: str = "auto"
+    """SAC entropy coefficient α_SAC: auto (learned to a target entropy, SB3's), auto_X (learned
+    from X) or a fixed number such as 0.1"""
     disc_hidden: int = 0
     """discriminator hidden units; 0 means 32 for classic control, 64 for HalfCheetah"""
     disc_layers: int = 3
@@ -93,6 +106,12 @@ class SkillConfig:
         if self.reward not in REWARDS:
             raise ValueError(f"unknown reward {self.reward!r}; known: {', '.join(REWARDS)}")
         object.__setattr__(self, "train_mixes", validate_mixes(self.train_mixes))
+        object.__setattr__(self, "disc_dims", tuple(int(d) for d in self.disc_dims))
+        if any(d < 0 for d in self.disc_dims) or len(set(self.disc_dims)) != len(self.disc_dims):
+            raise ValueError(f"disc_dims must be distinct dims >= 0, got {list(self.disc_dims)}")
+        if self.disc_norm not in DISC_NORMS:
+            raise ValueError(f"unknown disc_norm {self.disc_norm!r}; known: {', '.join(DISC_NORMS)}")
+        self.sac_ent_coef  # validates ent_coef  # noqa: B018
         _positive = ("n_envs", "batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "disc_layers", "layers", "horizon", "disc_updates")
         if int(self.n_skills) != self.n_skills or self.n_skills < 2:
@@ -105,6 +124,8 @@ class SkillConfig:
         for name in ("hidden", "disc_hidden", "learning_starts", "checkpoint_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not math.isfinite(self.reward_shift):
+            raise ValueError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):
@@ -121,6 +142,21 @@ class SkillConfig:
         return 0.0 if self.algorithm == "diayn" else float(self.p_transition)
 
     @property
+    def sac_ent_coef(self) -> str | float:
+        """``ent_coef`` as SB3 takes it: the string auto / auto_X, or a float > 0."""
+        text = str(self.ent_coef).strip()
+        try:
+            if text == "auto" or (text.startswith("auto_") and float(text[5:]) > 0):
+                return text
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (value > 0 and math.isfinite(value)):
+            raise ValueError(f"ent_coef must be auto, auto_X (X > 0) or a number > 0, "
+                             f"got {self.ent_coef!r}")
+        return value
+
+    @property
     def net_hidden(self) -> int:
         """Policy and critic width (paper Table 2: 64 for HalfCheetah, 32 otherwise)."""
         return self.hidden or (64 if self.env == "halfcheetah" else 32)
@@ -134,6 +170,7 @@ class SkillConfig:
         """A JSON-ready dict of every field."""
         d = dataclasses.asdict(self)
         d["train_mixes"] = list(self.train_mixes)
+        d["disc_dims"] = list(self.disc_dims)
         return d
 
     @classmethod
@@ -144,8 +181,9 @@ class SkillConfig:
         if unknown:
             raise ValueError(f"unknown config fields: {', '.join(unknown)}")
         data = dict(data)
-        if "train_mixes" in data:
-            data["train_mixes"] = tuple(data["train_mixes"])
+        for name in ("train_mixes", "disc_dims"):
+            if name in data:
+                data[name] = tuple(data[name])
         return cls(**data)
 
     def to_json(self) -> str:

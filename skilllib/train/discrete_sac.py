@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from torch import from_numpy as torch_from_numpy
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -24,6 +23,7 @@ from stable_baselines3.common.torch_layers import (  # noqa: I001
     create_mlp,
 )
 from stable_baselines3.common.utils import polyak_update
+from torch import from_numpy as torch_from_numpy
 from torch import nn
 
 from skilllib.train.grads import (

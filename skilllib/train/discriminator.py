@@ -13,8 +13,9 @@ __all__ = ["Discriminator", "soft_cross_entropy"]
 class Discriminator(nn.Module):
     """``log q_φ(ω_n | s)`` for the N primitives, from the full observation.
 
-    ``input_dims`` selects the observation dimensions it looks at (None: all), inside the
-    module, so an exported graph still takes the full observation.
+    ``input_dims`` selects the observation dimensions it looks at (None: all), and the selected
+    values are normalised as ``(x - shift) / scale`` (identity until :meth:`set_normalisation`),
+    both inside the module: an exported graph takes the full observation and reproduces them.
     """
 
     def __init__(
@@ -33,6 +34,10 @@ class Discriminator(nn.Module):
         self.n_skills = int(n_skills)
         self.register_buffer("input_dims", torch.tensor(dims, dtype=torch.long))
         self.all_dims = dims == list(range(obs_dim))
+        self.register_buffer("shift", torch.zeros(len(dims)))
+        self.register_buffer("scale", torch.ones(len(dims)))
+        # whether set_normalisation ran: a buffer, so checkpoints and resumes keep it
+        self.register_buffer("normalised", torch.zeros((), dtype=torch.bool))
         modules: list[nn.Module] = []
         width = len(dims)
         for _ in range(layers):
@@ -42,10 +47,28 @@ class Discriminator(nn.Module):
         self.net = nn.Sequential(*modules)
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
-        """What the MLP sees of observations (B, obs_dim): the selected dims."""
-        if self.all_dims:
-            return obs
-        return obs.index_select(-1, self.input_dims)
+        """What the MLP sees of observations (B, obs_dim): the selected dims, normalised."""
+        x = obs if self.all_dims else obs.index_select(-1, self.input_dims)
+        if bool(self.normalised):
+            x = (x - self.shift) / self.scale
+        return x
+
+    @torch.no_grad()
+    def set_normalisation(self, shift, scale) -> None:
+        """Normalise the selected dims as ``(x - shift) / scale`` from now on (scale > 0)."""
+        shift = torch.as_tensor(shift, dtype=torch.float32).reshape(-1)
+        scale = torch.as_tensor(scale, dtype=torch.float32).reshape(-1)
+        n = len(self.input_dims)
+        if shift.shape != (n,) or scale.shape != (n,):
+            raise ValueError(f"normalisation needs {n} shifts and scales, got {tuple(shift.shape)}"
+                             f" and {tuple(scale.shape)}")
+        if not bool(torch.isfinite(shift).all()) or not bool((scale > 0).all()) or not bool(
+                torch.isfinite(scale).all()):
+            raise ValueError(f"normalisation shift must be finite and scale finite and > 0, "
+                             f"got {shift.tolist()} and {scale.tolist()}")
+        self.shift.copy_(shift)
+        self.scale.copy_(scale)
+        self.normalised.fill_(True)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Log-posterior (B, N) over the primitives for observations (B, obs_dim)."""

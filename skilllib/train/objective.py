@@ -88,8 +88,13 @@ class SkillObjective:
         disc_lr: float = 5e-4,
         primitive_only: bool = False,
         seed: int = 0,
+        fit_normalisation: bool = False,
+        reward_shift: float = 0.0,
     ):
         self.discriminator = discriminator
+        # normalise the discriminator's input by the states collected before learning starts
+        self.fit_normalisation = bool(fit_normalisation)
+        self.reward_shift = float(reward_shift)
         self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr, fused=True)
         self._step = FusedAdamStep(self.optimizer)
         self._layers = linears(discriminator.net)
@@ -137,6 +142,16 @@ class SkillObjective:
             next_obs[rows, self.obs_dim :] = z
         return collected
 
+    def _fit_normalisation(self) -> None:
+        """Mean and std of every state in the buffer (its first gradient step: the warmup's)."""
+        filled = self.buffer.buffer_size if self.buffer.full else self.buffer.pos
+        states = self.buffer.next_observations[:filled, :, : self.obs_dim].reshape(-1,
+                                                                                   self.obs_dim)
+        dims = self.discriminator.input_dims.numpy()
+        values = states[:, dims].astype(np.float64)
+        self.discriminator.set_normalisation(values.mean(axis=0),
+                                             np.maximum(values.std(axis=0), 1e-3))
+
     def _forward(self, state: torch.Tensor):
         logits, inputs = linear_stack_forward(self._layers, self.discriminator.features(state),
                                               relu_last=False)
@@ -172,6 +187,8 @@ class SkillObjective:
         """The batch (already relabelled by :meth:`relabel`) with its intrinsic reward; the
         discriminator learns from the ``collected`` latents."""
         state, z = self.split(batch.next_observations)
+        if self.fit_normalisation and not bool(self.discriminator.normalised):
+            self._fit_normalisation()
         # one forward serves the first update and the reward: relabelling changes z, not s'
         forward = self._forward(state)
         self.update_discriminator(state, torch.from_numpy(collected), forward)
@@ -180,6 +197,8 @@ class SkillObjective:
             self.update_discriminator(*self.split(extra.next_observations))
         with torch.no_grad():
             reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
+            if self.reward_shift:
+                reward = reward + self.reward_shift
             self._add("train/intrinsic_reward", reward.mean())
         return batch._replace(rewards=reward)
 

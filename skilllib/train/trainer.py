@@ -29,10 +29,19 @@ from skilllib.train.discriminator import Discriminator
 from skilllib.train.objective import SkillObjective, SkillReplayBuffer
 from skilllib.train.sac import FastSAC
 
-__all__ = ["SkillTrainer", "make_skill_vec_env"]
+__all__ = ["SkillTrainer", "bounds_normalisation", "make_skill_vec_env"]
 
 CHECKPOINT_DIR = "checkpoint"
 METRICS_FILE = "metrics.json"
+
+
+def bounds_normalisation(space: spaces.Box, dims: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """``(shift, scale)`` mapping each dim's finite bounds to [-1, 1]; unbounded dims as they are."""
+    low, high = space.low[dims].astype(np.float64), space.high[dims].astype(np.float64)
+    finite = np.isfinite(low) & np.isfinite(high) & (high > low)
+    shift = np.where(finite, (high + low) / 2, 0.0)
+    scale = np.where(finite, (high - low) / 2, 1.0)
+    return shift, scale
 
 
 def make_skill_vec_env(config: SkillConfig) -> DummyVecEnv:
@@ -85,6 +94,7 @@ class SkillTrainer:
             verbose=verbose,
             seed=config.seed,
             device="cpu",
+            ent_coef=config.sac_ent_coef,
             **extra,
         )
         self.discriminator = Discriminator(
@@ -92,8 +102,11 @@ class SkillTrainer:
             config.n_skills,
             hidden=config.disc_net_hidden,
             layers=config.disc_layers,
-            input_dims=env_info(config.env).disc_dims,
+            input_dims=self.disc_dims,
         )
+        if config.disc_norm == "bounds":
+            self.discriminator.set_normalisation(*bounds_normalisation(
+                self.env.envs[0].unwrapped.observation_space, self.disc_dims))
         self.objective = SkillObjective(
             self.discriminator,
             self.model.replay_buffer,
@@ -107,8 +120,18 @@ class SkillTrainer:
             disc_lr=config.disc_lr,
             primitive_only=config.disc_primitive_only,
             seed=config.seed,
+            fit_normalisation=config.disc_norm == "warmup",
+            reward_shift=config.reward_shift,
         )
         self.model.replay_buffer.batch_hook = self.objective
+
+    @property
+    def disc_dims(self) -> list[int]:
+        """The observation dims the discriminator sees: the config's, else the env's default."""
+        if self.config.disc_dims:
+            return list(self.config.disc_dims)
+        default = env_info(self.config.env).disc_dims
+        return list(range(self.obs_dim)) if default is None else list(default)
 
     @property
     def metrics(self) -> dict[str, float]:

@@ -1,0 +1,70 @@
+"""The quality figures every shipped skill library carries in its manifest.
+
+Measured on a loaded :class:`skilllib.SkillSet` (the ONNX runtime users run), from fresh seeds:
+
+- held-out primitive accuracy (``skilllib.quality.primitive_accuracy``, 4 episodes per skill,
+  as ``bench/skill_quality.py``);
+- judge purity of the inductive Table 1 judge on references alone, with the env's judge
+  features (the same references and settings as ``table1``);
+- diversity: between- and within-skill variance of the judge features (paper Fig. 4);
+- transitions: calibration error and largest jump of the posterior shares along every pair's
+  path (``skilllib.quality.transition_quality``), for LTS and DIAYN alike;
+- movement: per primitive, the mean and std of each judge feature over the judged window
+  (steps 200-700 of a Table 1 episode); a primitive whose features are constant is static;
+  and how many of the 700 steps its episodes live (a falling CartPole ends early).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from evaluation.diversity import diversity
+from evaluation.judge import SpectralJudge, TooFewReferences
+from evaluation.transition import TrialConfig, reference_segments
+from skilllib.quality import primitive_accuracy, transition_quality
+
+__all__ = ["STATIC_STD", "library_figures"]
+
+STATIC_STD = 1e-3  # a feature whose std over the judged window is below this does not move
+
+
+def library_figures(skills, config: TrialConfig | None = None,
+                    heldout_episodes: int = 4) -> dict[str, Any]:
+    """Every figure of the module docstring for ``skills``, JSON-ready."""
+    config = config or TrialConfig(reference_episodes=20)
+    env, n = skills.manifest["env"]["key"], skills.num_skills
+    horizon = int(skills.manifest["env"]["kwargs"].get("max_episode_steps", 250))
+    accuracy = primitive_accuracy(skills.act, skills.discriminate, env, n,
+                                  episodes=heldout_episodes, horizon=horizon)
+    shares = transition_quality(skills.act, skills.discriminate, env, n, horizon=horizon)
+    refs = reference_segments(skills, config)
+    try:
+        purity = float(SpectralJudge(n).fit(refs["features"], refs["labels"]).purity)
+    except TooFewReferences:
+        purity = 0.0
+    div = diversity(refs["feature_values"])
+    movement = []
+    for values in refs["feature_values"]:
+        values = np.asarray(values, np.float64)
+        movement.append({"mean": np.round(values.mean(axis=0), 4).tolist(),
+                         "std": np.round(values.std(axis=0), 4).tolist()})
+    for m, live in zip(movement, refs["live_steps"]):
+        m["mean_live_steps"] = float(np.mean(live))
+    static = [i for i, m in enumerate(movement) if max(m["std"]) < STATIC_STD]
+    return {
+        "heldout_primitive_accuracy": accuracy["accuracy"],
+        "heldout_per_skill_accuracy": accuracy["per_skill_accuracy"],
+        "heldout_episodes": heldout_episodes,
+        "judge_purity": purity,
+        "judge_references": int(len(refs["labels"])),
+        "between_skill_variance": div["between_skill_variance"],
+        "within_skill_variance": div["within_skill_variance"],
+        "transition_calibration_error": shares["calibration_error"],
+        "transition_largest_jump": shares["largest_jump"],
+        "primitive_features": movement,
+        "feature_dims": config.dims(skills),
+        "static_primitives": static,
+        "episode_steps": config.warmup + config.horizon,
+    }

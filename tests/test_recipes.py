@@ -1,0 +1,87 @@
+"""Per-env recipes, their command-line overrides and the shipping command on a tiny budget."""
+
+import json
+
+import pytest
+
+from skilllib import SkillLibrary
+from skilllib.cli import main
+from skilllib.train.config import SkillConfig
+from skilllib.train.recipes import RECIPES, config_from_recipe, recipe
+
+TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "2",
+        "--buffer-size", "1000", "--tensorboard", "false", "--progress", "false"]
+TINY_SET = ["--set", "total_steps=300", "--set", "learning_starts=100", "--set", "batch_size=32",
+            "--set", "n_envs=2", "--set", "buffer_size=2000"]
+
+
+def test_every_env_and_algorithm_has_a_recipe_that_builds_a_config():
+    from skilllib.envs import ENVS
+
+    for env in ENVS:
+        for algorithm in ("lts", "diayn"):
+            config = config_from_recipe(env, algorithm)
+            assert (config.env, config.algorithm) == (env, algorithm)
+            found = recipe(env, algorithm)
+            for key, value in {**found.settings, **found.extra}.items():
+                got = getattr(config, key)
+                assert (list(got) if isinstance(got, tuple) else got) == (
+                    list(value) if isinstance(value, tuple) else value), (env, algorithm, key)
+    assert set(RECIPES) == set(ENVS)
+    with pytest.raises(ValueError, match="no recipe for env 'acrobot'"):
+        recipe("acrobot", "lts")
+
+
+def test_train_starts_from_the_recipe_and_options_override_it(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["train", "--env", "pendulum", "--algo", "lts", "--out", str(out), *TINY,
+                 "--set", "ent_coef=0.2", "--set", "disc_dims=[1,2]"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    expected = config_from_recipe("pendulum", "lts")
+    assert config["gradient_steps"] == expected.gradient_steps  # from the recipe
+    assert config["n_envs"] == 2 and config["total_steps"] == 200  # the options given
+    assert config["ent_coef"] == 0.2 and config["disc_dims"] == [1, 2]  # --set
+    plain = tmp_path / "plain"
+    assert main(["train", "--env", "pendulum", "--recipe", "none", "--out", str(plain),
+                 *TINY]) == 0
+    assert json.loads((plain / "config.json").read_text())["gradient_steps"] == (
+        SkillConfig.gradient_steps)
+    capsys.readouterr()
+    assert main(["train", "--out", str(tmp_path / "bad"), "--set", "colour=red", *TINY]) == 2
+    assert "colour" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_help_says_where_recipes_live(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    assert "skilllib/train/recipes.py" in capsys.readouterr().out
+
+
+def test_ship_trains_measures_and_publishes_one_version_per_seed(tmp_path, capsys):
+    root = tmp_path / "lib"
+    assert main(["ship", "--env", "pendulum", "--algo", "lts", "--seeds", "0,1", "--jobs", "2",
+                 "--library", str(root), *TINY_SET]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.strip().splitlines()]
+    assert [(r["name"], r["version"], r["seed"]) for r in rows] == [
+        ("pendulum/lts", 1, 0), ("pendulum/lts", 2, 1)]
+    lib = SkillLibrary(root)
+    for version, seed in ((1, 0), (2, 1)):
+        assert lib.verify("pendulum/lts", version)["ok"]
+        manifest = lib.manifest("pendulum/lts", version)
+        assert manifest["training"]["seed"] == seed and manifest["training"]["steps"] == 300
+        metrics = manifest["metrics"]
+        for key in SHIPPED_FIGURES:
+            assert key in metrics, key
+        assert metrics["env_steps"] == 300 and metrics["heldout_episodes"] == 4
+        assert 0 <= metrics["judge_purity"] <= 1 and len(metrics["primitive_features"]) == 4
+        assert manifest["recipe"]["name"] == "pendulum/lts"
+        assert manifest["recipe"]["overrides"]["total_steps"] == 300
+    assert main(["ship", "--env", "pendulum", "--algo", "lts", "--seeds", "0",
+                 "--library", str(root), "--set", "seed=3"]) == 2
+
+
+SHIPPED_FIGURES = ("heldout_primitive_accuracy", "judge_purity", "between_skill_variance",
+                   "within_skill_variance", "transition_calibration_error",
+                   "transition_largest_jump", "primitive_features", "static_primitives",
+                   "env_steps", "wall_seconds")
