@@ -65,13 +65,14 @@ def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed:
     from export import export_trainer
     from meta import TransitionTask
     from meta.train import train_meta
-    from skilllib.train.config import SkillConfig
+    from skilllib.train.recipes import config_from_recipe
     from skilllib.train.trainer import SkillTrainer
 
     for algorithm, mode in (("lts", "latent"), ("diayn", "weights")):
-        config = SkillConfig(env=env, algorithm=algorithm, total_steps=budget["skill_steps"],
-                             seed=seed, n_envs=8, gradient_steps=2, tensorboard=False,
-                             learning_starts=min(1000, budget["skill_steps"] // 4))
+        # the env's recipe, on the stated budget
+        config = config_from_recipe(env, algorithm, total_steps=budget["skill_steps"],
+                                    seed=seed, tensorboard=False,
+                                    learning_starts=min(1000, budget["skill_steps"] // 4))
         trainer = SkillTrainer(config)
         trainer.train()
         export_trainer(trainer, work / f"{env}-{algorithm}")

@@ -8,7 +8,6 @@ actions are exact: ``V(s) = Σ_a π(a|s) (min_i Q_i(s, a) - α log π(a|s))``.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -32,10 +31,10 @@ from skilllib.train.grads import (
     linears,
     stacked_backward,
     stacked_forward,
+    stacked_parameters,
 )
 from skilllib.train.metrics import LogAtDump
-from skilllib.train.optim import FusedAdamStep
-from skilllib.train.sac import _is_flat_batch, set_training_mode_fast
+from skilllib.train.sac import begin_train, fused_steps, is_flat_batch, set_training_mode_fast
 
 __all__ = ["DiscreteActor", "DiscreteCritic", "DiscreteSAC", "DiscreteSACPolicy",
            "FastDiscreteSAC", "FastDiscreteSACPolicy", "StackedDiscreteCritic"]
@@ -381,16 +380,7 @@ class StackedDiscreteCritic(BaseModel):
             raise ValueError(f"StackedDiscreteCritic supports ReLU, got {activation_fn}")
         self.n_critics = int(n_critics)
         sizes = [features_dim, *net_arch, int(action_space.n)]
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        for fan_in, fan_out in zip(sizes, sizes[1:]):
-            w = th.empty(self.n_critics, fan_out, fan_in)
-            for c in range(self.n_critics):
-                nn.init.kaiming_uniform_(w[c], a=math.sqrt(5))  # nn.Linear's initialisation
-            bound = 1.0 / math.sqrt(fan_in)
-            self.weights.append(nn.Parameter(w.transpose(1, 2).contiguous()))
-            self.biases.append(nn.Parameter(th.empty(self.n_critics, 1, fan_out).uniform_(
-                -bound, bound)))
+        self.weights, self.biases = stacked_parameters(sizes, self.n_critics)
 
     def q_values(self, obs: th.Tensor) -> th.Tensor:
         features = self.extract_features(obs, self.features_extractor)
@@ -437,7 +427,7 @@ class FastDiscreteSACPolicy(DiscreteSACPolicy):
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """``predict``; a float32 batch (B, obs_dim) goes through without conversions."""
-        if not _is_flat_batch(observation, self.observation_space):
+        if not is_flat_batch(observation, self.observation_space):
             return super().predict(observation, state, episode_start, deterministic)
         return self._predict(torch_from_numpy(observation), deterministic).numpy(), state
 
@@ -459,21 +449,11 @@ class FastDiscreteSAC(LogAtDump, DiscreteSAC):
         super()._setup_model()
         if not isinstance(self.actor.features_extractor, FlattenExtractor):
             raise TypeError("FastDiscreteSAC needs SB3's FlattenExtractor")
-        if self.ent_coef_optimizer is not None:
-            self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1),
-                                                    fused=True)
-        self._steps = {"actor": FusedAdamStep(self.actor.optimizer),
-                       "critic": FusedAdamStep(self.critic.optimizer)}
-        if self.ent_coef_optimizer is not None:
-            self._steps["ent_coef"] = FusedAdamStep(self.ent_coef_optimizer)
+        self._steps = fused_steps(self)
         self._actor_layers = linears(self.actor.logits_net)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
-        if self.ent_coef_optimizer is not None:
-            optimizers.append(self.ent_coef_optimizer)
-        self._update_learning_rate(optimizers)
+        begin_train(self)
         metrics = self.train_metrics
         steps, n_critics = self._steps, self.critic.n_critics
         # plain lists: indexing an nn.ParameterList costs more than the arithmetic here

@@ -14,6 +14,7 @@ Weights follow ``nn.Linear`` (out, in) for :func:`linear_stack_forward`, and are
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -24,12 +25,28 @@ from torch import nn
 _relu_backward = torch.ops.aten.threshold_backward.default
 
 __all__ = [
+    "stacked_parameters",
     "linear_stack_backward",
     "linear_stack_forward",
     "linears",
     "stacked_backward",
     "stacked_forward",
 ]
+
+
+def stacked_parameters(sizes: Sequence[int], n: int) -> tuple[nn.ParameterList,
+                                                               nn.ParameterList]:
+    """Weights (n, in, out) and biases (n, 1, out) of ``n`` MLPs with layer ``sizes``, each
+    initialised as ``nn.Linear`` initialises its own (Kaiming-uniform weights, uniform bias)."""
+    weights, biases = nn.ParameterList(), nn.ParameterList()
+    for fan_in, fan_out in zip(sizes, sizes[1:]):
+        w = torch.empty(n, fan_out, fan_in)
+        for c in range(n):
+            nn.init.kaiming_uniform_(w[c], a=math.sqrt(5))
+        bound = 1.0 / math.sqrt(fan_in)
+        weights.append(nn.Parameter(w.transpose(1, 2).contiguous()))
+        biases.append(nn.Parameter(torch.empty(n, 1, fan_out).uniform_(-bound, bound)))
+    return weights, biases
 
 
 def linears(module: nn.Module) -> list[nn.Linear]:

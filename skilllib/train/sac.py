@@ -49,12 +49,13 @@ from skilllib.train.grads import (
     linears,
     stacked_backward,
     stacked_forward,
+    stacked_parameters,
 )
 from skilllib.train.metrics import LogAtDump
 from skilllib.train.optim import FusedAdamStep
 
-__all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "same_start", "sample_squashed",
-           "set_training_mode_fast"]
+__all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "begin_train", "fused_steps",
+           "is_flat_batch", "same_start", "sample_squashed", "set_training_mode_fast"]
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _SQUASH_EPS = 1e-6  # SB3's SquashedDiagGaussianDistribution epsilon
@@ -83,17 +84,7 @@ class StackedCritic(BaseModel):
         self.n_critics = int(n_critics)
         self.share_features_extractor = False
         sizes = [features_dim + int(np.prod(action_space.shape)), *net_arch, 1]
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        for fan_in, fan_out in zip(sizes, sizes[1:]):
-            # nn.Linear's default initialisation, for each critic
-            w = torch.empty(self.n_critics, fan_out, fan_in)
-            for c in range(self.n_critics):
-                nn.init.kaiming_uniform_(w[c], a=math.sqrt(5))
-            bound = 1.0 / math.sqrt(fan_in)
-            self.weights.append(nn.Parameter(w.transpose(1, 2).contiguous()))
-            self.biases.append(nn.Parameter(torch.empty(self.n_critics, 1, fan_out).uniform_(
-                -bound, bound)))
+        self.weights, self.biases = stacked_parameters(sizes, self.n_critics)
 
     def q_values(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Q-values (n_critics, B, 1) through autograd (the training step uses its own pass)."""
@@ -135,7 +126,8 @@ def set_training_mode_fast(policy: nn.Module, mode: bool, full) -> None:
         getattr(policy, name).training = mode
 
 
-def _is_flat_batch(observation, space: spaces.Space) -> bool:
+def is_flat_batch(observation, space: spaces.Space) -> bool:
+    """Whether ``observation`` is a float32 batch (B, *space.shape), what collection passes."""
     return (isinstance(observation, np.ndarray) and observation.dtype == np.float32
             and observation.ndim == 2 and observation.shape[1:] == space.shape)
 
@@ -229,7 +221,7 @@ class FastSACPolicy(SACPolicy):
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """SB3's ``predict``; a float32 batch (B, obs_dim), what collection passes, goes
         through without conversions."""
-        if not _is_flat_batch(observation, self.observation_space):
+        if not is_flat_batch(observation, self.observation_space):
             return super().predict(observation, state, episode_start, deterministic)
         obs = torch.from_numpy(observation)
         if deterministic or not isinstance(self.actor.features_extractor, FlattenExtractor):
@@ -240,6 +232,28 @@ class FastSACPolicy(SACPolicy):
             with torch.no_grad():
                 actions = _sample_fast(self.actor, self._hidden, obs)
         return self.unscale_action(actions.numpy()), state
+
+
+def fused_steps(model) -> dict[str, FusedAdamStep]:
+    """Fast steps for an SB3 SAC-like model's actor, critic and (when learned) entropy
+    coefficient optimisers; the entropy optimiser is rebuilt as a fused Adam first."""
+    if model.ent_coef_optimizer is not None:
+        model.ent_coef_optimizer = torch.optim.Adam([model.log_ent_coef],
+                                                    lr=model.lr_schedule(1), fused=True)
+    steps = {"actor": FusedAdamStep(model.actor.optimizer),
+             "critic": FusedAdamStep(model.critic.optimizer)}
+    if model.ent_coef_optimizer is not None:
+        steps["ent_coef"] = FusedAdamStep(model.ent_coef_optimizer)
+    return steps
+
+
+def begin_train(model) -> None:
+    """What SB3's SAC ``train()`` does first: training mode and the learning-rate schedule."""
+    model.policy.set_training_mode(True)
+    optimizers = [model.actor.optimizer, model.critic.optimizer]
+    if model.ent_coef_optimizer is not None:
+        optimizers.append(model.ent_coef_optimizer)
+    model._update_learning_rate(optimizers)
 
 
 def _check_flat(model) -> None:
@@ -274,24 +288,14 @@ class FastSAC(LogAtDump, SAC):
     def _setup_model(self) -> None:
         super()._setup_model()
         _check_flat(self)
-        if self.ent_coef_optimizer is not None:
-            self.ent_coef_optimizer = torch.optim.Adam([self.log_ent_coef],
-                                                       lr=self.lr_schedule(1), fused=True)
-        self._steps = {"actor": FusedAdamStep(self.actor.optimizer),
-                       "critic": FusedAdamStep(self.critic.optimizer)}
-        if self.ent_coef_optimizer is not None:
-            self._steps["ent_coef"] = FusedAdamStep(self.ent_coef_optimizer)
+        self._steps = fused_steps(self)
         self._actor_hidden = linears(self.actor.latent_pi)
 
     def _critic_pass(self, layers, obs: torch.Tensor, actions: torch.Tensor):
         return stacked_forward(*layers, torch.cat([obs, actions], dim=1), len(layers[0][0]))
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
-        if self.ent_coef_optimizer is not None:
-            optimizers.append(self.ent_coef_optimizer)
-        self._update_learning_rate(optimizers)
+        begin_train(self)
         metrics = self.train_metrics
         steps, hidden = self._steps, self._actor_hidden
         # plain lists: indexing an nn.ParameterList costs more than the arithmetic here
