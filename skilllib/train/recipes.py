@@ -38,38 +38,23 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
+def _round_one(why: str) -> dict[str, Recipe]:
+    """The settings the round-1 libraries were trained with, for both algorithms."""
+    return {algorithm: Recipe({**_COMMON, "total_steps": 50_000}, why)
+            for algorithm in ALGORITHMS}
+
+
 RECIPES: dict[str, dict[str, Recipe]] = {
-    "pendulum": {
-        algorithm: Recipe(
-            {**_COMMON, "total_steps": 50_000},
-            "The round-1 settings: both algorithms separate four primitives at 50k steps "
-            "(held-out accuracy 0.94-1.00 over five seeds).")
-        for algorithm in ALGORITHMS
-    },
-    "cartpole": {
-        algorithm: Recipe(
-            {**_COMMON, "total_steps": 50_000},
-            "The round-1 settings.")
-        for algorithm in ALGORITHMS
-    },
-    "mountaincar": {
-        algorithm: Recipe(
-            {**_COMMON, "total_steps": 50_000},
-            "The round-1 settings.")
-        for algorithm in ALGORITHMS
-    },
-    "mountaincar-continuous": {
-        algorithm: Recipe(
-            {**_COMMON, "total_steps": 50_000},
-            "The round-1 settings.")
-        for algorithm in ALGORITHMS
-    },
-    "halfcheetah": {
-        algorithm: Recipe(
-            {**_COMMON, "total_steps": 50_000},
-            "The round-1 settings.")
-        for algorithm in ALGORITHMS
-    },
+    # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
+    # five seeds, docs/results.md)
+    "pendulum": _round_one("Both algorithms separate four primitives at 50k steps."),
+    # the round-1 settings, which the shipped libraries were trained with; the probes for
+    # better recipes (alive bonus, normalised or chosen discriminator input, longer budgets)
+    # are in docs/results.md and will replace these when their libraries ship
+    "cartpole": _round_one("The round-1 settings (the primitives fall within the warmup)."),
+    "mountaincar": _round_one("The round-1 settings (two of four skills separate)."),
+    "mountaincar-continuous": _round_one("The round-1 settings."),
+    "halfcheetah": _round_one("The round-1 settings (the primitives stand still)."),
 }
 
 
