@@ -74,9 +74,16 @@ def test_ship_trains_measures_and_publishes_one_version_per_seed(tmp_path, capsy
         for key in SHIPPED_FIGURES:
             assert key in metrics, key
         assert metrics["env_steps"] == 300 and metrics["heldout_episodes"] == 4
-        assert 0 <= metrics["judge_purity"] <= 1 and len(metrics["primitive_features"]) == 4
+        # Pendulum never ends early: 20 reference episodes x 10 windows of 50 steps x 4 skills
+        assert metrics["judge_references"] == 800 and len(metrics["primitive_features"]) == 4
         assert manifest["recipe"]["name"] == "pendulum/lts"
         assert manifest["recipe"]["overrides"]["total_steps"] == 300
+    # the figures are those of the published ONNX skills, measured again the same way
+    from evaluation.library_quality import library_figures
+
+    again = library_figures(lib.load("pendulum/lts", 1))
+    published = lib.manifest("pendulum/lts", 1)["metrics"]
+    assert {k: published[k] for k in again} == again
     assert main(["ship", "--env", "pendulum", "--algo", "lts", "--seeds", "0",
                  "--library", str(root), "--set", "seed=3"]) == 2
 
