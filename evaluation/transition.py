@@ -1,13 +1,14 @@
 """Transition trials of the Table 1 protocol, batched, and the references the judge needs.
 
-A trial is an ordered pair (i, j), i ≠ j, and a seed: reset(seed); primitive ω_i for
-``warmup`` steps; the controller then has ``horizon`` steps; the last ``window`` steps are the
-ending segment, split into ``sub_windows`` sub-windows of ``segment`` steps, each judged alone.
-A trial succeeds when every sub-window is labelled j (the ending "keeps the same label" as the
-target skill's own); an episode that terminates before the horizon fails. The judge's
-references are ``segment``-step windows of each primitive run alone. All trials of one chunk run in one lockstep vector env (one batched ONNX call
-per base step). :func:`run_trial_chunk` is the single task function that the serial, process
-and Ray executors all run; it takes and returns plain data.
+A trial is an ordered pair (i, j), i ≠ j, and a seed: reset(seed); primitive ω_i for ``warmup``
+steps; the controller then has ``horizon`` steps; the last ``window`` steps are the ending
+segment, split into ``sub_windows`` sub-windows of ``segment`` steps, each judged alone. A trial
+succeeds when every sub-window is labelled j (the ending "keeps the same label" as the target
+skill's own); an episode that terminates before the horizon fails. The judge's references are
+``segment``-step windows of each primitive run alone. All trials of one chunk run in one
+lockstep vector env (one batched ONNX call per base step). :func:`run_trial_chunk` is the single
+task function that the serial, process and Ray executors all run; it takes and returns plain
+data.
 """
 
 from __future__ import annotations

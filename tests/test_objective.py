@@ -1,4 +1,4 @@
-"""SkillObjective, the heart of LTS: discriminator step, hindsight relabelling, reward at sampling."""
+"""SkillObjective, the heart of LTS: discriminator step, relabelling, reward at sampling."""
 
 import copy
 

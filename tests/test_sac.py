@@ -58,7 +58,8 @@ def test_fast_sac_equals_sb3_sac_step_for_step(env, hidden, ent_coef):
     same_start(fast, reference)
     act_dim = reference.action_space.shape[0]
     g = torch.Generator().manual_seed(2)
-    batch = _batch(reference.observation_space.shape[0], torch.rand(B, act_dim, generator=g) * 2 - 1)
+    actions = torch.rand(B, act_dim, generator=g) * 2 - 1
+    batch = _batch(reference.observation_space.shape[0], actions)
     for model in (reference, fast):
         model.replay_buffer = _Fixed(batch)
         model.set_logger(configure(None, []))

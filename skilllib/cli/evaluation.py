@@ -60,7 +60,8 @@ def add_eval_commands(sub) -> None:
                     help="judge the stored segments again with this clustering seed first")
 
 
-def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed: int, work: Path) -> None:
+def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed: int,
+                      work: Path) -> None:
     """Train and publish the four Table 1 entries of one env (LTS, DIAYN and their masters)."""
     from export import export_trainer
     from meta import TransitionTask

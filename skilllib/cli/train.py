@@ -1,4 +1,5 @@
-"""``skilllib train``: one run, a resumed run, or several seeds at once (``--seeds``, ``--jobs``)."""
+"""``skilllib train``: one run, a resumed run, or several seeds at once (``--seeds``,
+``--jobs``)."""
 
 from __future__ import annotations
 
@@ -28,7 +29,8 @@ def _parse_floats(text: str) -> tuple[float, ...]:
     try:
         return tuple(float(part) for part in text.split(",") if part.strip())
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}"
+                                         ) from None
 
 
 def _add_config_options(parser: argparse.ArgumentParser) -> None:

@@ -110,7 +110,8 @@ class SkillConfig:
         if any(d < 0 for d in self.disc_dims) or len(set(self.disc_dims)) != len(self.disc_dims):
             raise ValueError(f"disc_dims must be distinct dims >= 0, got {list(self.disc_dims)}")
         if self.disc_norm not in DISC_NORMS:
-            raise ValueError(f"unknown disc_norm {self.disc_norm!r}; known: {', '.join(DISC_NORMS)}")
+            raise ValueError(f"unknown disc_norm {self.disc_norm!r}; known: "
+                             f"{', '.join(DISC_NORMS)}")
         self.sac_ent_coef  # validates ent_coef  # noqa: B018
         _positive = ("n_envs", "batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "disc_layers", "layers", "horizon", "disc_updates")

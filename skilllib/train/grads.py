@@ -5,8 +5,9 @@ microseconds of dispatch and an autograd backward node several more, far more th
 arithmetic. The gradients of a Linear-ReLU stack are three matmuls and a mask per layer, so
 writing them out, with the forward's activations kept, halves the work of a gradient step and
 needs no autograd graph. The gradients are returned as lists in the parameters' order, for
-:meth:`skilllib.train.optim.FusedAdamStep.step` (no ``.grad`` assignments). Every function here computes exactly the gradient autograd would
-(tests/test_sac.py and tests/test_objective.py compare them against it and against SB3).
+:meth:`skilllib.train.optim.FusedAdamStep.step` (no ``.grad`` assignments). Every function here
+computes exactly the gradient autograd would (tests/test_sac.py and tests/test_objective.py
+compare them against it and against SB3).
 
 Weights follow ``nn.Linear`` (out, in) for :func:`linear_stack_forward`, and are stacked
 (n, in, out) for the twin critics in :func:`stacked_forward`.

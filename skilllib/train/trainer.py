@@ -36,7 +36,7 @@ METRICS_FILE = "metrics.json"
 
 
 def bounds_normalisation(space: spaces.Box, dims: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """``(shift, scale)`` mapping each dim's finite bounds to [-1, 1]; unbounded dims as they are."""
+    """``(shift, scale)`` mapping each dim's finite bounds to [-1, 1]; unbounded dims kept."""
     low, high = space.low[dims].astype(np.float64), space.high[dims].astype(np.float64)
     finite = np.isfinite(low) & np.isfinite(high) & (high > low)
     shift = np.where(finite, (high + low) / 2, 0.0)
