@@ -307,3 +307,22 @@ def test_static_references_still_name_a_segment_on_them():
     assert judge.purity >= 0.95  # coinciding points make a degenerate neighbour graph
     np.testing.assert_array_equal(judge.label(CENTRES + 1e-9), [0, 1, 2, 3])
     assert np.all(judge.label(CENTRES + 0.5) == NO_SKILL)
+
+
+def test_versions_all_pools_every_seed_of_a_library(two_libraries, trained, tmp_path):
+    lib = two_libraries
+    _, exported = trained("pendulum", "lts")
+    if len(lib.versions("pendulum/lts")) < 2:
+        lib.publish(exported, "pendulum/lts")
+    versions = lib.versions("pendulum/lts")
+    report = evaluate(str(lib.root), {"lts": ("pendulum/lts", "all"),
+                                      "diayn": ("pendulum/diayn", 1)},
+                      config=TINY, executor="serial", curve_pairs=1)
+    assert report["libraries"]["lts"]["versions"] == versions
+    lts = [c for c in report["cells"] if c["algorithm"] == "lts"]
+    for cell in lts:
+        assert sorted(cell["per_library_pct"]) == [f"pendulum/lts@{v}" for v in versions]
+        assert cell["trials"] == len(versions) * 12 * TINY.n_trials
+        assert set(cell["judge_purity"]) == set(cell["per_library_pct"])
+    assert set(report["references"]) == {f"pendulum/lts@{v}" for v in versions} | {
+        "pendulum/diayn@1"}
