@@ -130,13 +130,15 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
     skills = lib.load(chunk["skills"][0], chunk["skills"][1])
     mode = MODES[chunk["algorithm"]]
     i, j, seeds = chunk["start"], chunk["target"], chunk["seeds"]
+    controllers = _controllers(chunk["controller"], mode, skills, config, seeds, chunk["meta"], lib)
+    if isinstance(controllers, MasterController):
+        mode = controllers.mode  # a master acts in the mode it was trained in (latent or path)
     envs = [SkillMetaEnv(skills, TransitionTask(i, j, warmup=config.warmup), mode,
                          hold=config.hold, K=config.K, horizon=config.horizon, record=True)
             for _ in seeds]
     vec = SkillMetaVecEnv(envs, auto_reset=False)
     vec.seed_each(seeds)
     obs = vec.reset()
-    controllers = _controllers(chunk["controller"], mode, skills, config, seeds, chunk["meta"], lib)
     if not isinstance(controllers, MasterController):
         for c, env in zip(controllers, envs):
             c.reset(env.task)

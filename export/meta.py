@@ -33,6 +33,9 @@ class PPOPolicyGraph(nn.Module):
         if isinstance(action_space, spaces.MultiDiscrete):
             self.split = [int(n) for n in action_space.nvec]
             self.low = self.high = None
+        elif isinstance(action_space, spaces.Discrete):  # path mode: one k, as (B, 1)
+            self.split = [int(action_space.n)]
+            self.low = self.high = None
         elif isinstance(action_space, spaces.Box):
             self.split = None
             self.register_buffer("low", torch.as_tensor(action_space.low, dtype=torch.float32))

@@ -72,8 +72,10 @@ class RandomController(Controller):
         self.rng = np.random.default_rng(seed)
 
     def _act(self, meta_obs: np.ndarray) -> np.ndarray:
-        if self.mode == "latent":
+        if self.mode in ("latent", "path"):
             k = self.rng.integers(1, self.K) if self.K > 1 else 0
+            if self.mode == "path":
+                return np.array([k], np.int64)
             return np.array([self.start, self.target, k], np.int64)
         return weights_to_logits(self.rng.dirichlet(np.ones(self.n)))
 
@@ -106,6 +108,8 @@ class SmoothController(Controller):
 
     def _act(self, meta_obs: np.ndarray) -> np.ndarray:
         k, a = self.schedule(self.decision)
+        if self.mode == "path":
+            return np.array([k], np.int64)
         if self.mode == "latent":
             return np.array([self.start, self.target, k], np.int64)
         w = np.zeros(self.n)

@@ -5,6 +5,8 @@ over them (an option in the sense of Sutton, Precup & Singh, with a fixed durati
 
 - ``latent`` mode (LTS): action ``MultiDiscrete([N, N, K+1])`` = (i, j, k) -> z_{i,j,k}; i = j
   means ω_i.
+- ``path`` mode (the paper's LTS-master): action ``Discrete(K+1)`` = k on the episode's
+  (start, target) path -> z_{start,target,k}; needs a :class:`TransitionTask`.
 - ``weights`` mode (DIAYN or any library): action ``Box(N)`` of logits -> softmax weights w; the
   base action is ``Σ_n w_n π(s, ω_n)`` for Box actions, and for Discrete ones the argmax of the
   w-mixture of the primitives' action probabilities (deterministic, as the skills act in latent
@@ -26,7 +28,7 @@ from skilllib.latents import transition
 
 __all__ = ["MODES", "SkillMetaEnv", "mixture_actions", "softmax"]
 
-MODES = ("latent", "weights")
+MODES = ("latent", "path", "weights")
 WEIGHT_LOGIT_BOUND = 15.0  # wide enough for log(1e-6), so controllers can pin a weight
 MAX_WARMUP_RESETS = 10
 
@@ -87,6 +89,9 @@ class SkillMetaEnv(gym.Env):
             raise ValueError(f"discrete_mixture must be sample or argmax, got {discrete_mixture!r}")
         if isinstance(task, TransitionTask):
             task.check(skills.num_skills)
+        elif mode == "path":
+            raise ValueError("path mode walks a transition's path: it needs a TransitionTask, "
+                             f"got {type(task).__name__}")
         self.skills, self.task, self.mode = skills, task, mode
         self.hold, self.K, self.horizon = int(hold), int(K), int(horizon)
         self.discrete_mixture = discrete_mixture
@@ -103,6 +108,8 @@ class SkillMetaEnv(gym.Env):
         )
         if mode == "latent":
             self.action_space = gym.spaces.MultiDiscrete([self.n, self.n, self.K + 1])
+        elif mode == "path":
+            self.action_space = gym.spaces.Discrete(self.K + 1)
         else:
             self.action_space = gym.spaces.Box(
                 -WEIGHT_LOGIT_BOUND, WEIGHT_LOGIT_BOUND, (self.n,), dtype=np.float32
@@ -117,6 +124,14 @@ class SkillMetaEnv(gym.Env):
 
     def decode(self, action: Any) -> tuple[str, np.ndarray]:
         """The latent z (latent mode) or the weights w (weights mode) an action stands for."""
+        if self.mode == "path":
+            a = np.asarray(action).reshape(-1)
+            if a.shape != (1,) or not np.isfinite(a[0]) or a[0] != round(float(a[0])) or not (
+                    0 <= a[0] <= self.K):
+                raise ValueError(f"a path-mode action is one integer k in [0, {self.K}], "
+                                 f"got {action!r}")
+            return "latent", transition(self.task.start, self.task.target, int(a[0]), self.K,
+                                        self.n)
         if self.mode == "latent":
             a = np.asarray(action).reshape(-1)
             if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a != np.round(a)):

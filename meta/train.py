@@ -16,7 +16,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import VecMonitor
 
-from meta.envs import SkillMetaEnv
+from meta.envs import MODES, SkillMetaEnv
 from meta.tasks import Task, task_from_dict
 from meta.vec_env import SkillMetaVecEnv
 from skilllib.seeding import seed_everything
@@ -62,8 +62,8 @@ class MetaConfig:
     """episodes per evaluation"""
 
     def __post_init__(self) -> None:
-        if self.mode not in ("latent", "weights"):
-            raise ValueError(f"unknown mode {self.mode!r}; known: latent, weights")
+        if self.mode not in MODES:
+            raise ValueError(f"unknown mode {self.mode!r}; known: {', '.join(MODES)}")
         for name in ("steps", "n_envs", "hold", "K", "horizon", "n_steps", "batch_size",
                      "n_epochs", "eval_episodes"):
             if getattr(self, name) <= 0:

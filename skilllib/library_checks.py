@@ -115,7 +115,8 @@ def check_meta_io(manifest: dict[str, Any], policy: bytes) -> None:
     inputs, outputs = session.get_inputs(), session.get_outputs()
     obs_dim = manifest["observation_space"]["shape"][0]
     space = manifest["action_space"]
-    width = len(space["nvec"]) if space["type"] == "MultiDiscrete" else space["shape"][0]
+    width = {"MultiDiscrete": lambda: len(space["nvec"]), "Discrete": lambda: 1}.get(
+        space["type"], lambda: space["shape"][0])()
     if [x.name for x in inputs] != ["obs"] or list(inputs[0].shape[1:]) != [obs_dim]:
         raise ManifestError(f"{label}: meta policy input {inputs[0].shape} disagrees with "
                             f"obs_dim={obs_dim}")

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from gymnasium import spaces as gym_spaces
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -18,8 +19,9 @@ from skilllib import ManifestError
 
 
 @pytest.mark.parametrize("env_key", ["pendulum", "cartpole"])
-@pytest.mark.parametrize("mode", ["latent", "weights"])
-@pytest.mark.parametrize("task", [TransitionTask, ExtrinsicTask])
+@pytest.mark.parametrize("mode, task", [  # path mode needs a transition (refusal tested below)
+    ("latent", TransitionTask), ("path", TransitionTask), ("weights", TransitionTask),
+    ("latent", ExtrinsicTask), ("weights", ExtrinsicTask)])
 def test_env_checkers(published, env_key, mode, task):
     _, skills = published
     task = task() if task is ExtrinsicTask else task(warmup=10)
@@ -137,7 +139,30 @@ def test_random_controller_is_seeded():
     assert set(acts[:, 0]) == {2} and set(acts[:, 1]) == {0} and set(acts[:, 2]) == set(range(1, 10))
 
 
-@pytest.mark.parametrize("mode", ["latent", "weights"])
+def test_path_mode_walks_the_episodes_start_target_path(published):
+    _, skills = published
+    s = skills["pendulum"]
+    env = SkillMetaEnv(s, TransitionTask(1, 3, warmup=5), "path", hold=5, horizon=20)
+    assert env.action_space == gym_spaces.Discrete(11)
+    env.reset(seed=0)
+    for k in (0, 4, 10):
+        kind, z = env.decode(k)
+        assert kind == "latent"
+        np.testing.assert_allclose(z, s.latent(1, 3, k, 10))
+    np.testing.assert_allclose(env.decode(np.array([7]))[1], s.latent(1, 3, 7, 10))
+    with pytest.raises(ValueError, match="one integer k in \\[0, 10\\]"):
+        env.decode(11)
+    with pytest.raises(ValueError, match="needs a TransitionTask"):
+        SkillMetaEnv(s, ExtrinsicTask(), "path")
+    random = RandomController("path", 4, K=10, seed=0)
+    random.reset(TransitionTask(1, 3))
+    assert {int(random.act(None)[0]) for _ in range(300)} == set(range(1, 10))
+    smooth = SmoothController("path", 4, K=10, hold=50, horizon=500, window=100)
+    smooth.reset(TransitionTask(1, 3))
+    assert [int(smooth.act(None)[0]) for _ in range(10)] == [1, 2, 3, 4, 6, 7, 8, 9, 10, 10]
+
+
+@pytest.mark.parametrize("mode", ["latent", "path", "weights"])
 def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     lib, skills = published
     s = skills["pendulum"]
@@ -154,6 +179,19 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     got = master.act_batch(obs)
     if mode == "latent":
         np.testing.assert_array_equal(got, want)
+    elif mode == "path":
+        assert got.shape == (64, 1)
+        np.testing.assert_array_equal(got[:, 0], want)
+        # Table 1 runs a path-mode master in path mode
+        from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
+
+        config = TrialConfig(n_trials=2, warmup=10, horizon=50, window=20, hold=10,
+                             reference_episodes=2)
+        chunk = next(c for c in make_chunks(str(lib.root), (s.name, s.version), "lts",
+                                            (f"pendulum/master-{mode}", version), 4, config)
+                     if c["controller"] == "master")
+        records = run_trial_chunk(chunk)
+        assert len(records) == 2 and all(r["base_steps"] == 50 for r in records)
     else:
         np.testing.assert_allclose(got, want, atol=1e-5)
     manifest = lib.manifest(f"pendulum/master-{mode}", version)

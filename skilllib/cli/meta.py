@@ -30,7 +30,7 @@ def add_meta_commands(sub) -> None:
     train = actions.add_parser("train", help="train a PPO meta-policy and publish it")
     train.add_argument("--library", type=Path, required=True, help="library root folder")
     train.add_argument("--skills", required=True, help="NAME[@VERSION] of the skill set")
-    train.add_argument("--mode", choices=("latent", "weights"), default="latent")
+    train.add_argument("--mode", choices=("latent", "path", "weights"), default="latent")
     train.add_argument("--steps", type=int, default=20_000, help="meta decisions to train for")
     train.add_argument("--n-envs", type=int, default=8)
     train.add_argument("--name", help="library name of the result (default: SKILLS_NAME-master)")
@@ -45,7 +45,7 @@ def add_meta_commands(sub) -> None:
     run.add_argument("--skills", required=True, help="NAME[@VERSION] of the skill set")
     run.add_argument("--controller", choices=("master", "random", "smooth"), default="master")
     run.add_argument("--meta", help="NAME[@VERSION] of the meta-policy (for --controller master)")
-    run.add_argument("--mode", choices=("latent", "weights"), default="latent",
+    run.add_argument("--mode", choices=("latent", "path", "weights"), default="latent",
                      help="for random and smooth controllers")
     run.add_argument("--episodes", type=int, default=3)
     _task_options(run)
