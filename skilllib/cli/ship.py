@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,6 +38,8 @@ def add_ship_command(sub) -> None:
     ship_parser.add_argument("--set", dest="sets", action="append", default=[],
                              metavar="FIELD=VALUE", help="override a recipe field (stated in "
                                                          "the manifest)")
+    ship_parser.add_argument("--quiet", action="store_true",
+                             help="no progress lines on stderr")
 
 
 def _publish_seed(lib: SkillLibrary, name: str, run_dir: Path, result: dict, recipe,
@@ -89,7 +92,17 @@ def ship(args: argparse.Namespace) -> int:
         for run in runs:
             if run.exists() and any(run.iterdir()):
                 raise UsageError(f"run folder {run} exists and is not empty")
-        results = train_seeds(configs, runs, jobs=args.jobs)
+        def trained(result: dict) -> None:
+            if not args.quiet:
+                print(f"skilllib ship: {name} seed {result['seed']} trained "
+                      f"({result['time/total_timesteps']:.0f} env steps, "
+                      f"{result['time/train_seconds']:.0f} s); measuring after the others",
+                      file=sys.stderr, flush=True)
+
+        if not args.quiet:
+            print(f"skilllib ship: training {name} seeds {list(args.seeds)}, {args.jobs} at "
+                  f"a time, {configs[0].total_steps} env steps each", file=sys.stderr, flush=True)
+        results = train_seeds(configs, runs, jobs=args.jobs, on_done=trained)
         for run, result in zip(runs, results):
             row = _publish_seed(lib, name, run, result, found, overrides, work)
             print(json.dumps(row, sort_keys=True), flush=True)
