@@ -190,3 +190,16 @@ def test_fast_sac_rejects_what_it_does_not_implement():
         FastSAC("MlpPolicy", make_skill_vec_env(config), use_sde=True)
     assert np.isfinite(FastSAC("MlpPolicy", make_skill_vec_env(config)).predict(
         np.zeros((1, 7), np.float32))[0]).all()
+
+
+def test_stacked_critic_forward_equals_sb3s_critics_with_the_same_weights():
+    config = SkillConfig(env="halfcheetah", n_envs=1, tensorboard=False)
+    reference = SAC("MlpPolicy", make_skill_vec_env(config), policy_kwargs={"net_arch": [64] * 3},
+                    device="cpu", seed=0)
+    fast = FastSAC("MlpPolicy", make_skill_vec_env(config), policy_kwargs={"net_arch": [64] * 3},
+                   device="cpu", seed=0)
+    same_start(fast, reference)
+    obs, actions = torch.randn(9, 21), torch.rand(9, 6) * 2 - 1
+    with torch.no_grad():
+        for got, want in zip(fast.critic(obs, actions), reference.critic(obs, actions)):
+            torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)

@@ -31,6 +31,7 @@ from skilllib.train.grads import (
     linears,
     stacked_backward,
     stacked_forward,
+    stacked_mlp,
     stacked_parameters,
 )
 from skilllib.train.metrics import LogAtDump
@@ -358,7 +359,7 @@ class DiscreteSAC(OffPolicyAlgorithm):
 
 
 class StackedDiscreteCritic(BaseModel):
-    """``n_critics`` discrete Q-networks as stacked weights: ``q_values`` is (n_critics, B, n).
+    """``n_critics`` discrete Q-networks as stacked weights (n_critics, in, out) per layer.
 
     ``forward`` returns the tuple of (B, n) that :class:`DiscreteCritic` returns.
     """
@@ -382,19 +383,10 @@ class StackedDiscreteCritic(BaseModel):
         sizes = [features_dim, *net_arch, int(action_space.n)]
         self.weights, self.biases = stacked_parameters(sizes, self.n_critics)
 
-    def q_values(self, obs: th.Tensor) -> th.Tensor:
-        features = self.extract_features(obs, self.features_extractor)
-        return stacked_forward(self.weights, self.biases, features, self.n_critics)[0]
-
     def forward(self, obs: th.Tensor) -> tuple[th.Tensor, ...]:
-        h = self.extract_features(obs, self.features_extractor)
-        h = h.unsqueeze(0).expand(self.n_critics, -1, -1)
-        last = len(self.weights) - 1
-        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = th.baddbmm(b, h, w)
-            if layer < last:
-                h = th.relu(h)
-        return tuple(h.unbind(0))
+        features = self.extract_features(obs, self.features_extractor)
+        q = stacked_mlp(list(self.weights), list(self.biases), features, self.n_critics)
+        return tuple(q.unbind(0))
 
     @th.no_grad()
     def load_from(self, critic: DiscreteCritic) -> StackedDiscreteCritic:

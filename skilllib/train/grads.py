@@ -32,6 +32,7 @@ __all__ = [
     "linears",
     "stacked_backward",
     "stacked_forward",
+    "stacked_mlp",
 ]
 
 
@@ -104,6 +105,19 @@ def linear_stack_backward(layers: Sequence[nn.Linear], inputs: list[torch.Tensor
             if index > 0:
                 grad = _relu_backward(grad, h, 0.0)  # h is the previous layer's ReLU output
         return grads, grad
+
+
+def stacked_mlp(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
+                x: torch.Tensor, n: int) -> torch.Tensor:
+    """:func:`stacked_forward`'s output through autograd (for callers outside the training
+    step, e.g. SB3 code that calls a critic): (n, B, out)."""
+    h = x.unsqueeze(0).expand(n, -1, -1)
+    last = len(weights) - 1
+    for index, (w, b) in enumerate(zip(weights, biases)):
+        h = torch.baddbmm(b, h, w)
+        if index < last:
+            h = torch.relu(h)
+    return h
 
 
 def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],

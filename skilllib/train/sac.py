@@ -49,6 +49,7 @@ from skilllib.train.grads import (
     linears,
     stacked_backward,
     stacked_forward,
+    stacked_mlp,
     stacked_parameters,
 )
 from skilllib.train.metrics import LogAtDump
@@ -88,14 +89,8 @@ class StackedCritic(BaseModel):
 
     def q_values(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Q-values (n_critics, B, 1) through autograd (the training step uses its own pass)."""
-        h = torch.cat([self.extract_features(obs, self.features_extractor), actions], dim=1)
-        h = h.unsqueeze(0).expand(self.n_critics, -1, -1)
-        last = len(self.weights) - 1
-        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = torch.baddbmm(b, h, w)
-            if layer < last:
-                h = torch.relu(h)
-        return h
+        x = torch.cat([self.extract_features(obs, self.features_extractor), actions], dim=1)
+        return stacked_mlp(list(self.weights), list(self.biases), x, self.n_critics)
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return tuple(self.q_values(obs, actions).unbind(0))
