@@ -12,7 +12,8 @@ import numpy as np
 
 from skilllib.latents import check_latent, sample_latent, validate_mixes
 
-__all__ = ["ENVS", "EnvInfo", "SkillObservationWrapper", "env_info", "make_env"]
+__all__ = ["ENVS", "EnvInfo", "SkillObservationWrapper", "env_info", "get_sim_state", "make_env",
+           "set_sim_state"]
 
 DEFAULT_HORIZON = 250  # paper Table 2, max_episodes
 ASSETS = Path(__file__).resolve().parent / "assets"
@@ -41,7 +42,9 @@ class EnvInfo:
 ENVS: dict[str, EnvInfo] = {
     info.key: info
     for info in (
-        EnvInfo("cartpole", "CartPole-v1", (2,), ("pole angle",)),
+        # the pole angle is the paper's feature; primitives that survive hold the pole upright
+        # at different places on the track, so the cart position stands beside it
+        EnvInfo("cartpole", "CartPole-v1", (2, 0), ("pole angle", "cart position")),
         EnvInfo("mountaincar", "MountainCar-v0", (0,), ("position",)),
         EnvInfo("mountaincar-continuous", "MountainCarContinuous-v0", (0,), ("position",)),
         # sin(angle) is the paper's feature; the angular velocity beside it lets the judge tell
@@ -75,6 +78,49 @@ def make_env(key: str, max_episode_steps: int | None = None, **kwargs: Any) -> g
     if info.model_file is not None and "xml_file" not in kwargs:
         kwargs["xml_file"] = str(ASSETS / info.model_file)
     return gym.make(info.gym_id, max_episode_steps=steps, **kwargs)
+
+
+def _is_mujoco(env: gym.Env) -> bool:
+    return hasattr(env.unwrapped, "data") and hasattr(env.unwrapped, "set_state")
+
+
+def get_sim_state(env: gym.Env) -> np.ndarray:
+    """The simulator state of ``env`` as one vector: MuJoCo's (qpos, qvel), or the
+    classic-control env's ``state`` in its own dtype (MountainCarContinuous steps a float32
+    state). With :func:`set_sim_state` it restores the env exactly."""
+    inner = env.unwrapped
+    if _is_mujoco(env):
+        return np.concatenate([inner.data.qpos, inner.data.qvel]).astype(np.float64)
+    if getattr(inner, "state", None) is None:
+        raise TypeError(f"{inner!r} exposes no simulator state (not MuJoCo, no .state)")
+    state = np.array(inner.state).reshape(-1)
+    return state if np.issubdtype(state.dtype, np.floating) else state.astype(np.float64)
+
+
+def set_sim_state(env: gym.Env, state: np.ndarray) -> np.ndarray:
+    """Put a reset ``env`` in ``state`` (from :func:`get_sim_state`); returns its observation.
+
+    The episode's step counter is not changed: call it right after ``reset``.
+    """
+    inner = env.unwrapped
+    state = np.array(state).reshape(-1)
+    if _is_mujoco(env):
+        nq, nv = inner.model.nq, inner.model.nv
+        if state.shape != (nq + nv,):
+            raise ValueError(f"a {type(inner).__name__} state has {nq + nv} entries, got "
+                             f"{state.shape}")
+        inner.set_state(state[:nq], state[nq:])
+        return inner._get_obs()
+    current = get_sim_state(env)
+    if state.shape != current.shape:
+        raise ValueError(f"a {type(inner).__name__} state has {current.size} entries, got "
+                         f"{state.shape}")
+    inner.state = state
+    if hasattr(inner, "steps_beyond_terminated"):  # CartPole: the pole is up again
+        inner.steps_beyond_terminated = None
+    if hasattr(inner, "_get_obs"):  # Pendulum observes (cos, sin, velocity) of its state
+        return inner._get_obs()
+    return np.array(state, dtype=env.observation_space.dtype)
 
 
 class SkillObservationWrapper(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):

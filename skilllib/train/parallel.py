@@ -41,9 +41,11 @@ def train_seeds(configs: list[SkillConfig], run_dirs: list[str | Path | None], j
                 progress_bar: bool = False, on_done=None) -> list[dict[str, Any]]:
     """Train every config (one per seed) into its run folder, ``jobs`` at a time.
 
-    ``jobs`` 1 trains them one after the other in this process; more spawn that many worker
-    processes with one torch thread each. ``on_done(result)`` is called as each finishes.
-    Results come back in the order of ``configs``.
+    ``jobs`` 1 trains them one after the other in this process, more spawn that many worker
+    processes; either way with one torch thread per training (the networks are small: more
+    threads only contend, and two trainings side by side then slow each other down several
+    times). ``on_done(result)`` is called as each finishes. Results come back in the order of
+    ``configs``.
     """
     if len(configs) != len(run_dirs):
         raise ValueError(f"{len(configs)} configs but {len(run_dirs)} run folders")
@@ -52,10 +54,17 @@ def train_seeds(configs: list[SkillConfig], run_dirs: list[str | Path | None], j
     tasks = [(c.to_json(), None if d is None else str(d)) for c, d in zip(configs, run_dirs)]
     results: list[dict[str, Any]] = [None] * len(tasks)  # type: ignore[list-item]
     if jobs == 1 or len(tasks) == 1:
-        for index, (config_json, run_dir) in enumerate(tasks):
-            results[index] = train_one(config_json, run_dir, progress_bar)
-            if on_done:
-                on_done(results[index])
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            for index, (config_json, run_dir) in enumerate(tasks):
+                results[index] = train_one(config_json, run_dir, progress_bar)
+                if on_done:
+                    on_done(results[index])
+        finally:
+            torch.set_num_threads(threads)
         return results
     # spawn, not fork: torch's thread pools do not survive a fork
     context = multiprocessing.get_context("spawn")

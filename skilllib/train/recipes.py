@@ -46,14 +46,41 @@ def _round_one(why: str) -> dict[str, Recipe]:
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
-    # five seeds, docs/results.md)
-    "pendulum": _round_one("Both algorithms separate four primitives at 50k steps."),
-    # the round-1 settings, which the shipped libraries were trained with; the probes for
-    # better recipes (alive bonus, normalised or chosen discriminator input, longer budgets)
-    # are in docs/results.md and will replace these when their libraries ship
-    "cartpole": _round_one("The round-1 settings (the primitives fall within the warmup)."),
-    "mountaincar": _round_one("The round-1 settings (two of four skills separate)."),
-    "mountaincar-continuous": _round_one("The round-1 settings."),
+    # five seeds, docs/results.md); twice that budget for the judge's purity (DIAYN's round-1
+    # library had 0.60) and smoother LTS transitions, still about two minutes on one core
+    "pendulum": {algorithm: Recipe({**_COMMON, "total_steps": 100_000},
+                                   "Full state, SB3's automatic entropy, 100k steps.")
+                 for algorithm in ALGORITHMS},
+    # an episode ends when the pole falls, so every primitive gets an alive bonus and a
+    # 1000-step time limit; with the whole state, skills that separate lean the pole and run the
+    # cart off the track (docs/results.md), so the discriminator sees the cart position and the
+    # pole angle only, normalised by the observation bounds; at 600k steps all four LTS
+    # primitives hold the pole upright at different places on the track (accuracy 0.92)
+    "cartpole": {algorithm: Recipe(
+        {**_COMMON, "total_steps": 800_000, "horizon": 1000, "reward_shift": 1.0,
+         "disc_dims": (0, 2), "disc_norm": "bounds"},
+        "Alive bonus 1, 1000-step episodes, bounds-normalised discriminator on cart position "
+        "and pole angle, 800k steps.",
+        prior="the discriminator sees the cart position and the pole angle (obs[0], obs[2]), "
+              "not the whole state: with the whole state the separating skills fall")
+        for algorithm in ALGORITHMS},
+    # the paper's discrete MountainCar-v0: a 1000-step time limit (gymnasium's is 200) and the
+    # discriminator's input normalised by the observation bounds (position and velocity differ
+    # in scale by 20x) raise the held-out accuracy from 0.34 to 0.78 at 200k steps; longer runs
+    # collapse (0.52 at 400k), a fixed entropy coefficient does not help (docs/results.md)
+    "mountaincar": {algorithm: Recipe(
+        {**_COMMON, "total_steps": 200_000, "horizon": 1000, "disc_norm": "bounds"},
+        "1000-step episodes, bounds-normalised discriminator input, 200k steps (the best of "
+        "the attempts; it does not reach the bar, docs/results.md).")
+        for algorithm in ALGORITHMS},
+    # the continuous-action MountainCar, shipped beside the discrete one: its whole time limit
+    # and bounds-normalised discriminator input separate four skills at 100k steps (0.96-0.99);
+    # 200k is worse (0.85)
+    "mountaincar-continuous": {algorithm: Recipe(
+        {**_COMMON, "total_steps": 100_000, "horizon": 999, "disc_norm": "bounds"},
+        "999-step episodes (the env's limit), bounds-normalised discriminator input, 100k "
+        "steps.")
+        for algorithm in ALGORITHMS},
     "halfcheetah": _round_one("The round-1 settings (the primitives stand still)."),
 }
 
