@@ -29,6 +29,7 @@ from meta import (
     TransitionTask,
     load_master,
 )
+from meta.library import load_master_export
 from skilllib.envs import env_info
 from skilllib.rollout import rollout_latents
 from skilllib.store import SkillLibrary
@@ -94,9 +95,13 @@ class TrialConfig:
 
 
 def make_chunks(library_root: str, skills_ref: tuple[str, int], algorithm: str,
-                meta_ref: tuple[str, int] | None, n_skills: int, config: TrialConfig,
+                meta_ref: tuple[str, int] | dict | None, n_skills: int, config: TrialConfig,
                 controllers=CONTROLLERS) -> list[dict[str, Any]]:
-    """One plain-data task per (controller, ordered pair), each holding its trials' seeds."""
+    """One plain-data task per (controller, ordered pair), each holding its trials' seeds.
+
+    ``meta_ref`` is a published meta entry ``(name, version)``, or ``{"folder": path}`` of a
+    master's export not yet published (the shipping command measures it before it publishes).
+    """
     chunks = []
     pairs = list(permutations(range(n_skills), 2))
     for controller in controllers:
@@ -105,7 +110,9 @@ def make_chunks(library_root: str, skills_ref: tuple[str, int], algorithm: str,
         for p, (i, j) in enumerate(pairs):
             chunks.append({
                 "library_root": str(library_root), "skills": list(skills_ref),
-                "algorithm": algorithm, "meta": None if meta_ref is None else list(meta_ref),
+                "algorithm": algorithm,
+                "meta": meta_ref if meta_ref is None or isinstance(meta_ref, dict)
+                else list(meta_ref),
                 "controller": controller, "start": i, "target": j,
                 "seeds": [config.trial_seed(p, t) for t in range(config.n_trials)],
                 "config": asdict(config),
@@ -120,6 +127,8 @@ def _controllers(kind: str, mode: str, skills, config: TrialConfig, seeds, meta_
     if kind == "smooth":
         return [SmoothController(mode, n, config.K, config.hold, config.horizon, config.window)
                 for _ in seeds]
+    if isinstance(meta_ref, dict):  # a master's export folder, not yet published
+        return load_master_export(meta_ref["folder"], skills)
     return load_master(lib, meta_ref[0], meta_ref[1], skills)
 
 
@@ -131,9 +140,12 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
     mode = MODES[chunk["algorithm"]]
     i, j, seeds = chunk["start"], chunk["target"], chunk["seeds"]
     controllers = _controllers(chunk["controller"], mode, skills, config, seeds, chunk["meta"], lib)
+    arrive = False  # random and smooth choose every decision themselves
     if isinstance(controllers, MasterController):
         mode = controllers.mode  # a master acts in the mode it was trained in (latent or path)
-    envs = [SkillMetaEnv(skills, TransitionTask(i, j, warmup=config.warmup), mode,
+        arrive = bool(controllers.manifest.get("task", {}).get("arrive", False))  # as trained
+    task = {"warmup": config.warmup, "window": config.window, "arrive": arrive}
+    envs = [SkillMetaEnv(skills, TransitionTask(i, j, **task), mode,
                          hold=config.hold, K=config.K, horizon=config.horizon, record=True)
             for _ in seeds]
     vec = SkillMetaVecEnv(envs, auto_reset=False)

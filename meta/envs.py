@@ -12,8 +12,11 @@ over them (an option in the sense of Sutton, Precup & Singh, with a fixed durati
   w-mixture of the primitives' action probabilities (deterministic, as the skills act in latent
   mode and for the judge's references), or a draw from it with ``discrete_mixture="sample"``.
 
-The meta observation is the base observation followed by the task's goal vector. With
-``record=True`` each step's ``info["base_observations"]`` holds the hold's base observations.
+The meta observation (``OBSERVATION``) is the base observation, the task's goal vector (for a
+transition: the one-hots of start and target) and the share of the horizon's control steps
+elapsed. With ``record=True`` each step's ``info["base_observations"]`` holds the hold's base
+observations. With a :class:`meta.pool.WarmStartPool` a transition episode starts from a
+pooled post-warmup state of its start skill instead of running the warmup.
 """
 
 from __future__ import annotations
@@ -26,9 +29,10 @@ import numpy as np
 from meta.tasks import Task, TransitionTask
 from skilllib.latents import transition
 
-__all__ = ["MODES", "SkillMetaEnv", "mixture_actions", "softmax"]
+__all__ = ["MODES", "OBSERVATION", "SkillMetaEnv", "mixture_actions", "softmax"]
 
 MODES = ("latent", "path", "weights")
+OBSERVATION = ("base", "goal", "elapsed")  # the meta observation's parts, in order
 WEIGHT_LOGIT_BOUND = 15.0  # wide enough for log(1e-6), so controllers can pin a weight
 MAX_WARMUP_RESETS = 10
 
@@ -79,6 +83,7 @@ class SkillMetaEnv(gym.Env):
         discrete_mixture: str = "argmax",
         env_kwargs: dict[str, Any] | None = None,
         record: bool = False,
+        pool=None,
     ):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
@@ -88,7 +93,7 @@ class SkillMetaEnv(gym.Env):
         if discrete_mixture not in ("sample", "argmax"):
             raise ValueError(f"discrete_mixture must be sample or argmax, got {discrete_mixture!r}")
         if isinstance(task, TransitionTask):
-            task.check(skills.num_skills)
+            task.check(skills.num_skills, int(horizon))
         elif mode == "path":
             raise ValueError("path mode walks a transition's path: it needs a TransitionTask, "
                              f"got {type(task).__name__}")
@@ -97,13 +102,19 @@ class SkillMetaEnv(gym.Env):
         self.discrete_mixture = discrete_mixture
         self.record = bool(record)
         self.n = skills.num_skills
+        if pool is not None and (pool.skills != skills.label
+                                 or pool.warmup != task.warmup_steps):
+            raise ValueError(f"the pool holds {pool.warmup}-step warmups of {pool.skills}; this "
+                             f"env runs {task.warmup_steps}-step warmups of {skills.label}")
+        self.pool = pool
+        self._pooled = False
         kwargs = {"max_episode_steps": task.warmup_steps + self.horizon, **(env_kwargs or {})}
         self.base = skills.make_env(**kwargs)
         base_space = self.base.observation_space
         goal_dim = task.goal_dim(self.n)
         self.observation_space = gym.spaces.Box(
-            np.concatenate([base_space.low, np.zeros(goal_dim)]).astype(np.float32),
-            np.concatenate([base_space.high, np.ones(goal_dim)]).astype(np.float32),
+            np.concatenate([base_space.low, np.zeros(goal_dim + 1)]).astype(np.float32),
+            np.concatenate([base_space.high, np.ones(goal_dim + 1)]).astype(np.float32),
             dtype=np.float32,
         )
         if mode == "latent":
@@ -120,7 +131,8 @@ class SkillMetaEnv(gym.Env):
     # -- helpers ------------------------------------------------------------------------------
 
     def _meta_obs(self) -> np.ndarray:
-        return np.concatenate([self._obs, self.task.goal(self.n)]).astype(np.float32)
+        elapsed = min(self._control_steps / self.horizon, 1.0)
+        return np.concatenate([self._obs, self.task.goal(self.n), [elapsed]]).astype(np.float32)
 
     def decode(self, action: Any) -> tuple[str, np.ndarray]:
         """The latent z (latent mode) or the weights w (weights mode) an action stands for."""
@@ -160,15 +172,25 @@ class SkillMetaEnv(gym.Env):
         self._base_seed = int(self.np_random.integers(2**31 - 1))
 
     def _reset_attempt(self, attempt: int) -> np.ndarray:
-        """Reset the base env for one try at the warmup; returns its first observation."""
+        """Reset the base env for one try at the warmup; returns its first observation.
+
+        With a pool, the first try puts the env in a pooled post-warmup state of the start
+        skill (``self._pooled``), so no warmup is run.
+        """
         obs, _ = self.base.reset(seed=self._base_seed + attempt)
         self.task.reset(self.np_random, self.skills)
+        self._pooled = False
+        if self.pool is not None and attempt == 0:
+            pooled = self.pool.reset(self.base, self.task.start, self.np_random)
+            if pooled is not None:
+                obs, self._pooled = pooled, True
         return np.asarray(obs, dtype=np.float32)
 
     def _finish_reset(self, obs: np.ndarray, warmup: int, attempt: int):
         self._obs = np.asarray(obs, dtype=np.float32)
         self._control_steps = 0
         return self._meta_obs(), {"warmup_steps": warmup, "base_seed": self._base_seed + attempt,
+                                  "pooled": self._pooled,
                                   **self.task.diagnostics(self._obs, self.skills)}
 
     def _finish_reset_alone(self, first_attempt: int):
@@ -176,6 +198,8 @@ class SkillMetaEnv(gym.Env):
         warmup = self.task.warmup_steps
         for attempt in range(first_attempt, MAX_WARMUP_RESETS + 1):
             obs = self._reset_attempt(attempt)
+            if self._pooled:
+                return self._finish_reset(obs, 0, attempt)
             if attempt == MAX_WARMUP_RESETS:  # the start skill never survives its warmup
                 return self._finish_reset(obs, 0, attempt)
             latent = self.task.warmup_latent(self.skills)
@@ -194,6 +218,14 @@ class SkillMetaEnv(gym.Env):
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         kind, value = self.decode(action)
+        task = self.task
+        if (isinstance(task, TransitionTask) and task.arrive
+                and task.in_window(self._control_steps, self.horizon)):
+            # the ending window runs the target primitive itself (TransitionTask's arrive)
+            if kind == "latent":
+                value = self.skills.latent(task.target).astype(np.float32)
+            else:
+                value = np.eye(self.n, dtype=np.float32)[task.target]
         self._kind, self._value = kind, value
         self._next_obs, self._env_rewards = [], []
         self._ended = (False, False)
@@ -210,17 +242,22 @@ class SkillMetaEnv(gym.Env):
 
     def _finish_step(self, rewards: np.ndarray | None = None):
         """The meta transition of the hold; ``rewards`` may pass task rewards computed in a batch."""
+        first = self._control_steps
         if rewards is None:
             rewards = self.task.rewards(np.stack(self._next_obs), np.asarray(self._env_rewards),
-                                        self.skills)
+                                        self.skills, np.arange(first, first + len(self._next_obs)),
+                                        self.horizon)
         self._control_steps += len(self._next_obs)
         terminated, truncated = self._ended
+        reward = float(np.sum(rewards))
+        if terminated:  # the control steps it will not live
+            reward += self.task.unlived_reward(self._control_steps, self.horizon)
         truncated = bool(truncated or (self._control_steps >= self.horizon and not terminated))
         info = {"base_steps": len(self._next_obs), self._kind: self._value.tolist(),
                 **self.task.diagnostics(self._obs, self.skills)}
         if self.record:
             info["base_observations"] = np.stack(self._next_obs)
-        return self._meta_obs(), float(np.sum(rewards)), terminated, truncated, info
+        return self._meta_obs(), reward, terminated, truncated, info
 
     # -- gymnasium API ------------------------------------------------------------------------
 

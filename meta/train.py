@@ -3,6 +3,13 @@
 The result is SB3's zip (for continuing training in SB3), an ONNX export parity-checked against
 ``predict(deterministic=True)``, and an ``export.json`` of kind ``meta`` that records the skill
 library name, version and policy hash it was trained on, ready for ``SkillLibrary.publish``.
+
+A transition task trains from a warm-start pool (``pool_size`` post-warmup states per start
+skill, built once per run from seeds no Table 1 trial uses, saved as ``pool.npz``), so a meta
+episode costs its control steps only. With ``eval_every``, the deterministic policy is
+evaluated on held-out seeds with the real warmup; each evaluation's mean reward, final target
+posterior and ending-window target posterior go to TensorBoard (``eval/``) and to
+``eval/curve.json`` (the learning curve).
 """
 
 from __future__ import annotations
@@ -12,16 +19,22 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecMonitor
 
-from meta.envs import MODES, SkillMetaEnv
-from meta.tasks import Task, task_from_dict
+from meta.envs import MODES, OBSERVATION, SkillMetaEnv
+from meta.pool import WarmStartPool
+from meta.tasks import Task, TransitionTask, task_from_dict
 from meta.vec_env import SkillMetaVecEnv
 from skilllib.seeding import seed_everything
 
-__all__ = ["MetaConfig", "make_meta_vec_env", "train_meta"]
+__all__ = ["POOL_SEED", "MetaConfig", "TransitionEvalCallback", "build_pool", "make_meta_vec_env",
+           "train_meta"]
+
+POOL_SEED = 50_000_000  # pool warmups run from POOL_SEED + 100_000 * seed + row
+EVAL_SEED = 60_000_000  # evaluation episodes reset from EVAL_SEED + 100_000 * seed + episode
 
 
 @dataclass(frozen=True)
@@ -29,7 +42,8 @@ class MetaConfig:
     """Settings of a meta-policy run besides the skill set and task."""
 
     mode: str = "latent"
-    """latent ((i, j, k) -> z_{i,j,k}, LTS) or weights (softmax mixture of primitives)"""
+    """latent ((i, j, k) -> z_{i,j,k}), path (k on the episode's start -> target path, the
+    paper's LTS-master) or weights (softmax mixture of primitives, DIAYN-master)"""
     steps: int = 20_000
     """meta-env steps (decisions) to train for; each runs ``hold`` base steps"""
     seed: int = 0
@@ -48,8 +62,9 @@ class MetaConfig:
     """PPO minibatch size"""
     n_epochs: int = 10
     """PPO epochs per rollout"""
-    learning_rate: float = 3e-4
-    """PPO learning rate"""
+    learning_rate: float = 2e-3
+    """PPO learning rate (3e-4, SB3's, took 20k decisions to move a weights-mode master off the
+    uniform mixture on Pendulum; 2e-3 reaches a final target posterior of 0.97 by 12k)"""
     gamma: float = 0.99
     """discount per decision"""
     ent_coef: float = 0.01
@@ -60,6 +75,8 @@ class MetaConfig:
     """evaluate the deterministic policy every this many steps (0: never)"""
     eval_episodes: int = 5
     """episodes per evaluation"""
+    pool_size: int = 64
+    """warm-start pool states per start skill for a transition task (0: run every warmup)"""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -68,17 +85,104 @@ class MetaConfig:
                      "n_epochs", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.pool_size < 0 or self.eval_every < 0:
+            raise ValueError(f"pool_size and eval_every must be >= 0, got {self.pool_size!r} "
+                             f"and {self.eval_every!r}")
 
 
-def make_meta_vec_env(skills, task: Task, config: MetaConfig) -> VecMonitor:
+def make_meta_vec_env(skills, task: Task, config: MetaConfig, pool: WarmStartPool | None = None,
+                      **vec_kwargs: Any) -> VecMonitor:
     """``n_envs`` meta envs in lockstep (one batched skills call per base step), monitored.
 
-    They share one skill set; each has its own copy of the task.
+    They share one skill set (and ``pool``); each has its own copy of the task.
     """
     spec = task.to_dict()
     envs = [SkillMetaEnv(skills, task_from_dict(spec), config.mode, hold=config.hold, K=config.K,
-                         horizon=config.horizon) for _ in range(config.n_envs)]
-    return VecMonitor(SkillMetaVecEnv(envs))
+                         horizon=config.horizon, pool=pool) for _ in range(config.n_envs)]
+    return VecMonitor(SkillMetaVecEnv(envs, **vec_kwargs))
+
+
+def build_pool(skills, task: Task, config: MetaConfig) -> WarmStartPool | None:
+    """The run's warm-start pool, or None (no pool asked for, or a task without a warmup)."""
+    if not (config.pool_size and isinstance(task, TransitionTask) and task.warmup_steps):
+        return None
+    return WarmStartPool.build(skills, task.warmup_steps, config.pool_size,
+                               seed=POOL_SEED + 100_000 * config.seed,
+                               env_kwargs={"max_episode_steps": task.warmup_steps
+                                           + config.horizon})
+
+
+class TransitionEvalCallback(BaseCallback):
+    """Every ``every`` decisions: the deterministic policy on ``episodes`` held-out seeds.
+
+    Episodes reset with the real warmup (no pool) from fixed seeds, all in one lockstep batch.
+    Records the mean episode reward and, for a transition task, the mean final target
+    posterior and the mean target posterior over the ending window's decisions.
+    """
+
+    def __init__(self, skills, task: Task, config: MetaConfig, every: int, episodes: int,
+                 out_dir: Path | None = None):
+        super().__init__()
+        self.skills, self.spec, self.config = skills, task.to_dict(), config
+        self.every, self.episodes = int(every), int(episodes)
+        self.out_dir = out_dir
+        self.curve: list[dict[str, float]] = []
+        self._next = 0
+
+    def evaluate(self, act=None) -> dict[str, float]:
+        """One evaluation of the model's deterministic policy, or of ``act(meta_obs_batch)``."""
+        if act is None:
+            def act(obs):
+                return self.model.predict(obs, deterministic=True)[0]
+        config = MetaConfig(**{**asdict(self.config), "n_envs": self.episodes})
+        vec = make_meta_vec_env(self.skills, task_from_dict(self.spec), config,
+                                auto_reset=False)
+        vec.venv.seed_each([EVAL_SEED + 100_000 * config.seed + e for e in range(self.episodes)])
+        obs = vec.reset()
+        totals = np.zeros(self.episodes)
+        final = np.zeros(self.episodes)
+        ending: list[list[float]] = [[] for _ in range(self.episodes)]
+        done = np.zeros(self.episodes, dtype=bool)
+        window = int(self.spec.get("window", config.hold))
+        while not done.all():
+            obs, rewards, dones, infos = vec.step(act(obs))
+            for e, info in enumerate(infos):
+                if done[e] or info.get("frozen"):
+                    continue
+                totals[e] += rewards[e]
+                if "target_posterior" in info:
+                    final[e] = info["target_posterior"]
+                    began = obs[e][-1] * config.horizon - info["base_steps"]
+                    if began >= config.horizon - window - 1e-3:  # a decision in the window
+                        ending[e].append(info["target_posterior"])
+            done |= dones
+        vec.close()
+        point = {"decisions": int(self.num_timesteps), "mean_reward": float(totals.mean())}
+        if "target_posterior" in infos[0] or any(ending):
+            point["mean_final_target_posterior"] = float(final.mean())
+            point["mean_ending_target_posterior"] = float(np.mean(
+                [np.mean(e) if e else 0.0 for e in ending]))
+        return point
+
+    def _record(self) -> None:
+        point = self.evaluate()
+        self.curve.append(point)
+        for key, value in point.items():
+            if key != "decisions":
+                self.logger.record(f"eval/{key}", value)
+        if self.out_dir is not None:
+            (self.out_dir / "eval").mkdir(parents=True, exist_ok=True)
+            (self.out_dir / "eval" / "curve.json").write_text(json.dumps(self.curve, indent=1))
+
+    def _on_training_start(self) -> None:
+        self._record()
+        self._next = self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._record()
+            self._next += self.every
+        return True
 
 
 @dataclass
@@ -87,6 +191,8 @@ class MetaResult:
 
     model: PPO
     out_dir: Path | None
+    curve: list[dict[str, float]] = field(default_factory=list)
+    """the evaluations of ``eval_every`` (decisions, mean reward, target posteriors)"""
     export: dict[str, Any] = field(default_factory=dict)
 
 
@@ -105,8 +211,9 @@ def train_meta(
     """
     config = MetaConfig(**{**(asdict(config) if config else {}), **overrides})
     seed_everything(config.seed)
-    env = make_meta_vec_env(skills, task, config)
     out = None if out_dir is None else Path(out_dir)
+    pool = build_pool(skills, task, config)
+    env = make_meta_vec_env(skills, task, config, pool)
     model = PPO(
         "MlpPolicy", env, learning_rate=config.learning_rate, n_steps=config.n_steps,
         batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
@@ -115,25 +222,24 @@ def train_meta(
         verbose=verbose, device="cpu",
     )
     callback = None
-    if config.eval_every and out is not None:
-        eval_config = MetaConfig(**{**asdict(config), "n_envs": 1})
-        eval_env = make_meta_vec_env(skills, task_from_dict(task.to_dict()), eval_config)
-        eval_env.seed(config.seed + 10_000)
-        callback = EvalCallback(eval_env, n_eval_episodes=config.eval_episodes,
-                                eval_freq=max(1, config.eval_every // config.n_envs),
-                                log_path=str(out / "eval"), deterministic=True, verbose=0)
+    if config.eval_every:
+        callback = TransitionEvalCallback(skills, task, config, config.eval_every,
+                                          config.eval_episodes, out)
     model.learn(config.steps, callback=callback, progress_bar=progress_bar, tb_log_name="ppo")
-    result = MetaResult(model, out)
+    result = MetaResult(model, out, curve=[] if callback is None else callback.curve)
     if out is not None:
         from export.meta import export_ppo
 
         out.mkdir(parents=True, exist_ok=True)
         model.save(out / "ppo.zip")
+        if pool is not None:
+            pool.save(out / "pool.npz")
         config_json = {**asdict(config), "hidden": list(config.hidden)}
         (out / "meta_config.json").write_text(json.dumps(config_json, indent=2))
         result.export = export_ppo(model, out, {
             "mode": config.mode,
             "task": task.to_dict(),
+            "observation": list(OBSERVATION),
             "hold": config.hold,
             "K": config.K,
             "horizon": config.horizon,
@@ -143,7 +249,9 @@ def train_meta(
                 "policy_sha256": skills.manifest["files"]["policy.onnx"]["sha256"],
             },
             "training": {"algorithm": "ppo", "steps": int(model.num_timesteps),
-                         "seed": config.seed, "config": config_json},
+                         "seed": config.seed, "config": config_json,
+                         "pool_sizes": None if pool is None else pool.sizes(),
+                         "curve": result.curve},
             "metrics": {},
         })
     return result

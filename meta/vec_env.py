@@ -43,27 +43,32 @@ class SkillMetaVecEnv(VecEnv):
     # -- batched phases -----------------------------------------------------------------------
 
     def _reset_group(self, indices: list[int], seeds: list[int | None]) -> list[tuple]:
-        """Reset the envs at ``indices`` together, their warmups in lockstep."""
+        """Reset the envs at ``indices`` together, their warmups in lockstep (an env that reset
+        from its warm-start pool runs none)."""
         envs = [self.envs[i] for i in indices]
         obs = []
         for env, seed in zip(envs, seeds):
             env._begin_reset(seed)
             obs.append(env._reset_attempt(0))
         obs = np.stack(obs)
-        latents = np.stack([env.task.warmup_latent(self.skills) for env in envs])
-        alive = np.ones(len(envs), dtype=bool)
-        for _ in range(max(env.task.warmup_steps for env in envs)):
+        pooled = np.array([env._pooled for env in envs])
+        warming = [row for row, env in enumerate(envs) if not pooled[row]]
+        latents = {row: envs[row].task.warmup_latent(self.skills) for row in warming}
+        alive = ~pooled
+        for _ in range(max((envs[row].task.warmup_steps for row in warming), default=0)):
             rows = np.flatnonzero(alive)
             if rows.size == 0:
                 break
-            actions = mixture_actions(self.skills, obs[rows], "latent", latents[rows], [])
+            actions = mixture_actions(self.skills, obs[rows], "latent",
+                                      np.stack([latents[row] for row in rows]), [])
             for row, action in zip(rows, actions):
                 o, _, terminated, truncated, _ = envs[row].base.step(action)
                 obs[row] = o
                 if terminated or truncated:
                     alive[row] = False
         return [
-            env._finish_reset(obs[row], env.task.warmup_steps, 0) if alive[row]
+            env._finish_reset(obs[row], 0, 0) if pooled[row]
+            else env._finish_reset(obs[row], env.task.warmup_steps, 0) if alive[row]
             else env._finish_reset_alone(1)
             for row, env in enumerate(envs)
         ]

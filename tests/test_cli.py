@@ -126,16 +126,44 @@ def test_meta_train_and_run_commands(tmp_path, capsys, published):
     out = tmp_path / "meta"
     assert main(["meta", "train", "--library", str(lib.root), "--skills", "pendulum/lts@1",
                  "--mode", "weights", "--steps", "128", "--n-envs", "2", "--hold", "10",
-                 "--horizon", "40", "--warmup", "10", "--out", str(out),
-                 "--name", "pendulum/cli-master"]) == 0
+                 "--horizon", "40", "--window", "20", "--warmup", "10", "--out", str(out),
+                 "--pool", "4", "--name", "pendulum/cli-master"]) == 0
     summary = _json_lines(capsys.readouterr().out)[-1]
     assert summary["skills"] == "pendulum/lts@1" and summary["version"] >= 1
     assert main(["meta", "run", "--library", str(lib.root), "--skills", "pendulum/lts@1",
                  "--meta", "pendulum/cli-master", "--episodes", "2", "--hold", "10",
-                 "--horizon", "40", "--warmup", "10", "--start", "0", "--target", "3"]) == 0
+                 "--horizon", "40", "--window", "20", "--warmup", "10", "--start", "0",
+                 "--target", "3"]) == 0
     rows = _json_lines(capsys.readouterr().out)
     assert [r["decisions"] for r in rows] == [4, 4]
     assert rows[0]["target"] == 3 and abs(sum(rows[0]["final_posterior"]) - 1) < 1e-3
     assert main(["meta", "run", "--library", str(lib.root), "--skills", "pendulum/lts@1",
                  "--controller", "smooth", "--start", "1", "--target", "1"]) == 2
     assert "start and target must differ" in capsys.readouterr().err
+
+
+def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, capsys, trained):
+    from skilllib import SkillLibrary
+
+    lib = SkillLibrary(tmp_path / "lib")
+    _, exported = trained("pendulum")
+    for _ in range(2):
+        lib.publish(exported, "pendulum/lts")
+    assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
+                 str(lib.root), "--versions", "2", "--steps", "64", "--trials", "1",
+                 "--jobs", "1"]) == 0
+    rows = _json_lines(capsys.readouterr().out)
+    assert [(r["name"], r["version"], r["skills"]) for r in rows] == [
+        ("pendulum/lts-master", 1, "pendulum/lts@2")]
+    manifest = lib.manifest("pendulum/lts-master", 1)
+    assert manifest["mode"] == "path" and manifest["skills"]["version"] == 2
+    metrics = manifest["metrics"]
+    assert metrics["trials"] == 12 and metrics["trial_seed"] == 3_000_000
+    assert 0 <= metrics["success_pct"] <= 100 and 0 <= metrics["smooth_success_pct"] <= 100
+    assert 0 <= metrics["mean_final_target_posterior"] <= 1 and metrics["train_seconds"] > 0
+    assert set(metrics["per_pair_success_pct"]) == {f"{i}->{j}" for i in range(4)
+                                                    for j in range(4) if i != j}
+    assert [p["decisions"] for p in manifest["training"]["curve"]][0] == 0
+    assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
+                 str(lib.root), "--versions", "7"]) == 2
+    assert "has no versions [7]" in capsys.readouterr().err

@@ -94,3 +94,22 @@ def test_halfcheetah_loads_quietly(tmp_path):
                          capture_output=True, text=True)
     assert "settotalmass" not in out.stdout + out.stderr
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+@pytest.mark.parametrize("key", sorted(ENVS))
+def test_sim_state_round_trip_restores_the_env_exactly(key):
+    from skilllib.envs import get_sim_state, set_sim_state
+
+    a, b = make_env(key), make_env(key)
+    a.reset(seed=1)
+    a.action_space.seed(0)
+    for _ in range(10):
+        obs, *_ = a.step(a.action_space.sample())
+    b.reset(seed=99)
+    np.testing.assert_array_equal(set_sim_state(b, get_sim_state(a)), obs)
+    np.testing.assert_array_equal(get_sim_state(b), get_sim_state(a))
+    for _ in range(20):
+        action = a.action_space.sample()
+        np.testing.assert_array_equal(a.step(action)[0], b.step(action)[0])
+    with pytest.raises(ValueError, match="state has"):
+        set_sim_state(b, np.zeros(99))

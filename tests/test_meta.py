@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 from gymnasium import spaces as gym_spaces
@@ -14,6 +16,7 @@ from meta import (
     weights_to_logits,
 )
 from meta.envs import softmax
+from meta.tasks import LOG_FLOOR
 from meta.train import train_meta
 from skilllib import ManifestError
 
@@ -24,7 +27,7 @@ from skilllib import ManifestError
     ("latent", ExtrinsicTask), ("weights", ExtrinsicTask)])
 def test_env_checkers(published, env_key, mode, task):
     _, skills = published
-    task = task() if task is ExtrinsicTask else task(warmup=10)
+    task = task() if task is ExtrinsicTask else task(warmup=10, window=10)
     env = SkillMetaEnv(skills[env_key], task, mode, hold=5, horizon=30)
     gym_check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(SkillMetaEnv(skills[env_key], task, mode, hold=5, horizon=30), warn=False)
@@ -33,7 +36,8 @@ def test_env_checkers(published, env_key, mode, task):
 def test_hold_and_reward_sum_match_a_hand_rolled_loop(published):
     _, skills = published
     s = skills["pendulum"]
-    env = SkillMetaEnv(s, TransitionTask(0, 2, warmup=20), "latent", hold=7, horizon=30)
+    env = SkillMetaEnv(s, TransitionTask(0, 2, warmup=20, reward="episode", arrive=False),
+                       "latent", hold=7, horizon=30)
     obs, info = env.reset(seed=5)
     actions = [(0, 2, 3), (1, 1, 0), (2, 3, 10), (3, 0, 7), (0, 2, 5)]
     results = []
@@ -47,16 +51,20 @@ def test_hold_and_reward_sum_match_a_hand_rolled_loop(published):
     for _ in range(20):
         o, *_ = base.step(s.act(o, s.latent(0)))
     np.testing.assert_allclose(obs[:3], o)
-    np.testing.assert_array_equal(obs[3:], [0, 0, 1, 0])
+    # the goal: one-hots of start 0 and target 2, then the share of the horizon elapsed
+    np.testing.assert_array_equal(obs[3:], [1, 0, 0, 0, 0, 0, 1, 0, 0])
     # 30 base steps of control = 4 holds of 7 and a last one of 2, then truncation
     assert len(results) == 5 and results[-1][3] is True
+    elapsed = 0
     for (i, j, k), steps, (meta_obs, reward, _, _, step_info) in zip(actions, [7, 7, 7, 7, 2],
                                                                      results):
         z = s.latent(i) if i == j else s.latent(i, j, k, 10)
         total = 0.0
         for _ in range(steps):
             o, *_ = base.step(s.act(o, z))
-            total += float(s.discriminate(o)[2])
+            total += max(float(s.discriminate(o)[2]), LOG_FLOOR)
+        elapsed += steps
+        assert meta_obs[-1] == pytest.approx(elapsed / 30)
         assert step_info["base_steps"] == steps
         assert reward == pytest.approx(total, rel=1e-6, abs=1e-6)
         np.testing.assert_allclose(step_info["latent"], z)
@@ -67,7 +75,7 @@ def test_weights_mode_mixes_primitive_actions(published):
     _, skills = published
     s = skills["pendulum"]
     env = SkillMetaEnv(s, ExtrinsicTask(), "weights", hold=1, horizon=5)
-    obs, _ = env.reset(seed=0)
+    obs = env.reset(seed=0)[0][:-1]  # the base observation (then the elapsed share)
     logits = np.array([2.0, -1.0, 0.5, 0.0], np.float32)
     w = softmax(logits.astype(np.float64))
     expected = w @ s.act(np.repeat(obs[None], 4, 0), np.eye(4, dtype=np.float32))
@@ -81,7 +89,7 @@ def test_discrete_weights_argmax_by_default_and_sample_on_request(published):
     _, skills = published
     s = skills["cartpole"]
     env = SkillMetaEnv(s, ExtrinsicTask(), "weights", hold=1, horizon=5)  # the default: argmax
-    obs, _ = env.reset(seed=0)
+    obs = env.reset(seed=0)[0][:-1]
     w = np.array([0.1, 0.2, 0.3, 0.4], np.float32)
     probs = w @ s.action_probs(np.repeat(obs[None], 4, 0), np.eye(4, dtype=np.float32))
     assert env.discrete_mixture == "argmax"
@@ -142,7 +150,8 @@ def test_random_controller_is_seeded():
 def test_path_mode_walks_the_episodes_start_target_path(published):
     _, skills = published
     s = skills["pendulum"]
-    env = SkillMetaEnv(s, TransitionTask(1, 3, warmup=5), "path", hold=5, horizon=20)
+    env = SkillMetaEnv(s, TransitionTask(1, 3, warmup=5, window=10), "path", hold=5,
+                       horizon=20)
     assert env.action_space == gym_spaces.Discrete(11)
     env.reset(seed=0)
     for k in (0, 4, 10):
@@ -166,15 +175,19 @@ def test_path_mode_walks_the_episodes_start_target_path(published):
 def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     lib, skills = published
     s = skills["pendulum"]
-    result = train_meta(s, TransitionTask(warmup=10), mode=mode, steps=256, n_envs=2,
+    result = train_meta(s, TransitionTask(warmup=10, window=20), mode=mode, steps=256, n_envs=2,
                         n_steps=64, batch_size=64, n_epochs=2, hold=10, horizon=50,
-                        out_dir=tmp_path / mode, eval_every=128, eval_episodes=1)
+                        out_dir=tmp_path / mode, eval_every=128, eval_episodes=2, pool_size=4)
     assert result.model.num_timesteps >= 256
-    evaluations = np.load(tmp_path / mode / "eval" / "evaluations.npz")
-    assert evaluations["timesteps"].tolist() == [128, 256]
+    curve = json.loads((tmp_path / mode / "eval" / "curve.json").read_text())
+    assert [p["decisions"] for p in curve] == [0, 128, 256] == [p["decisions"]
+                                                               for p in result.curve]
+    assert all(0 <= p["mean_final_target_posterior"] <= 1 for p in curve)
+    assert all(p["mean_reward"] <= 0 for p in curve)  # log q summed over the ending window
+    assert (tmp_path / mode / "pool.npz").is_file()
     version = lib.publish(tmp_path / mode, f"pendulum/master-{mode}")
     master = load_master(lib, f"pendulum/master-{mode}", version, s)
-    obs = np.random.default_rng(0).normal(size=(64, 7)).astype(np.float32)
+    obs = np.random.default_rng(0).normal(size=(64, 12)).astype(np.float32)
     want = result.model.predict(obs, deterministic=True)[0]
     got = master.act_batch(obs)
     if mode == "latent":
@@ -196,16 +209,19 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
         np.testing.assert_allclose(got, want, atol=1e-5)
     manifest = lib.manifest(f"pendulum/master-{mode}", version)
     assert manifest["skills"]["name"] == "pendulum/lts" and manifest["mode"] == mode
+    assert manifest["observation"] == ["base", "goal", "elapsed"]
+    assert manifest["task"]["reward"] == "ending" and manifest["training"]["pool_sizes"] == [4] * 4
 
 
 def test_same_seed_same_meta_trajectory(published):
     _, skills = published
     runs = []
     for _ in range(2):
-        result = train_meta(skills["pendulum"], TransitionTask(warmup=10), steps=128, n_envs=2,
-                            n_steps=64, batch_size=64, n_epochs=1, hold=10, horizon=50, seed=4)
-        env = SkillMetaEnv(skills["pendulum"], TransitionTask(warmup=10), "latent", hold=10,
-                           horizon=50)
+        result = train_meta(skills["pendulum"], TransitionTask(warmup=10, window=20), steps=128,
+                            n_envs=2, n_steps=64, batch_size=64, n_epochs=1, hold=10, horizon=50,
+                            seed=4, pool_size=3)
+        env = SkillMetaEnv(skills["pendulum"], TransitionTask(warmup=10, window=20), "latent",
+                           hold=10, horizon=50)
         obs, _ = env.reset(seed=9)
         trajectory = []
         for _ in range(5):
@@ -227,18 +243,23 @@ def test_bad_input(published, tmp_path):
         TransitionTask(2, 2)
     with pytest.raises(ValueError, match="unknown mode"):
         SkillMetaEnv(s, TransitionTask(0, 1), mode="options")
-    env = SkillMetaEnv(s, TransitionTask(0, 1, warmup=0), "weights", hold=2, horizon=10)
+    with pytest.raises(ValueError, match="ending window=100 is longer than the horizon=50"):
+        SkillMetaEnv(s, TransitionTask(0, 1), horizon=50)
+    with pytest.raises(ValueError, match="unknown transition reward 'final'"):
+        TransitionTask(0, 1, reward="final")
+    env = SkillMetaEnv(s, TransitionTask(0, 1, warmup=0, window=4), "weights", hold=2, horizon=10)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="NaN"):
         env.step(np.array([0.0, np.nan, 0.0, 0.0]))
-    latent = SkillMetaEnv(s, TransitionTask(0, 1, warmup=0), "latent", hold=2, horizon=10)
+    latent = SkillMetaEnv(s, TransitionTask(0, 1, warmup=0, window=4), "latent", hold=2,
+                          horizon=10)
     latent.reset(seed=0)
     with pytest.raises(ValueError, match="outside"):
         latent.step(np.array([0, 4, 0]))
 
     # a meta entry loaded against another skill version is refused
-    train_meta(s, TransitionTask(warmup=0), steps=64, n_envs=1, n_steps=64, batch_size=64,
-               n_epochs=1, hold=10, horizon=20, out_dir=tmp_path / "m")
+    train_meta(s, TransitionTask(warmup=0, window=10), steps=64, n_envs=1, n_steps=64,
+               batch_size=64, n_epochs=1, hold=10, horizon=20, out_dir=tmp_path / "m")
     version = lib.publish(tmp_path / "m", "pendulum/master-check")
     with pytest.raises(ManifestError, match="trained on skills pendulum/lts@1, not cartpole/lts@1"):
         load_master(lib, "pendulum/master-check", version, skills["cartpole"])
@@ -255,7 +276,7 @@ def test_lockstep_vec_env_matches_one_env_at_a_time(published, env_key, mode):
     s = skills[env_key]
 
     def make():
-        return SkillMetaEnv(s, TransitionTask(warmup=15), mode, hold=6, horizon=24)
+        return SkillMetaEnv(s, TransitionTask(warmup=15, window=12), mode, hold=6, horizon=24)
 
     vec = SkillMetaVecEnv([make() for _ in range(3)])
     vec.seed(11)
@@ -276,3 +297,178 @@ def test_lockstep_vec_env_matches_one_env_at_a_time(published, env_key, mode):
                 assert info_v[i]["TimeLimit.truncated"] == (truncated and not terminated)
                 o, _ = env.reset()
             np.testing.assert_allclose(obs_v[i], o, atol=1e-4)
+
+
+def test_path_mode_observes_start_target_and_time(published):
+    _, skills = published
+    s = skills["pendulum"]
+    env = SkillMetaEnv(s, TransitionTask(warmup=5, window=10), "path", hold=5, horizon=20)
+    assert env.observation_space.shape == (3 + 4 + 4 + 1,)
+    for seed in range(6):
+        obs, info = env.reset(seed=seed)
+        start, target = info["start"], info["target"]
+        assert start != target
+        goal = np.zeros(8)
+        goal[start], goal[4 + target] = 1, 1
+        np.testing.assert_array_equal(obs[3:11], goal)
+        assert obs[-1] == 0.0
+        shares = [env.step(10)[0][-1] for _ in range(4)]
+        np.testing.assert_allclose(shares, [0.25, 0.5, 0.75, 1.0])
+
+
+def test_ending_window_reward_by_hand(published):
+    _, skills = published
+    s = skills["pendulum"]
+    env = SkillMetaEnv(s, TransitionTask(1, 3, warmup=4, window=10), "path", hold=7, horizon=30)
+    obs, info = env.reset(seed=2)
+    base = s.make_env(max_episode_steps=40)
+    o, _ = base.reset(seed=info["base_seed"])
+    for _ in range(4):
+        o, *_ = base.step(s.act(o, s.latent(1)))
+    step = 0
+    for k, steps in zip((3, 6, 9, 10, 10), (7, 7, 7, 7, 2)):
+        _, reward, _, _, _ = env.step(k)
+        want = 0.0
+        for _ in range(steps):
+            o, *_ = base.step(s.act(o, s.latent(1, 3, k, 10)))
+            if step >= 20:  # the last 10 of the 30 control steps are paid, nothing before
+                want += max(float(s.discriminate(o)[3]), LOG_FLOOR)
+            step += 1
+        assert reward == pytest.approx(want, rel=1e-6, abs=1e-9)
+        if step <= 20:
+            assert reward == 0.0
+
+
+def test_an_episode_that_falls_is_paid_the_floor_for_its_unlived_window():
+    task = TransitionTask(0, 1, window=100)
+    assert task.paid(np.arange(395, 405), 500).tolist() == [False] * 5 + [True] * 5
+    assert task.unlived_reward(500, 500) == 0.0
+    assert task.unlived_reward(450, 500) == pytest.approx(50 * LOG_FLOOR)
+    assert task.unlived_reward(120, 500) == pytest.approx(100 * LOG_FLOOR)
+    episode = TransitionTask(0, 1, reward="episode")
+    assert episode.unlived_reward(120, 500) == pytest.approx(380 * LOG_FLOOR)
+
+
+def test_cartpole_fall_ends_with_the_unlived_penalty(published):
+    _, skills = published
+    s = skills["cartpole"]
+    env = SkillMetaEnv(s, TransitionTask(0, 1, warmup=0, window=100), "latent", hold=10,
+                       horizon=400)
+    env.reset(seed=0)
+    lived = 0
+    for _ in range(40):
+        _, reward, terminated, truncated, info = env.step(np.array([0, 1, 5]))
+        lived += info["base_steps"]
+        if terminated or truncated:
+            break
+    assert terminated and lived < 300  # the tiny skills drop the pole long before the window
+    assert reward == pytest.approx(100 * LOG_FLOOR)
+
+
+def test_pooled_reset_puts_the_env_in_the_stored_state(published):
+    from meta.pool import WarmStartPool
+    from skilllib.envs import get_sim_state
+
+    _, skills = published
+    s = skills["pendulum"]
+    pool = WarmStartPool.build(s, warmup=15, size=3, seed=100)
+    assert pool.sizes() == [3, 3, 3, 3] and pool.skills == s.label
+    # each pooled state is what the real warmup from its seed ends in
+    base = s.make_env(max_episode_steps=16)
+    for start in range(4):
+        for row in range(3):
+            o, _ = base.reset(seed=100 + 3 * start + row)
+            for _ in range(15):
+                o, *_ = base.step(s.act(o, s.latent(start)))
+            np.testing.assert_array_equal(get_sim_state(base), pool.states[start][row])
+            np.testing.assert_array_equal(o.astype(np.float32), pool.observations[start][row])
+    env = SkillMetaEnv(s, TransitionTask(warmup=15, window=10), "path", hold=5, horizon=20,
+                       pool=pool)
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        assert info["pooled"] and info["warmup_steps"] == 0
+        state = get_sim_state(env.base)
+        rows = np.flatnonzero((pool.states[info["start"]] == state).all(axis=1))
+        assert rows.size == 1
+        np.testing.assert_array_equal(obs[:3], pool.observations[info["start"]][rows[0]])
+    with pytest.raises(ValueError, match="15-step warmups of pendulum/lts@1; this env runs 10"):
+        SkillMetaEnv(s, TransitionTask(warmup=10, window=10), "path", horizon=20, pool=pool)
+
+
+def test_pool_round_trips_through_npz(published, tmp_path):
+    from meta.pool import WarmStartPool
+
+    _, skills = published
+    pool = WarmStartPool.build(skills["cartpole"], warmup=5, size=2, seed=3)
+    pool.save(tmp_path / "pool.npz")
+    again = WarmStartPool.load(tmp_path / "pool.npz")
+    assert again.skills == pool.skills and again.warmup == 5
+    for a, b in zip(pool.states + pool.observations, again.states + again.observations):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("mode", ["path", "weights"])
+def test_pooled_lockstep_vec_env_matches_one_env_at_a_time(published, mode):
+    from meta.pool import WarmStartPool
+    from meta.vec_env import SkillMetaVecEnv
+
+    _, skills = published
+    s = skills["pendulum"]
+    pool = WarmStartPool.build(s, warmup=15, size=4, seed=7)
+
+    def make():
+        return SkillMetaEnv(s, TransitionTask(warmup=15, window=12), mode, hold=6, horizon=24,
+                            pool=pool)
+
+    vec = SkillMetaVecEnv([make() for _ in range(3)])
+    vec.seed(11)
+    singles = [make() for _ in range(3)]
+    np.testing.assert_allclose(vec.reset(), np.stack([e.reset(seed=11 + i)[0]
+                                                      for i, e in enumerate(singles)]), atol=1e-5)
+    assert all(info["pooled"] for info in vec.reset_infos)
+    for _ in range(9):
+        actions = np.stack([vec.action_space.sample() for _ in range(3)])
+        obs_v, rew_v, done_v, _ = vec.step(actions)
+        for i, env in enumerate(singles):
+            o, r, terminated, truncated, _ = env.step(actions[i])
+            assert rew_v[i] == pytest.approx(r, rel=1e-4, abs=1e-4)
+            if terminated or truncated:
+                o, _ = env.reset()
+            np.testing.assert_allclose(obs_v[i], o, atol=1e-4)
+
+
+def test_ppo_on_a_tiny_budget_beats_a_random_policy_on_the_ending_reward():
+    from meta.train import MetaConfig, TransitionEvalCallback
+    from skilllib import pretrained
+
+    skills = pretrained().load("pendulum/lts")  # a real library: its transitions can be learnt
+    task = TransitionTask(arrive=False)  # the window's decisions are the policy's to learn too
+    result = train_meta(skills, task, mode="path", steps=3000, seed=0, eval_every=3000,
+                        eval_episodes=16)
+    trained = result.curve[-1]
+    judge = TransitionEvalCallback(skills, task, MetaConfig(mode="path"), 1, 16)
+    rng = np.random.default_rng(0)
+    uniform = judge.evaluate(act=lambda obs: rng.integers(0, 11, size=len(obs)))
+    # the ending reward is log q(target) summed over 100 steps: at least 30 nats better, and
+    # the target's final posterior higher too
+    assert trained["mean_reward"] > uniform["mean_reward"] + 30
+    assert trained["mean_final_target_posterior"] > uniform["mean_final_target_posterior"] + 0.1
+
+
+@pytest.mark.parametrize("mode", ["path", "weights"])
+def test_arrive_runs_the_target_primitive_through_the_ending_window(published, mode):
+    _, skills = published
+    s = skills["pendulum"]
+    action = 3 if mode == "path" else np.array([3.0, 0.0, -1.0, 2.0], np.float32)
+    for arrive in (True, False):
+        env = SkillMetaEnv(s, TransitionTask(1, 2, warmup=0, window=10, arrive=arrive), mode,
+                           hold=5, horizon=20)
+        env.reset(seed=0)
+        used = [env.step(action)[4][ "latent" if mode == "path" else "weights"]
+                for _ in range(4)]
+        chosen = env.decode(action)[1]
+        target = s.latent(2) if mode == "path" else np.eye(4)[2]
+        for step, value in enumerate(used):
+            # decisions at control steps 0 and 5 are the controller's; 10 and 15 lie in the window
+            want = target if arrive and step >= 2 else chosen
+            np.testing.assert_allclose(value, want, atol=1e-6)

@@ -69,7 +69,7 @@ def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed:
     from skilllib.train.recipes import config_from_recipe
     from skilllib.train.trainer import SkillTrainer
 
-    for algorithm, mode in (("lts", "latent"), ("diayn", "weights")):
+    for algorithm, mode in (("lts", "path"), ("diayn", "weights")):  # the paper's masters
         # the env's recipe, on the stated budget
         config = config_from_recipe(env, algorithm, total_steps=budget["skill_steps"],
                                     seed=seed, tensorboard=False,

@@ -10,7 +10,10 @@ import numpy as np
 
 from skilllib.store import SkillLibrary, parse_reference, validate_name
 
-__all__ = ["add_meta_commands", "run_meta_command"]
+__all__ = ["MASTER_STEPS", "add_meta_commands", "run_meta_command", "ship_masters"]
+
+MASTER_STEPS = 20_000  # decisions per shipped master (docs/results.md: the time it takes)
+MASTER_MODES = {"lts": "path", "diayn": "weights"}  # the paper's LTS-master and DIAYN-master
 
 
 def _task_options(p: argparse.ArgumentParser) -> None:
@@ -20,6 +23,13 @@ def _task_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warmup", type=int, default=200, help="base steps of the start skill first")
     p.add_argument("--hold", type=int, default=50, help="base steps per decision")
     p.add_argument("--horizon", type=int, default=500, help="base steps of meta control")
+    p.add_argument("--reward", choices=("ending", "episode"), default="ending",
+                   help="transition reward: log q(target) over the ending window only (the part "
+                        "Table 1 judges) or over every control step")
+    p.add_argument("--window", type=int, default=100, help="base steps of the ending window")
+    p.add_argument("--arrive", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the target primitive itself for the decisions in the ending window "
+                        "(default); --no-arrive lets the controller choose them too")
     p.add_argument("--seed", type=int, default=0)
 
 
@@ -37,8 +47,28 @@ def add_meta_commands(sub) -> None:
     train.add_argument("--out", type=Path, help="run folder (default: runs/meta/...)")
     train.add_argument("--eval-every", type=int, default=0,
                        help="evaluate the deterministic policy every this many decisions")
+    train.add_argument("--pool", type=int, default=64, metavar="SIZE",
+                       help="warm-start pool states per start skill (0: run every warmup)")
     train.add_argument("--progress", action="store_true", help="progress bar")
     _task_options(train)
+
+    ship = actions.add_parser(
+        "ship", help="train, measure and publish a master for every version of a skill set",
+        description="For each version of ENV/ALGO: train its master (path mode for LTS, weights "
+                    "for DIAYN; --jobs at once, one torch thread each), judge it under the "
+                    "Table 1 protocol on held-out seeds with the smooth controller beside it, "
+                    "and publish it with those figures as ENV/ALGO-master. One JSON line each.")
+    ship.add_argument("--env", required=True)
+    ship.add_argument("--algo", required=True, choices=("lts", "diayn"))
+    ship.add_argument("--versions", default="all",
+                      help="skill versions, comma separated, or all (default)")
+    ship.add_argument("--library", type=Path,
+                      help="library root (default: the package's pretrained folder)")
+    ship.add_argument("--steps", type=int, default=MASTER_STEPS, help="decisions per master")
+    ship.add_argument("--trials", type=int, default=20, help="held-out trials per ordered pair")
+    ship.add_argument("--jobs", type=int, default=2)
+    ship.add_argument("--seed", type=int, default=0)
+    ship.add_argument("--work", type=Path, help="folder for the run folders (default: temporary)")
 
     run = actions.add_parser("run", help="roll a controller out and print per-episode results")
     run.add_argument("--library", type=Path, required=True, help="library root folder")
@@ -56,7 +86,8 @@ def _task(args: argparse.Namespace):
 
     if args.task == "extrinsic":
         return ExtrinsicTask()
-    return TransitionTask(args.start, args.target, warmup=args.warmup)
+    return TransitionTask(args.start, args.target, warmup=args.warmup, reward=args.reward,
+                          window=args.window, arrive=args.arrive)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -69,7 +100,8 @@ def _train(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / "meta" / f"{target.replace('/', '-')}-seed{args.seed}"
     result = train_meta(skills, _task(args), mode=args.mode, steps=args.steps, seed=args.seed,
                         n_envs=args.n_envs, hold=args.hold, horizon=args.horizon, out_dir=out,
-                        progress_bar=args.progress, eval_every=args.eval_every)
+                        progress_bar=args.progress, eval_every=args.eval_every,
+                        pool_size=args.pool)
     published = lib.publish(out, target)
     print(json.dumps({"name": target, "version": published, "skills": skills.label,
                       "run_dir": str(out), "steps": int(result.model.num_timesteps)}))
@@ -116,6 +148,98 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str, steps: int,
+                             seed: int, trials: int, out: str) -> dict:
+    """Train one master and judge it (a top-level function, so a spawned process can run it)."""
+    import time
+
+    import torch
+
+    from evaluation.master_quality import master_figures
+    from meta import TransitionTask
+    from meta.train import train_meta
+
+    torch.set_num_threads(1)
+    lib = SkillLibrary(library_root, read_only=True)
+    skills = lib.load(skills_ref[0], skills_ref[1])
+    began = time.perf_counter()
+    result = train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], steps=steps,
+                        seed=seed, out_dir=out, eval_every=max(512, steps // 10),
+                        eval_episodes=16)
+    seconds = time.perf_counter() - began
+    figures = master_figures(library_root, (skills.name, skills.version), algorithm, out,
+                             n_trials=trials)
+    return {"version": skills.version, "train_seconds": seconds, "figures": figures,
+            "curve": result.curve}
+
+
+def ship_masters(args: argparse.Namespace) -> int:
+    """Run ``meta ship``; returns the exit code."""
+    import multiprocessing
+    import sys
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+
+    from skilllib.cli.usage import UsageError
+
+    if args.jobs < 1 or args.steps < 1 or args.trials < 1:
+        raise UsageError(f"--jobs, --steps and --trials must be >= 1, got {args.jobs}, "
+                         f"{args.steps}, {args.trials}")
+    if args.library is None:
+        from skilllib import PRETRAINED_ROOT
+
+        args.library = PRETRAINED_ROOT
+    lib = SkillLibrary(args.library)
+    name = f"{args.env}/{args.algo}"
+    present = lib.versions(name)
+    if not present:
+        raise UsageError(f"no published versions of {name} in {args.library}")
+    if args.versions == "all":
+        versions = present
+    else:
+        try:
+            versions = [int(v) for v in args.versions.split(",")]
+        except ValueError:
+            raise UsageError(f"--versions takes all or integers, got {args.versions!r}") from None
+        missing = sorted(set(versions) - set(present))
+        if missing:
+            raise UsageError(f"{name} has no versions {missing}; published: {present}")
+    target = f"{name}-master"
+    with tempfile.TemporaryDirectory() as scratch:
+        work = args.work or Path(scratch)
+        outs = {v: work / f"{args.env}-{args.algo}-v{v}" for v in versions}
+        for out in outs.values():
+            if out.exists() and any(out.iterdir()):
+                raise UsageError(f"run folder {out} exists and is not empty")
+        print(f"skilllib meta ship: {target} for versions {versions}, {args.steps} decisions "
+              f"each, {args.jobs} at a time", file=sys.stderr, flush=True)
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(args.jobs, len(versions)),
+                                 mp_context=context) as pool:
+            futures = [pool.submit(train_and_measure_master, str(args.library), [name, v],
+                                   args.algo, args.steps, args.seed, args.trials, str(outs[v]))
+                       for v in versions]
+            for future in futures:
+                done = future.result()
+                out = outs[done["version"]]
+                fields = json.loads((out / "export.json").read_text())
+                fields["metrics"] = {**done["figures"],
+                                     "train_seconds": round(done["train_seconds"], 1)}
+                (out / "export.json").write_text(json.dumps(fields, indent=2, sort_keys=True))
+                published = lib.publish(out, target)
+                print(json.dumps({"name": target, "version": published,
+                                  "skills": f"{name}@{done['version']}",
+                                  "train_seconds": round(done["train_seconds"], 1),
+                                  "success_pct": done["figures"]["success_pct"],
+                                  "smooth_success_pct": done["figures"]["smooth_success_pct"],
+                                  "mean_final_target_posterior":
+                                      round(done["figures"]["mean_final_target_posterior"], 4)},
+                                 sort_keys=True), flush=True)
+    return 0
+
+
 def run_meta_command(args: argparse.Namespace) -> int:
-    """Run ``meta train`` or ``meta run``; returns the exit code."""
+    """Run ``meta train``, ``meta run`` or ``meta ship``; returns the exit code."""
+    if args.action == "ship":
+        return ship_masters(args)
     return _train(args) if args.action == "train" else _run(args)

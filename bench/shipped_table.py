@@ -1,0 +1,92 @@
+"""Tabulate the figures in every shipped manifest: one markdown row per library version.
+
+    python bench/shipped_table.py [--library PATH]
+
+Skill rows: seed, env steps, wall seconds, held-out primitive accuracy, judge purity, diversity,
+transition calibration and largest jump, static primitives and the shipping bar's misses
+(accuracy >= 0.95, purity >= 0.9, no static primitive, HalfCheetah moving, LTS calibration
+<= 0.1 and jump <= 0.2). Master rows: the held-out Table 1 success beside smooth's, final target
+posterior and training seconds. Reads manifests only (no rollouts).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from skilllib import PRETRAINED_ROOT, SkillLibrary
+
+
+def skill_misses(env: str, algorithm: str, m: dict) -> list[str]:
+    """The shipping bar's misses of one skill manifest's metrics."""
+    misses = []
+    if m["heldout_primitive_accuracy"] < 0.95:
+        misses.append("accuracy")
+    if m["judge_purity"] < 0.9:
+        misses.append("purity")
+    if m["static_primitives"]:
+        misses.append(f"static {m['static_primitives']}")
+    if env == "halfcheetah":
+        features = m["primitive_features"]
+        velocity = [f["mean"][0] for f in features]
+        if min(f["std"][0] for f in features) <= 0.1:
+            misses.append("a primitive does not move")
+        if max(velocity) - min(velocity) < 1.0:
+            misses.append("x-velocities spread < 1 m/s")
+    if algorithm == "lts":
+        if m["transition_calibration_error"] > 0.1:
+            misses.append("calibration")
+        if m["transition_largest_jump"] > 0.2:
+            misses.append("jump")
+    return misses
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--library", default=str(PRETRAINED_ROOT))
+    args = parser.parse_args()
+    lib = SkillLibrary(args.library, read_only=True)
+    print("| library | seed | env steps | wall s | held-out acc | judge purity | between / "
+          "within var | calibration | largest jump | misses |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    masters = []
+    for name in lib.names():
+        if name.endswith("-master"):
+            masters.append(name)
+            continue
+        env, algorithm = name.split("/")
+        for version in lib.versions(name):
+            manifest = lib.manifest(name, version)
+            m = manifest["metrics"]
+            if "judge_purity" not in m:
+                print(f"| {name}@{version} | {manifest['training']['seed']} | "
+                      f"{manifest['training']['steps']} | | | | | | | not shipped by "
+                      f"`skilllib ship` (no figures) |")
+                continue
+            misses = skill_misses(env, algorithm, m)
+            print(f"| {name}@{version} | {manifest['training']['seed']} | {m['env_steps']} | "
+                  f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "
+                  f"{m['judge_purity']:.3f} | {m['between_skill_variance']:.3g} / "
+                  f"{m['within_skill_variance']:.3g} | {m['transition_calibration_error']:.3f} "
+                  f"| {m['transition_largest_jump']:.3f} | {', '.join(misses) or '-'} |")
+    print()
+    print("| master | skills | mode | decisions | train s | success % (held-out) | smooth % | "
+          "master - smooth | final target posterior |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in masters:
+        for version in lib.versions(name):
+            manifest = lib.manifest(name, version)
+            m = manifest["metrics"]
+            skills = f"{manifest['skills']['name']}@{manifest['skills']['version']}"
+            if "success_pct" not in m:
+                print(f"| {name}@{version} | {skills} | {manifest['mode']} | "
+                      f"{manifest['training']['steps']} | | | | | no figures |")
+                continue
+            print(f"| {name}@{version} | {skills} | {manifest['mode']} | "
+                  f"{manifest['training']['steps']} | {m['train_seconds']:.0f} | "
+                  f"{m['success_pct']:.1f} | {m['smooth_success_pct']:.1f} | "
+                  f"{m['success_pct'] - m['smooth_success_pct']:+.1f} | "
+                  f"{m['mean_final_target_posterior']:.3f} |")
+
+
+if __name__ == "__main__":
+    main()

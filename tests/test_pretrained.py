@@ -1,0 +1,55 @@
+"""Every library shipped in ``skilllib/pretrained`` carries the figures it was shipped with."""
+
+import pytest
+
+from skilllib import pretrained
+from skilllib.envs import ENVS
+
+LIB = pretrained()
+SKILLS = [(n, v) for n in LIB.names() if not n.endswith("-master") for v in LIB.versions(n)]
+MASTERS = [(n, v) for n in LIB.names() if n.endswith("-master") for v in LIB.versions(n)]
+
+SKILL_FIGURES = ("heldout_primitive_accuracy", "heldout_per_skill_accuracy", "heldout_episodes",
+                 "judge_purity", "between_skill_variance", "within_skill_variance",
+                 "transition_calibration_error", "transition_largest_jump",
+                 "primitive_features", "static_primitives", "env_steps", "wall_seconds")
+MASTER_FIGURES = ("success_pct", "wilson95_pct", "trials", "per_pair_success_pct",
+                  "mean_final_target_posterior", "smooth_success_pct", "judge_purity",
+                  "trial_seed", "train_seconds")
+
+
+def test_every_env_ships_three_seeds_of_both_algorithms():
+    for env in ENVS:
+        for algorithm in ("lts", "diayn"):
+            seeds = sorted(LIB.manifest(f"{env}/{algorithm}", v)["training"]["seed"]
+                           for v in LIB.versions(f"{env}/{algorithm}"))
+            assert seeds == [0, 1, 2], (env, algorithm)
+
+
+@pytest.mark.parametrize("name, version", SKILLS)
+def test_skill_manifest_holds_every_shipping_figure(name, version):
+    manifest = LIB.manifest(name, version)
+    metrics = manifest["metrics"]
+    missing = [key for key in SKILL_FIGURES if key not in metrics]
+    assert not missing, f"{name}@{version} lacks {missing}"
+    assert metrics["heldout_episodes"] >= 4
+    assert 0 <= metrics["heldout_primitive_accuracy"] <= 1 and 0 <= metrics["judge_purity"] <= 1
+    assert metrics["env_steps"] == manifest["training"]["config"]["total_steps"]
+    assert manifest["recipe"]["name"] == name and "settings" in manifest["recipe"]
+
+
+@pytest.mark.parametrize("name, version", MASTERS)
+def test_master_manifest_holds_its_evaluation(name, version):
+    manifest = LIB.manifest(name, version)
+    missing = [key for key in MASTER_FIGURES if key not in manifest["metrics"]]
+    assert not missing, f"{name}@{version} lacks {missing}"
+    trained_on = manifest["skills"]
+    assert trained_on["name"] == name.removesuffix("-master")
+    assert trained_on["version"] in LIB.versions(trained_on["name"])
+    assert manifest["mode"] == ("path" if trained_on["name"].endswith("/lts") else "weights")
+
+
+def test_every_shipped_skill_version_has_its_master():
+    trained_on = {(LIB.manifest(n, v)["skills"]["name"], LIB.manifest(n, v)["skills"]["version"])
+                  for n, v in MASTERS}
+    assert set(SKILLS) <= trained_on, sorted(set(SKILLS) - trained_on)
