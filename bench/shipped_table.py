@@ -1,12 +1,13 @@
 """Tabulate the figures in every shipped manifest: one markdown row per library version.
 
-    python bench/shipped_table.py [--library PATH]
+    python bench/shipped_table.py [--library PATH] [--curves ENV --png docs/master_curves.png]
 
 Skill rows: seed, env steps, wall seconds, held-out primitive accuracy, judge purity, diversity,
 transition calibration and largest jump, static primitives and the shipping bar's misses
 (accuracy >= 0.95, purity >= 0.9, no static primitive, HalfCheetah moving, LTS calibration
 <= 0.1 and jump <= 0.2). Master rows: the held-out Table 1 success beside smooth's, final target
-posterior and training seconds. Reads manifests only (no rollouts).
+posterior and training seconds. Reads manifests only (no rollouts). With ``--curves ENV``
+also draws the learning curves of that env's masters to ``--png``.
 """
 
 from __future__ import annotations
@@ -43,8 +44,19 @@ def skill_misses(env: str, algorithm: str, m: dict) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--library", default=str(PRETRAINED_ROOT))
+    parser.add_argument("--curves", metavar="ENV", help="draw this env's master curves")
+    parser.add_argument("--png", default="docs/master_curves.png")
     args = parser.parse_args()
     lib = SkillLibrary(args.library, read_only=True)
+    if args.curves:
+        from pathlib import Path
+
+        from evaluation.plots import master_curves
+
+        masters = {f"{n}@{v}": lib.manifest(n, v) for n in lib.names()
+                   if n.startswith(f"{args.curves}/") and n.endswith("-master")
+                   for v in lib.versions(n) if "curve" in lib.manifest(n, v)["training"]}
+        master_curves(masters, Path(args.png))
     print("| library | seed | env steps | wall s | held-out acc | judge purity | between / "
           "within var | calibration | largest jump | misses |")
     print("|---|---|---|---|---|---|---|---|---|---|")

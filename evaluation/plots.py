@@ -6,6 +6,8 @@
 - ``transition_shares.png``: the discriminator's share q(ω_j) / (q(ω_i) + q(ω_j)) along
   k = 0..K, mean and spread over every pair, LTS beside DIAYN, with the ideal diagonal k/K
 - ``tsne.png``: 2-D t-SNE of primitive states coloured by skill, transitions drawn over (Fig. 8)
+
+:func:`master_curves` draws shipped masters' learning curves (from their manifests).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["draw_all"]
+__all__ = ["draw_all", "master_curves"]
 
 
 def _pyplot():
@@ -154,3 +156,27 @@ def draw_all(report: dict[str, Any], out_dir: Path, prefix: str = "") -> list[st
         draw(report, target)
         names.append(target.name)
     return names
+
+
+def master_curves(masters: dict[str, dict], path: Path) -> None:
+    """Mean final target posterior (held-out evaluation episodes) against decisions trained,
+    one line per master; ``masters`` maps a label to a meta manifest (``training.curve``), and
+    each label gets its held-out Table 1 success beside smooth's in the legend."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    for label, manifest in masters.items():
+        curve = manifest["training"]["curve"]
+        m = manifest.get("metrics", {})
+        note = (f" (Table 1 {m['success_pct']:.0f}% vs smooth {m['smooth_success_pct']:.0f}%)"
+                if "success_pct" in m else "")
+        ax.plot([p["decisions"] for p in curve],
+                [p["mean_final_target_posterior"] for p in curve], marker="o", ms=3,
+                label=label + note)
+    ax.set_xlabel("decisions trained")
+    ax.set_ylabel("final q(target), held-out episodes")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

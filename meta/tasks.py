@@ -63,12 +63,15 @@ class TransitionTask(Task):
     ``start`` and ``target`` that are None are drawn per episode (distinct). The goal vector is
     the one-hots of start and target.
 
-    ``reward="ending"`` (the default) pays only the base steps of the ending ``window`` of the
-    horizon, the part Table 1 judges; ``"episode"`` pays every control step (the round-1
-    reward, which pushes a master to switch at once). Each step's ``log q`` is floored at
-    ``LOG_FLOOR``, and an episode that terminates early (a fallen CartPole, which Table 1
-    fails) is paid ``LOG_FLOOR`` for every paid step it did not live, so falling is never
-    better than any ending.
+    ``reward="episode"`` (the default) pays every control step; ``"ending"`` only the base
+    steps of the ending ``window``, the part Table 1 judges. Measured once on Pendulum
+    (docs/results.md), the whole-episode reward gives the better masters under Table 1's judge
+    (96% against 83% on the same library, budget and seed): paying the target's posterior from
+    the first decision on makes the master settle into the target's behaviour early, which is
+    what the judge then recognises. Each step's ``log q`` is floored at ``LOG_FLOOR``, and an
+    episode that terminates early (a fallen CartPole, which Table 1 fails) is paid
+    ``LOG_FLOOR`` for every paid step it did not live, so falling is never better than any
+    ending.
 
     ``arrive=True`` (the default) runs the target primitive itself for every decision that
     begins in the ending window, whatever the controller chose: the meta-policy decides how to
@@ -82,7 +85,7 @@ class TransitionTask(Task):
     name = "transition"
 
     def __init__(self, start: int | None = None, target: int | None = None, warmup: int = 200,
-                 reward: str = "ending", window: int = 100, arrive: bool = True):
+                 reward: str = "episode", window: int = 100, arrive: bool = True):
         if start is not None and target is not None and start == target:
             raise ValueError(f"start and target must differ, both are {start}")
         for label, value in (("start", start), ("target", target)):

@@ -175,7 +175,8 @@ def test_path_mode_walks_the_episodes_start_target_path(published):
 def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     lib, skills = published
     s = skills["pendulum"]
-    result = train_meta(s, TransitionTask(warmup=10, window=20), mode=mode, steps=256, n_envs=2,
+    result = train_meta(s, TransitionTask(warmup=10, window=20, reward="ending"), mode=mode,
+                        steps=256, n_envs=2,
                         n_steps=64, batch_size=64, n_epochs=2, hold=10, horizon=50,
                         out_dir=tmp_path / mode, eval_every=128, eval_episodes=2, pool_size=4)
     assert result.model.num_timesteps >= 256
@@ -210,7 +211,8 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     manifest = lib.manifest(f"pendulum/master-{mode}", version)
     assert manifest["skills"]["name"] == "pendulum/lts" and manifest["mode"] == mode
     assert manifest["observation"] == ["base", "goal", "elapsed"]
-    assert manifest["task"]["reward"] == "ending" and manifest["training"]["pool_sizes"] == [4] * 4
+    assert manifest["task"]["reward"] == "ending" and manifest["task"]["arrive"]
+    assert manifest["training"]["pool_sizes"] == [4] * 4
 
 
 def test_same_seed_same_meta_trajectory(published):
@@ -319,7 +321,8 @@ def test_path_mode_observes_start_target_and_time(published):
 def test_ending_window_reward_by_hand(published):
     _, skills = published
     s = skills["pendulum"]
-    env = SkillMetaEnv(s, TransitionTask(1, 3, warmup=4, window=10), "path", hold=7, horizon=30)
+    env = SkillMetaEnv(s, TransitionTask(1, 3, warmup=4, window=10, reward="ending"), "path",
+                       hold=7, horizon=30)
     obs, info = env.reset(seed=2)
     base = s.make_env(max_episode_steps=40)
     o, _ = base.reset(seed=info["base_seed"])
@@ -340,20 +343,20 @@ def test_ending_window_reward_by_hand(published):
 
 
 def test_an_episode_that_falls_is_paid_the_floor_for_its_unlived_window():
-    task = TransitionTask(0, 1, window=100)
+    task = TransitionTask(0, 1, window=100, reward="ending")
     assert task.paid(np.arange(395, 405), 500).tolist() == [False] * 5 + [True] * 5
     assert task.unlived_reward(500, 500) == 0.0
     assert task.unlived_reward(450, 500) == pytest.approx(50 * LOG_FLOOR)
     assert task.unlived_reward(120, 500) == pytest.approx(100 * LOG_FLOOR)
-    episode = TransitionTask(0, 1, reward="episode")
+    episode = TransitionTask(0, 1)  # the default: every control step is paid
     assert episode.unlived_reward(120, 500) == pytest.approx(380 * LOG_FLOOR)
 
 
 def test_cartpole_fall_ends_with_the_unlived_penalty(published):
     _, skills = published
     s = skills["cartpole"]
-    env = SkillMetaEnv(s, TransitionTask(0, 1, warmup=0, window=100), "latent", hold=10,
-                       horizon=400)
+    env = SkillMetaEnv(s, TransitionTask(0, 1, warmup=0, window=100, reward="ending"), "latent",
+                       hold=10, horizon=400)
     env.reset(seed=0)
     lived = 0
     for _ in range(40):
@@ -442,7 +445,8 @@ def test_ppo_on_a_tiny_budget_beats_a_random_policy_on_the_ending_reward():
     from skilllib import pretrained
 
     skills = pretrained().load("pendulum/lts")  # a real library: its transitions can be learnt
-    task = TransitionTask(arrive=False)  # the window's decisions are the policy's to learn too
+    # the ending reward, and the window's decisions are the policy's to learn too
+    task = TransitionTask(reward="ending", arrive=False)
     result = train_meta(skills, task, mode="path", steps=3000, seed=0, eval_every=3000,
                         eval_episodes=16)
     trained = result.curve[-1]

@@ -23,9 +23,9 @@ def _task_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warmup", type=int, default=200, help="base steps of the start skill first")
     p.add_argument("--hold", type=int, default=50, help="base steps per decision")
     p.add_argument("--horizon", type=int, default=500, help="base steps of meta control")
-    p.add_argument("--reward", choices=("ending", "episode"), default="ending",
-                   help="transition reward: log q(target) over the ending window only (the part "
-                        "Table 1 judges) or over every control step")
+    p.add_argument("--reward", choices=("episode", "ending"), default="episode",
+                   help="transition reward: log q(target) over every control step (default) or "
+                        "over the ending window only (the part Table 1 judges)")
     p.add_argument("--window", type=int, default=100, help="base steps of the ending window")
     p.add_argument("--arrive", action=argparse.BooleanOptionalAction, default=True,
                    help="run the target primitive itself for the decisions in the ending window "

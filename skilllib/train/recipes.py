@@ -38,12 +38,6 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-def _round_one(why: str) -> dict[str, Recipe]:
-    """The settings the round-1 libraries were trained with, for both algorithms."""
-    return {algorithm: Recipe({**_COMMON, "total_steps": 50_000}, why)
-            for algorithm in ALGORITHMS}
-
-
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
     # five seeds, docs/results.md); twice that budget for the judge's purity (DIAYN's round-1
@@ -81,7 +75,22 @@ RECIPES: dict[str, dict[str, Recipe]] = {
         "999-step episodes (the env's limit), bounds-normalised discriminator input, 100k "
         "steps.")
         for algorithm in ALGORITHMS},
-    "halfcheetah": _round_one("The round-1 settings (the primitives stand still)."),
+    # with the whole state (the paper) the discriminator separates four static poses perfectly
+    # (held-out accuracy 1.00, x-velocity std 0: nothing moves); on the nine velocities
+    # obs[8:17] (a prior, like DIAYN's x-y prior for its ant), normalised by warmup statistics,
+    # with a fixed entropy coefficient 0.1 (haarnoja/sac's DIAYN), two of four primitives move
+    # at 300-600k steps (0.75); neither more gradient steps per sample (8 per vector step:
+    # four static poses at 200k) nor a learned entropy did better (docs/results.md). 400k
+    # steps keeps a library under ten minutes on one core; it does not reach the bar
+    "halfcheetah": {algorithm: Recipe(
+        {**_COMMON, "total_steps": 400_000, "ent_coef": "0.1",
+         "disc_dims": tuple(range(8, 17)), "disc_norm": "warmup"},
+        "Fixed entropy 0.1, warmup-normalised discriminator on the nine "
+        "velocities, 400k steps (two of four primitives move; it misses the bar, "
+        "docs/results.md).",
+        prior="the discriminator sees the nine velocities obs[8:17], not the whole state: "
+              "with the whole state the four primitives are static poses")
+        for algorithm in ALGORITHMS},
 }
 
 
