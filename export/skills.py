@@ -75,7 +75,10 @@ def check_parity(
     batches=(1, 7, 1024),
     atol: float = PARITY_ATOL,
 ) -> float:
-    """Largest |onnxruntime - torch| over the batch sizes; raises AssertionError above ``atol``."""
+    """Largest |onnxruntime - torch| / max(1, |torch|) over the batch sizes; raises
+    AssertionError above ``atol``. Relative beyond magnitude 1: float32 carries ~7 digits, so a
+    log-probability of -40 (a far-out random input to a discriminator) is exact only to ~1e-5.
+    """
     session = ort.InferenceSession(model_bytes, providers=["CPUExecutionProvider"])
     worst = 0.0
     for batch in batches:
@@ -85,7 +88,9 @@ def check_parity(
         expected = expected if isinstance(expected, tuple) else (expected,)
         feed = {name: x.numpy() for name, x in zip(input_names, inputs)}
         for got, want in zip(session.run(None, feed), expected):
-            diff = float(np.max(np.abs(got.astype(np.float64) - want.numpy().astype(np.float64))))
+            want = want.numpy().astype(np.float64)
+            diff = float(np.max(np.abs(got.astype(np.float64) - want) / np.maximum(1.0,
+                                                                              np.abs(want))))
             worst = max(worst, diff)
             if diff > atol:
                 raise AssertionError(f"ONNX parity failed at batch {batch}: max diff {diff:.3g}")

@@ -10,6 +10,7 @@ from evaluation.executors import run_chunks
 from evaluation.judge import NO_SKILL, TooFewReferences, TransductiveJudge, make_judge
 from evaluation.segments import ending_segment, segment_features, windows
 from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
+from skilllib import pretrained
 from skilllib.cli import main
 
 CENTRES = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [10.0, 10.0]])
@@ -271,7 +272,11 @@ def test_table1_quick_runs_from_the_shipped_library(tmp_path):
         (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
     assert all(c["trials"] == 12 for c in report["cells"])  # 12 ordered pairs x 1 trial
     lts = report["libraries"]["lts"]
-    assert lts["masters"] == {f"pendulum/lts@{lts['version']}": "pendulum/lts-master@1"}
+    [(skills, master)] = lts["masters"].items()  # the master trained on the judged version
+    assert skills == f"pendulum/lts@{lts['version']}"
+    lib = pretrained()
+    number = int(master.split("@")[1])
+    assert lib.manifest("pendulum/lts-master", number)["skills"]["version"] == lts["version"]
     assert set(report["judge_purity"]) == {f"pendulum/lts@{lts['version']}",
                                            f"pendulum/diayn@{report['libraries']['diayn']['version']}"}
     assert not (tmp_path / "t1" / "library").exists() or not any(

@@ -323,11 +323,12 @@ def test_error_hierarchy():
 
 def test_shipped_library_verifies_and_masters_match_their_skills():
     from meta import load_master
+    from skilllib.envs import ENVS
 
     lib = pretrained()
     names = lib.names()
     envs = sorted({name.split("/")[0] for name in names})
-    assert set(envs) == {"mountaincar", "pendulum", "cartpole", "halfcheetah"}
+    assert set(envs) == set(ENVS)
     for name in names:
         for version in lib.versions(name):
             assert lib.verify(name, version)["ok"]
@@ -335,6 +336,7 @@ def test_shipped_library_verifies_and_masters_match_their_skills():
         for alg in ("lts", "diayn"):
             skills = lib.load(f"{env}/{alg}", "stable")
             assert skills.manifest["env"]["key"] == env
+            assert skills.manifest["training"]["seed"] == 0
             master = load_master(lib, f"{env}/{alg}-master", "stable", skills)
-            assert master.mode == ("latent" if alg == "lts" else "weights")
-    assert lib.load("pendulum/lts").manifest["metrics"]["heldout_discriminator_accuracy"] >= 0.9
+            assert master.mode == ("path" if alg == "lts" else "weights")
+    assert lib.load("pendulum/lts").manifest["metrics"]["heldout_primitive_accuracy"] >= 0.95
