@@ -298,7 +298,7 @@ def test_references_are_whole_live_windows_and_fallen_trials_fail(published):
     live = rollouts.alive.sum(axis=2)  # (skill, episode) live steps
     expected = [int(sum(n // config.segment for n in live[i])) for i in range(4)]
     assert np.bincount(refs["labels"], minlength=4).tolist() == expected
-    assert refs["features"].shape == (sum(expected), 2)
+    assert refs["features"].shape == (sum(expected), 4)  # mean and std of angle and position
     chunk = make_chunks(str(lib.root), ("cartpole/lts", 1), "lts", None, 4, config,
                         controllers=("smooth",))[0]
     for record in run_trial_chunk(chunk):
