@@ -81,6 +81,22 @@ def main() -> None:
                   f"{m['within_skill_variance']:.3g} | {m['transition_calibration_error']:.3f} "
                   f"| {m['transition_largest_jump']:.3f} | {', '.join(misses) or '-'} |")
     print()
+    print("| masters pooled over seeds | trials | master % | smooth % | master - smooth | "
+          "libraries below the purity bar |")
+    print("|---|---|---|---|---|---|")
+    for name in masters:
+        rows = [lib.manifest(name, v) for v in lib.versions(name)]
+        rows = [r for r in rows if "success_pct" in r["metrics"]]
+        if not rows:
+            continue
+        trials = sum(r["metrics"]["trials"] for r in rows)
+        master = sum(r["metrics"]["success_pct"] * r["metrics"]["trials"] for r in rows) / trials
+        smooth = sum(r["metrics"]["smooth_success_pct"] * r["metrics"]["trials"]
+                     for r in rows) / trials
+        low = sum(r["metrics"]["judge_purity"] < 0.9 for r in rows)
+        print(f"| {name} ({len(rows)} seeds) | {trials} | {master:.1f} | {smooth:.1f} | "
+              f"{master - smooth:+.1f} | {low} of {len(rows)} |")
+    print()
     print("| master | skills | mode | decisions | train s | success % (held-out) | smooth % | "
           "master - smooth | final target posterior |")
     print("|---|---|---|---|---|---|---|---|---|")
