@@ -242,7 +242,7 @@ def test_pretrained_is_read_only(library):
     with pytest.raises(ReadOnlyLibraryError):
         lib.publish(exported, "pendulum/lts")
     shipped = sorted(str(p.parent.relative_to(lib.root)) for p in lib.root.glob("*/*/aliases.json"))
-    assert lib.names() == shipped and len(shipped) == 16
+    assert lib.names() == shipped and len(shipped) == 20  # 5 envs x (lts, diayn) x (skills, master)
 
 
 PUBLISH = """
