@@ -163,7 +163,7 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     assert 0 <= metrics["mean_final_target_posterior"] <= 1 and metrics["train_seconds"] > 0
     assert set(metrics["per_pair_success_pct"]) == {f"{i}->{j}" for i in range(4)
                                                     for j in range(4) if i != j}
-    assert [p["decisions"] for p in manifest["training"]["curve"]][0] == 0
+    assert manifest["training"]["curve"][0]["decisions"] == 0
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
                  str(lib.root), "--versions", "7"]) == 2
     assert "has no versions [7]" in capsys.readouterr().err

@@ -323,7 +323,7 @@ def test_ending_window_reward_by_hand(published):
     s = skills["pendulum"]
     env = SkillMetaEnv(s, TransitionTask(1, 3, warmup=4, window=10, reward="ending"), "path",
                        hold=7, horizon=30)
-    obs, info = env.reset(seed=2)
+    _, info = env.reset(seed=2)
     base = s.make_env(max_episode_steps=40)
     o, _ = base.reset(seed=info["base_seed"])
     for _ in range(4):
@@ -431,7 +431,7 @@ def test_pooled_lockstep_vec_env_matches_one_env_at_a_time(published, mode):
     assert all(info["pooled"] for info in vec.reset_infos)
     for _ in range(9):
         actions = np.stack([vec.action_space.sample() for _ in range(3)])
-        obs_v, rew_v, done_v, _ = vec.step(actions)
+        obs_v, rew_v, _, _ = vec.step(actions)
         for i, env in enumerate(singles):
             o, r, terminated, truncated, _ = env.step(actions[i])
             assert rew_v[i] == pytest.approx(r, rel=1e-4, abs=1e-4)
