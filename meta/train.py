@@ -142,8 +142,9 @@ class TransitionEvalCallback(BaseCallback):
         totals = np.zeros(self.episodes)
         final = np.zeros(self.episodes)
         ending: list[list[float]] = [[] for _ in range(self.episodes)]
+        steps = np.zeros(self.episodes, dtype=np.int64)  # control steps lived so far
         done = np.zeros(self.episodes, dtype=bool)
-        window = int(self.spec.get("window", config.hold))
+        window_start = config.horizon - int(self.spec.get("window", 0))
         while not done.all():
             obs, rewards, dones, infos = vec.step(act(obs))
             for e, info in enumerate(infos):
@@ -152,9 +153,9 @@ class TransitionEvalCallback(BaseCallback):
                 totals[e] += rewards[e]
                 if "target_posterior" in info:
                     final[e] = info["target_posterior"]
-                    began = obs[e][-1] * config.horizon - info["base_steps"]
-                    if began >= config.horizon - window - 1e-3:  # a decision in the window
+                    if steps[e] >= window_start:  # a decision that began in the window
                         ending[e].append(info["target_posterior"])
+                steps[e] += info["base_steps"]
             done |= dones
         vec.close()
         point = {"decisions": int(self.num_timesteps), "mean_reward": float(totals.mean())}

@@ -184,6 +184,7 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     assert [p["decisions"] for p in curve] == [0, 128, 256] == [p["decisions"]
                                                                for p in result.curve]
     assert all(0 <= p["mean_final_target_posterior"] <= 1 for p in curve)
+    assert all(0 <= p["mean_ending_target_posterior"] <= 1 for p in curve)
     assert all(p["mean_reward"] <= 0 for p in curve)  # log q summed over the ending window
     assert (tmp_path / mode / "pool.npz").is_file()
     version = lib.publish(tmp_path / mode, f"pendulum/master-{mode}")
