@@ -15,6 +15,8 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from skilllib.processes import die_with_parent
+
 __all__ = ["EXECUTORS", "run_chunks"]
 
 EXECUTORS = ("serial", "process", "ray")
@@ -35,7 +37,7 @@ def _process(fn: Callable, chunks: Sequence[Any], workers: int | None, address: 
     # spawn, not fork: onnxruntime and torch thread pools do not survive a fork
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(chunks)) or 1,
-                             mp_context=context) as pool:
+                             mp_context=context, initializer=die_with_parent) as pool:
         futures = {pool.submit(fn, chunk): index for index, chunk in enumerate(chunks)}
         out: list[Any] = [None] * len(chunks)
         for future in as_completed(futures):

@@ -181,6 +181,7 @@ def ship_masters(args: argparse.Namespace) -> int:
     from concurrent.futures import ProcessPoolExecutor
 
     from skilllib.cli.usage import UsageError
+    from skilllib.processes import die_with_parent
 
     if args.jobs < 1 or args.steps < 1 or args.trials < 1:
         raise UsageError(f"--jobs, --steps and --trials must be >= 1, got {args.jobs}, "
@@ -215,7 +216,7 @@ def ship_masters(args: argparse.Namespace) -> int:
               f"each, {args.jobs} at a time", file=sys.stderr, flush=True)
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(args.jobs, len(versions)),
-                                 mp_context=context) as pool:
+                                 mp_context=context, initializer=die_with_parent) as pool:
             futures = [pool.submit(train_and_measure_master, str(args.library), [name, v],
                                    args.algo, args.steps, args.seed, args.trials, str(outs[v]))
                        for v in versions]

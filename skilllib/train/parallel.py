@@ -13,14 +13,17 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from skilllib.processes import die_with_parent
 from skilllib.train.config import SkillConfig
 
 __all__ = ["train_one", "train_seeds"]
 
 
-def _one_thread() -> None:
+def _worker_init() -> None:
+    """A training worker: one torch thread, and it ends when its parent does."""
     import torch
 
+    die_with_parent()
     torch.set_num_threads(1)
 
 
@@ -69,7 +72,7 @@ def train_seeds(configs: list[SkillConfig], run_dirs: list[str | Path | None], j
     # spawn, not fork: torch's thread pools do not survive a fork
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context,
-                             initializer=_one_thread) as pool:
+                             initializer=_worker_init) as pool:
         futures = {pool.submit(train_one, config_json, run_dir): index
                    for index, (config_json, run_dir) in enumerate(tasks)}
         for future in as_completed(futures):
