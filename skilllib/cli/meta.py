@@ -163,14 +163,13 @@ def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str
     lib = SkillLibrary(library_root, read_only=True)
     skills = lib.load(skills_ref[0], skills_ref[1])
     began = time.perf_counter()
-    result = train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], steps=steps,
-                        seed=seed, out_dir=out, eval_every=max(512, steps // 10),
-                        eval_episodes=16)
+    train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], steps=steps, seed=seed,
+               out_dir=out, eval_every=max(512, steps // 10), eval_episodes=16)
     seconds = time.perf_counter() - began
     figures = master_figures(library_root, (skills.name, skills.version), algorithm, out,
                              n_trials=trials)
-    return {"version": skills.version, "train_seconds": seconds, "figures": figures,
-            "curve": result.curve}
+    # the learning curve is in the export's training.curve already
+    return {"version": skills.version, "train_seconds": seconds, "figures": figures}
 
 
 def ship_masters(args: argparse.Namespace) -> int:
