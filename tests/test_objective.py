@@ -192,3 +192,30 @@ def test_reward_shift_is_added_to_every_reward():
     shifted = _objective(relabel_fraction=0.0, reward_shift=1.5)
     batch = _batch(64, _one_hot(64))
     torch.testing.assert_close(shifted.apply(batch).rewards, plain.apply(batch).rewards + 1.5)
+
+
+def test_input_noise_perturbs_what_the_discriminator_sees_in_training_only():
+    batch = _batch(256, _one_hot(256))
+    plain, noisy = _objective(relabel_fraction=0.0), _objective(relabel_fraction=0.0,
+                                                                input_noise=0.5)
+    state, z = plain.split(batch.next_observations)
+    # the noisy update and reward are those of the plain discriminator on s' + 0.5 ε, with ε
+    # drawn from the objective's own generator (what checkpoints keep)
+    eps = np.random.default_rng([3, 0x0B1])
+    eps.random(256)  # relabel's draw of which rows to relabel comes first
+    moved = state + 0.5 * torch.from_numpy(eps.standard_normal((256, OBS), dtype=np.float32))
+    expected_reward = REWARDS["kl"](plain.discriminator(moved).detach(), z, 1.0).reshape(-1, 1)
+    expected = _expected_step(plain.discriminator, 5e-4, moved, z)
+    out = noisy.apply(batch)
+    torch.testing.assert_close(out.rewards, expected_reward)
+    for key, value in noisy.discriminator.state_dict().items():
+        torch.testing.assert_close(value, expected[key], atol=1e-6, rtol=1e-5)
+    # the module itself (what export traces) stays noise-free
+    torch.testing.assert_close(noisy.discriminator(state), noisy.discriminator(state))
+    assert not torch.equal(plain.apply(batch).rewards, out.rewards)
+
+
+def test_input_noise_must_be_a_finite_non_negative_number():
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="input_noise"):
+            _objective(input_noise=bad)

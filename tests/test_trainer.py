@@ -156,7 +156,8 @@ def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
 @pytest.mark.parametrize("field, value, needle", [
     ("ent_coef", "-1", "ent_coef"), ("ent_coef", "hot", "ent_coef"),
     ("ent_coef", "auto_0", "ent_coef"), ("disc_norm", "zscore", "disc_norm"),
-    ("disc_dims", (1, 1), "distinct"),
+    ("disc_dims", (1, 1), "distinct"), ("disc_noise", -0.5, "disc_noise"),
+    ("disc_noise", float("inf"), "disc_noise"),
 ])
 def test_bad_new_config_fields(tiny, field, value, needle):
     with pytest.raises(ValueError, match=needle):
@@ -166,3 +167,18 @@ def test_bad_new_config_fields(tiny, field, value, needle):
 def test_disc_dims_outside_the_observation_are_refused(tiny):
     with pytest.raises(ValueError, match="do not fit obs_dim=3"):
         SkillTrainer(tiny(env="pendulum", disc_dims=(0, 5)))
+
+
+def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tmp_path):
+    config = tiny(env="pendulum", total_steps=400, disc_noise=0.3)
+    whole = SkillTrainer(config)
+    whole.train()
+    first = SkillTrainer(config, run_dir=tmp_path / "run")
+    first.train(steps=200)
+    resumed = SkillTrainer.resume(tmp_path / "run")
+    resumed.train()
+    for a, b in zip(_params(whole), _params(resumed)):
+        torch.testing.assert_close(a, b, atol=1e-6, rtol=1e-5)
+    plain = SkillTrainer(tiny(env="pendulum", total_steps=400))
+    plain.train()
+    assert not all(torch.equal(a, b) for a, b in zip(_params(whole), _params(plain)))

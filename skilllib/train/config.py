@@ -60,6 +60,10 @@ class SkillConfig:
     disc_norm: str = "none"
     """discriminator input normalisation: none, bounds (the observation space's finite bounds
     to [-1, 1]) or warmup (mean and std of the states collected before learning starts)"""
+    disc_noise: float = 0.0
+    """std of Gaussian noise added to the discriminator's (normalised) input in training, in its
+    update and in the reward, never in an exported graph: states closer than about this far
+    cannot be told apart, so the skills must spread further (0: none, the paper)"""
     ent_coef: str = "auto"
     """SAC entropy coefficient α_SAC: auto (learned to a target entropy, SB3's), auto_X (learned
     from X) or a fixed number such as 0.1"""
@@ -127,6 +131,8 @@ class SkillConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not math.isfinite(self.reward_shift):
             raise ValueError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
+        if not (self.disc_noise >= 0 and math.isfinite(self.disc_noise)):
+            raise ValueError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):

@@ -90,11 +90,16 @@ class SkillObjective:
         seed: int = 0,
         fit_normalisation: bool = False,
         reward_shift: float = 0.0,
+        input_noise: float = 0.0,
     ):
         self.discriminator = discriminator
         # normalise the discriminator's input by the states collected before learning starts
         self.fit_normalisation = bool(fit_normalisation)
         self.reward_shift = float(reward_shift)
+        # Gaussian noise on the discriminator's normalised input, in training only
+        self.input_noise = float(input_noise)
+        if not (self.input_noise >= 0 and np.isfinite(self.input_noise)):
+            raise ValueError(f"input_noise must be a finite number >= 0, got {input_noise!r}")
         self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr, fused=True)
         self._step = FusedAdamStep(self.optimizer)
         self._layers = linears(discriminator.net)
@@ -153,8 +158,12 @@ class SkillObjective:
                                              np.maximum(values.std(axis=0), 1e-3))
 
     def _forward(self, state: torch.Tensor):
-        logits, inputs = linear_stack_forward(self._layers, self.discriminator.features(state),
-                                              relu_last=False)
+        x = self.discriminator.features(state)
+        if self.input_noise:
+            # drawn from the objective's generator, which checkpoints keep (exact resume)
+            noise = self.rng.standard_normal(tuple(x.shape), dtype=np.float32)
+            x = x + torch.from_numpy(noise).mul_(self.input_noise)
+        logits, inputs = linear_stack_forward(self._layers, x, relu_last=False)
         return torch.log_softmax(logits, dim=-1), logits, inputs
 
     def update_discriminator(self, state: torch.Tensor, z: torch.Tensor, forward=None) -> None:
