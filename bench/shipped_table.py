@@ -1,28 +1,33 @@
 """Tabulate the figures in every shipped manifest: one markdown row per library version.
 
-    python bench/shipped_table.py [--library PATH] [--curves ENV --png docs/master_curves.png]
+    python bench/shipped_table.py [--library PATH] [--rejudge] [--curves ENV --png PNG]
 
 Skill rows: seed, env steps, wall seconds, held-out primitive accuracy, judge purity, diversity,
 transition calibration and largest jump, static primitives and the shipping bar's misses
 (accuracy >= 0.95, purity >= 0.9, no static primitive, HalfCheetah moving, LTS calibration
 <= 0.1 and jump <= 0.2). Master rows: the held-out Table 1 success beside smooth's, final target
-posterior and training seconds. Reads manifests only (no rollouts). With ``--curves ENV``
-also draws the learning curves of that env's masters to ``--png``.
+posterior and training seconds. Reads manifests only (no rollouts), except with ``--rejudge``:
+then every skill version judged by an older judge protocol than today's
+(``evaluation.judge.JUDGE_PROTOCOL``) has its reference purity measured again with today's
+judge (the same references as ``skilllib ship``), shown beside the manifest's and used for the
+misses. With ``--curves ENV`` also draws the learning curves of that env's masters to ``--png``.
 """
 
 from __future__ import annotations
 
 import argparse
 
+from evaluation.judge import JUDGE_PROTOCOL
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 
 
-def skill_misses(env: str, algorithm: str, m: dict) -> list[str]:
-    """The shipping bar's misses of one skill manifest's metrics."""
+def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None) -> list[str]:
+    """The shipping bar's misses of one skill manifest's metrics (``purity`` overrides the
+    manifest's judge purity)."""
     misses = []
     if m["heldout_primitive_accuracy"] < 0.95:
         misses.append("accuracy")
-    if m["judge_purity"] < 0.9:
+    if (m["judge_purity"] if purity is None else purity) < 0.9:
         misses.append("purity")
     if m["static_primitives"]:
         misses.append(f"static {m['static_primitives']}")
@@ -41,11 +46,24 @@ def skill_misses(env: str, algorithm: str, m: dict) -> list[str]:
     return misses
 
 
+def _purity_now(lib: SkillLibrary, name: str, version: int) -> float:
+    """The reference purity of a skill version under today's judge, as ``skilllib ship``
+    measures it."""
+    from evaluation.library_quality import reference_purity
+    from evaluation.transition import TrialConfig, reference_segments
+
+    skills = lib.load(name, version)
+    refs = reference_segments(skills, TrialConfig(reference_episodes=20))
+    return reference_purity(refs, skills.num_skills)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--library", default=str(PRETRAINED_ROOT))
     parser.add_argument("--curves", metavar="ENV", help="draw this env's master curves")
     parser.add_argument("--png", default="docs/master_curves.png")
+    parser.add_argument("--rejudge", action="store_true",
+                        help="measure the purity of older-protocol versions with today's judge")
     args = parser.parse_args()
     lib = SkillLibrary(args.library, read_only=True)
     if args.curves:
@@ -57,8 +75,8 @@ def main() -> None:
                    if n.startswith(f"{args.curves}/") and n.endswith("-master")
                    for v in lib.versions(n) if "curve" in lib.manifest(n, v)["training"]}
         master_curves(masters, Path(args.png))
-    print("| library | seed | env steps | wall s | held-out acc | judge purity | between / "
-          "within var | calibration | largest jump | misses |")
+    print("| library | seed | env steps | wall s | held-out acc | judge purity (protocol) | "
+          "between / within var | calibration | largest jump | misses |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     masters = []
     for name in lib.names():
@@ -74,10 +92,15 @@ def main() -> None:
                       f"{manifest['training']['steps']} | | | | | | | not shipped by "
                       f"`skilllib ship` (no figures) |")
                 continue
-            misses = skill_misses(env, algorithm, m)
+            protocol = m.get("judge_protocol", 1)
+            purity, shown = None, f"{m['judge_purity']:.3f} ({protocol})"
+            if args.rejudge and protocol < JUDGE_PROTOCOL:
+                purity = _purity_now(lib, name, version)
+                shown += f" → {purity:.3f} ({JUDGE_PROTOCOL})"
+            misses = skill_misses(env, algorithm, m, purity)
             print(f"| {name}@{version} | {manifest['training']['seed']} | {m['env_steps']} | "
                   f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "
-                  f"{m['judge_purity']:.3f} | {m['between_skill_variance']:.3g} / "
+                  f"{shown} | {m['between_skill_variance']:.3g} / "
                   f"{m['within_skill_variance']:.3g} | {m['transition_calibration_error']:.3f} "
                   f"| {m['transition_largest_jump']:.3f} | {', '.join(misses) or '-'} |")
     print()

@@ -17,7 +17,7 @@ import numpy as np
 
 from evaluation.diversity import diversity, transition_curve, wilson_interval
 from evaluation.executors import run_chunks
-from evaluation.judge import NO_SKILL, TooFewReferences, make_judge
+from evaluation.judge import JUDGE_PROTOCOL, NO_SKILL, TooFewReferences, make_judge
 from evaluation.paper import PAPER_TABLE1
 from evaluation.transition import (
     CONTROLLERS,
@@ -270,6 +270,7 @@ def evaluate(
         "cells": cells,
         "ablation_cells": ablation,
         "judge_purity": purity,
+        "judge_protocol": JUDGE_PROTOCOL,
         "diversity": div,
         "transition_curves": curves,
         "transition_shares": shares,

@@ -2,8 +2,13 @@
 
 :class:`SpectralJudge` (the default) is inductive: ``fit`` clusters the references alone
 (segments of each primitive skill run alone) with sklearn ``SpectralClustering`` on a sparse
-k-nearest-neighbours affinity, features standardised by the references' mean and std, into
-``N + n_other`` clusters. A cluster maps to the skill holding the majority of its references if
+k-nearest-neighbours affinity into ``N + n_other`` clusters. Distances are measured in units of
+a skill's own spread: each feature is centred by the references' mean and scaled by its pooled
+within-skill std (a diagonal Fisher metric), so a feature that is the same noise for every
+skill weighs no more than its noise, where scaling by its overall std would make it weigh as
+much as the features that tell the skills apart. The clustering breaks ties between references
+that (nearly) coincide, a static skill's, with a seeded jitter of ``TIE_JITTER`` (in those
+units): the k-NN graph that float noise draws among them would otherwise split such a skill. A cluster maps to the skill holding the majority of its references if
 it holds at least ``min_reference_share`` of that skill's references, otherwise to -1; a skill
 may own several clusters (forcing N + 1 clusters on N separated skills splits one). Purity, the
 share of references whose cluster maps to their own skill, is fixed here, before any trial.
@@ -26,11 +31,16 @@ import numpy as np
 from sklearn.cluster import SpectralClustering
 from sklearn.neighbors import NearestNeighbors
 
-__all__ = ["JUDGES", "NO_SKILL", "SpectralJudge", "TooFewReferences", "TransductiveJudge",
+__all__ = ["JUDGES", "JUDGE_PROTOCOL", "NO_SKILL", "SpectralJudge", "TooFewReferences", "TransductiveJudge",
            "make_judge"]
 
 NO_SKILL = -1
+# recorded beside every judged figure; manifests without it were judged by protocol 1 (features
+# scaled by their overall std, no tie-breaking), before round 4
+JUDGE_PROTOCOL = 2
 MIN_RADIUS = 1e-6  # in standardised feature units
+TIE_JITTER = 1e-6  # in standardised feature units, for the clustering only
+MAX_AMPLIFY = 1e3  # a feature's within-skill std counts as at least its overall std / this
 
 
 class TooFewReferences(ValueError):
@@ -70,13 +80,21 @@ class _ClusteredReferences:
         self.missing_skills = sorted(set(range(self.n_skills)) - set(y.tolist()))
         self.mean_ = x.mean(axis=0)
         std = x.std(axis=0)
-        self.scale_ = np.where(std > 1e-12, std, 1.0)
+        # pooled within-skill std: sqrt of the mean squared deviation from one's skill's mean
+        skills = np.unique(y)
+        centres = np.zeros((self.n_skills, x.shape[1]))
+        centres[skills] = np.stack([x[y == s].mean(axis=0) for s in skills])
+        within = np.sqrt(np.mean((x - centres[y]) ** 2, axis=0))
+        scale = np.maximum(within, std / MAX_AMPLIFY)
+        self.scale_ = np.where(scale > 1e-12, scale, 1.0)
         self.references_, self.reference_labels_ = x, y
 
     def _standardise(self, x: np.ndarray) -> np.ndarray:
         return (x - self.mean_) / self.scale_
 
     def _cluster(self, x: np.ndarray) -> np.ndarray:
+        # ties between (nearly) coinciding rows broken at random, the same for the same seed
+        x = x + np.random.default_rng(self.random_state).normal(scale=TIE_JITTER, size=x.shape)
         model = SpectralClustering(
             n_clusters=self.n_skills + self.n_other,
             affinity="nearest_neighbors", n_neighbors=min(self.n_neighbors, len(x) - 1),

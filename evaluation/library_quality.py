@@ -21,13 +21,21 @@ from typing import Any
 import numpy as np
 
 from evaluation.diversity import diversity
-from evaluation.judge import SpectralJudge, TooFewReferences
+from evaluation.judge import JUDGE_PROTOCOL, SpectralJudge, TooFewReferences
 from evaluation.transition import TrialConfig, reference_segments
 from skilllib.quality import primitive_accuracy, transition_quality
 
-__all__ = ["STATIC_STD", "library_figures"]
+__all__ = ["STATIC_STD", "library_figures", "reference_purity"]
 
 STATIC_STD = 1e-3  # a feature whose std over the judged window is below this does not move
+
+
+def reference_purity(refs: dict[str, Any], n_skills: int) -> float:
+    """The judge's purity on references (``reference_segments``); 0 where there are too few."""
+    try:
+        return float(SpectralJudge(n_skills).fit(refs["features"], refs["labels"]).purity)
+    except TooFewReferences:
+        return 0.0
 
 
 def library_figures(skills, config: TrialConfig | None = None,
@@ -40,10 +48,7 @@ def library_figures(skills, config: TrialConfig | None = None,
                                   episodes=heldout_episodes, horizon=horizon)
     shares = transition_quality(skills.act, skills.discriminate, env, n, horizon=horizon)
     refs = reference_segments(skills, config)
-    try:
-        purity = float(SpectralJudge(n).fit(refs["features"], refs["labels"]).purity)
-    except TooFewReferences:
-        purity = 0.0
+    purity = reference_purity(refs, n)
     div = diversity(refs["feature_values"])
     movement = []
     for values in refs["feature_values"]:
@@ -58,6 +63,7 @@ def library_figures(skills, config: TrialConfig | None = None,
         "heldout_per_skill_accuracy": accuracy["per_skill_accuracy"],
         "heldout_episodes": heldout_episodes,
         "judge_purity": purity,
+        "judge_protocol": JUDGE_PROTOCOL,
         "judge_references": int(len(refs["labels"])),
         "between_skill_variance": div["between_skill_variance"],
         "within_skill_variance": div["within_skill_variance"],

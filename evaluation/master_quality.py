@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.evaluate import judged_cells
+from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.transition import TrialConfig, make_chunks, reference_segments, run_trial_chunk
 from skilllib.store import SkillLibrary
 
@@ -56,5 +57,6 @@ def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algori
         "smooth_success_pct": smooth["success_pct"],
         "smooth_mean_final_target_posterior": smooth["mean_final_target_posterior"],
         "judge_purity": purity[label],
+        "judge_protocol": JUDGE_PROTOCOL,
         "trial_seed": config.seed,
     }

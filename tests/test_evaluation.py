@@ -1,5 +1,6 @@
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -331,3 +332,29 @@ def test_versions_all_pools_every_seed_of_a_library(two_libraries, trained, tmp_
         assert set(cell["judge_purity"]) == set(cell["per_library_pct"])
     assert set(report["references"]) == {f"pendulum/lts@{v}" for v in versions} | {
         "pendulum/diayn@1"}
+
+
+def test_judge_keeps_a_static_skill_in_one_cluster_on_real_references():
+    # the references of a shipped Pendulum DIAYN library (round 3, seed 0) whose primitive 1
+    # holds still: its 200 segments differ by less than 2e-6 (float noise), episode by episode,
+    # and the k-NN graph that noise draws split the skill and merged two others (purity 0.85)
+    data = np.load(Path(__file__).parent / "data" / "pendulum_diayn2_references.npz")
+    refs, labels = data["features"], data["labels"]
+    assert np.ptp(refs[labels == 1], axis=0).max() < 1e-5
+    judge = SpectralJudge(4).fit(refs, labels)
+    assert judge.purity == 1.0
+    assert set(judge.cluster_to_skill.tolist()) == {0, 1, 2, 3}
+
+
+def test_judge_measures_distances_in_units_of_a_skills_own_spread():
+    # four skills that hold different places (dim 0, tight) beside a feature that is the same
+    # noise for all (dim 1): standardised by its overall std, the noise would weigh as much as
+    # the places; in units of the within-skill spread the places separate
+    rng = np.random.default_rng(3)
+    places = np.repeat([-0.12, -0.04, 0.0, 0.06], 200)
+    refs = np.stack([places + 0.003 * rng.normal(size=800), rng.normal(size=800)], axis=1)
+    labels = np.repeat(np.arange(4), 200)
+    judge = SpectralJudge(4).fit(refs, labels)
+    assert judge.purity == 1.0
+    np.testing.assert_allclose(judge.scale_, [0.003, 1.0], rtol=0.1)
+    assert np.all(judge.label(np.array([[0.03, 0.0]])) == NO_SKILL)  # between two places
