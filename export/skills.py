@@ -61,8 +61,16 @@ def _graphs(trainer) -> tuple[torch.nn.Module, list[str], torch.nn.Module]:
 
 
 def _example(trainer, batch: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Parity inputs: observations inside the env's bounds where it has finite ones (uniform),
+    standard normal elsewhere; latents from a flat Dirichlet."""
     rng = np.random.default_rng(seed)
-    obs = rng.normal(size=(batch, trainer.obs_dim)).astype(np.float32)
+    obs = rng.normal(size=(batch, trainer.obs_dim))
+    space = trainer.env.observation_space  # concat(s, z): the first obs_dim are the state's
+    low = np.asarray(space.low, np.float64)[: trainer.obs_dim]
+    high = np.asarray(space.high, np.float64)[: trainer.obs_dim]
+    bounded = np.isfinite(low) & np.isfinite(high) & (high > low)
+    obs[:, bounded] = rng.uniform(low[bounded], high[bounded], size=(batch, int(bounded.sum())))
+    obs = obs.astype(np.float32)
     z = rng.dirichlet(np.ones(trainer.config.n_skills), size=batch).astype(np.float32)
     return torch.from_numpy(obs), torch.from_numpy(z)
 

@@ -31,6 +31,25 @@ def test_onnx_parity_every_env(trained, env):
     assert session.get_inputs()[0].shape[0] == "batch"
 
 
+@pytest.mark.parametrize("env", ["mountaincar", "cartpole"])
+def test_parity_inputs_lie_inside_the_observation_bounds(trained, env):
+    # a velocity of 1 is 14 times MountainCar's range: off-distribution inputs made float32's
+    # rounding, not the export, fail the check
+    trainer, _ = trained(env)
+    obs, z = _example(trainer, 4096, 0)
+    space = trainer.env.observation_space
+    low, high = space.low[: trainer.obs_dim], space.high[: trainer.obs_dim]
+    bounded = np.isfinite(low) & np.isfinite(high)
+    assert bounded.any()
+    x = obs.numpy()
+    assert ((x >= low) & (x <= high))[:, bounded].all()
+    # spread over the bounds, and standard normal where there are none (CartPole's velocities)
+    np.testing.assert_allclose(x[:, bounded].std(axis=0), (high - low)[bounded] / 12 ** 0.5,
+                               rtol=0.05)
+    np.testing.assert_allclose(x[:, ~bounded].std(axis=0), 1.0, rtol=0.05)
+    np.testing.assert_allclose(z.sum(dim=1).numpy(), 1.0, rtol=1e-5)
+
+
 @pytest.mark.parametrize("env", ["pendulum", "halfcheetah", "cartpole", "mountaincar"])
 def test_onnx_action_matches_sb3_predict(trained, env):
     trainer, out = trained(env)
