@@ -29,6 +29,7 @@ from meta.pool import WarmStartPool
 from meta.tasks import Task, TransitionTask, task_from_dict
 from meta.vec_env import SkillMetaVecEnv
 from skilllib.seeding import seed_everything
+from skilllib.train.metrics import folderless_logger
 
 __all__ = ["POOL_SEED", "MetaConfig", "TransitionEvalCallback", "build_pool", "make_meta_vec_env",
            "train_meta"]
@@ -222,6 +223,8 @@ def train_meta(
         tensorboard_log=None if out is None else str(out / "tb"), seed=config.seed,
         verbose=verbose, device="cpu",
     )
+    if out is None:
+        model.set_logger(folderless_logger(verbose))
     callback = None
     if config.eval_every:
         callback = TransitionEvalCallback(skills, task, config, config.eval_every,

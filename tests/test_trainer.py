@@ -182,3 +182,11 @@ def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tm
     plain = SkillTrainer(tiny(env="pendulum", total_steps=400))
     plain.train()
     assert not all(torch.equal(a, b) for a, b in zip(_params(whole), _params(plain)))
+
+
+def test_training_without_tensorboard_leaves_no_sb3_folder_in_tmp(tiny, tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    SkillTrainer(tiny(env="pendulum", tensorboard=False)).train()
+    assert not list(tmp_path.glob("SB3-*"))

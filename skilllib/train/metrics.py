@@ -8,7 +8,18 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["LogAtDump", "MetricSums", "flush_hook_metrics"]
+__all__ = ["LogAtDump", "MetricSums", "flush_hook_metrics", "folderless_logger"]
+
+
+def folderless_logger(verbose: int = 0):
+    """An SB3 logger that writes nowhere but stdout (when ``verbose``): without TensorBoard,
+    SB3 configures its own logger on every ``learn()`` with an empty ``/tmp/SB3-<date>``
+    folder, one left behind per training."""
+    import sys
+
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    return Logger(None, [HumanOutputFormat(sys.stdout)] if verbose else [])
 
 
 class MetricSums:

@@ -26,6 +26,7 @@ from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
 from skilllib.train.config import CONFIG_FILE, SkillConfig
 from skilllib.train.discrete_sac import FastDiscreteSAC
 from skilllib.train.discriminator import Discriminator
+from skilllib.train.metrics import folderless_logger
 from skilllib.train.objective import SkillObjective, SkillReplayBuffer
 from skilllib.train.sac import FastSAC
 
@@ -125,6 +126,8 @@ class SkillTrainer:
             input_noise=config.disc_noise,
         )
         self.model.replay_buffer.batch_hook = self.objective
+        if tb is None:
+            self.model.set_logger(folderless_logger(verbose))
 
     @property
     def disc_dims(self) -> list[int]:
