@@ -6,9 +6,10 @@ k-nearest-neighbours affinity into ``N + n_other`` clusters. Distances are measu
 a skill's own spread: each feature is centred by the references' mean and scaled by its pooled
 within-skill std (a diagonal Fisher metric), so a feature that is the same noise for every
 skill weighs no more than its noise, where scaling by its overall std would make it weigh as
-much as the features that tell the skills apart. The clustering breaks ties between references
-that (nearly) coincide, a static skill's, with a seeded jitter of ``TIE_JITTER`` (in those
-units): the k-NN graph that float noise draws among them would otherwise split such a skill. A cluster maps to the skill holding the majority of its references if
+much as the features that tell the skills apart. The clustering adds a seeded jitter of
+``TIE_JITTER`` (a hundredth of a skill's own spread) to the references: a static skill's
+references (nearly) coincide, and the k-NN graph that their float-level differences draw
+(episodes settling 1e-5 apart) would otherwise split such a skill and merge two others. A cluster maps to the skill holding the majority of its references if
 it holds at least ``min_reference_share`` of that skill's references, otherwise to -1; a skill
 may own several clusters (forcing N + 1 clusters on N separated skills splits one). Purity, the
 share of references whose cluster maps to their own skill, is fixed here, before any trial.
@@ -39,7 +40,7 @@ NO_SKILL = -1
 # scaled by their overall std, no tie-breaking), before round 4
 JUDGE_PROTOCOL = 2
 MIN_RADIUS = 1e-6  # in standardised feature units
-TIE_JITTER = 1e-6  # in standardised feature units, for the clustering only
+TIE_JITTER = 1e-2  # in within-skill std units: finer structure than this is not a skill's
 MAX_AMPLIFY = 1e3  # a feature's within-skill std counts as at least its overall std / this
 
 

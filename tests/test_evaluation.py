@@ -334,13 +334,18 @@ def test_versions_all_pools_every_seed_of_a_library(two_libraries, trained, tmp_
         "pendulum/diayn@1"}
 
 
-def test_judge_keeps_a_static_skill_in_one_cluster_on_real_references():
-    # the references of a shipped Pendulum DIAYN library (round 3, seed 0) whose primitive 1
-    # holds still: its 200 segments differ by less than 2e-6 (float noise), episode by episode,
-    # and the k-NN graph that noise draws split the skill and merged two others (purity 0.85)
-    data = np.load(Path(__file__).parent / "data" / "pendulum_diayn2_references.npz")
+@pytest.mark.parametrize("fixture, static", [("pendulum_diayn2_references.npz", [1]),
+                                             ("pendulum_lts4_references.npz", [1, 3])])
+def test_judge_keeps_a_static_skill_in_one_cluster_on_real_references(fixture, static):
+    # references of shipped Pendulum libraries (round 3: DIAYN seed 0, LTS seed 2 as table1
+    # --quick drew them, rounded as its report stores them) whose static primitives' segments
+    # differ by < 1e-4 (episodes settling apart); the k-NN graph those differences draw split
+    # such a skill and merged two others (purity 0.85 and 0.87 with the protocol-1 judge, the
+    # second with a jitter of 1e-6 too)
+    data = np.load(Path(__file__).parent / "data" / fixture)
     refs, labels = data["features"], data["labels"]
-    assert np.ptp(refs[labels == 1], axis=0).max() < 1e-5
+    for skill in static:
+        assert np.ptp(refs[labels == skill], axis=0).max() < 1e-4
     judge = SpectralJudge(4).fit(refs, labels)
     assert judge.purity == 1.0
     assert set(judge.cluster_to_skill.tolist()) == {0, 1, 2, 3}
