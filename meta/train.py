@@ -15,6 +15,7 @@ posterior and ending-window target posterior go to TensorBoard (``eval/``) and t
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.vec_env import VecMonitor
 
 from meta.envs import MODES, OBSERVATION, SkillMetaEnv
@@ -29,7 +31,6 @@ from meta.pool import WarmStartPool
 from meta.tasks import Task, TransitionTask, task_from_dict
 from meta.vec_env import SkillMetaVecEnv
 from skilllib.seeding import seed_everything
-from skilllib.train.metrics import folderless_logger
 
 __all__ = ["POOL_SEED", "MetaConfig", "TransitionEvalCallback", "build_pool", "make_meta_vec_env",
            "train_meta"]
@@ -223,8 +224,8 @@ def train_meta(
         tensorboard_log=None if out is None else str(out / "tb"), seed=config.seed,
         verbose=verbose, device="cpu",
     )
-    if out is None:
-        model.set_logger(folderless_logger(verbose))
+    if out is None:  # SB3's own logger would leave an empty /tmp/SB3-<date> folder behind
+        model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)] if verbose else []))
     callback = None
     if config.eval_every:
         callback = TransitionEvalCallback(skills, task, config, config.eval_every,

@@ -477,3 +477,13 @@ def test_arrive_runs_the_target_primitive_through_the_ending_window(published, m
             # decisions at control steps 0 and 5 are the controller's; 10 and 15 lie in the window
             want = target if arrive and step >= 2 else chosen
             np.testing.assert_allclose(value, want, atol=1e-6)
+
+
+def test_meta_training_without_a_folder_leaves_no_sb3_folder_in_tmp(published, tmp_path,
+                                                                   monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    train_meta(published[1]["pendulum"], TransitionTask(warmup=0, window=10), steps=64,
+               n_envs=1, n_steps=64, batch_size=64, n_epochs=1, hold=10, horizon=20)
+    assert not list(tmp_path.glob("SB3-*"))
