@@ -194,6 +194,13 @@ def test_reward_shift_is_added_to_every_reward():
     torch.testing.assert_close(shifted.apply(batch).rewards, plain.apply(batch).rewards + 1.5)
 
 
+def test_reward_scale_multiplies_every_reward_before_the_shift():
+    plain = _objective(relabel_fraction=0.0)
+    scaled = _objective(relabel_fraction=0.0, reward_scale=4.0, reward_shift=1.0)
+    batch = _batch(64, _one_hot(64))
+    torch.testing.assert_close(scaled.apply(batch).rewards, 4.0 * plain.apply(batch).rewards + 1)
+
+
 def test_input_noise_perturbs_what_the_discriminator_sees_in_training_only():
     batch = _batch(256, _one_hot(256))
     plain, noisy = _objective(relabel_fraction=0.0), _objective(relabel_fraction=0.0,

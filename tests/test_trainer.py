@@ -157,7 +157,8 @@ def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
     ("ent_coef", "-1", "ent_coef"), ("ent_coef", "hot", "ent_coef"),
     ("ent_coef", "auto_0", "ent_coef"), ("disc_norm", "zscore", "disc_norm"),
     ("disc_dims", (1, 1), "distinct"), ("disc_noise", -0.5, "disc_noise"),
-    ("disc_noise", float("inf"), "disc_noise"),
+    ("disc_noise", float("inf"), "disc_noise"), ("reward_scale", 0.0, "reward_scale"),
+    ("reward_scale", float("nan"), "reward_scale"),
 ])
 def test_bad_new_config_fields(tiny, field, value, needle):
     with pytest.raises(ValueError, match=needle):
@@ -190,3 +191,8 @@ def test_training_without_tensorboard_leaves_no_sb3_folder_in_tmp(tiny, tmp_path
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     SkillTrainer(tiny(env="pendulum", tensorboard=False)).train()
     assert not list(tmp_path.glob("SB3-*"))
+
+
+def test_reward_scale_and_noise_reach_the_objective(tiny):
+    trainer = SkillTrainer(tiny(env="cartpole", reward_scale=3.0, disc_noise=0.2))
+    assert trainer.objective.reward_scale == 3.0 and trainer.objective.input_noise == 0.2

@@ -46,6 +46,9 @@ class SkillConfig:
     reward_shift: float = 0.0
     """a constant added to every intrinsic reward: an alive bonus where an episode can end early
     (a falling CartPole), so that living longer pays; 0 is the paper's reward"""
+    reward_scale: float = 1.0
+    """a factor on every intrinsic reward (before ``reward_shift``): with a learned entropy
+    coefficient it changes the Q scale the entropy target is met at; 1 is the paper's reward"""
     relabel_fraction: float = 0.5
     """share of every sampled batch whose latent is redrawn from p_z (hindsight relabelling)"""
     disc_updates: int = 1
@@ -129,6 +132,8 @@ class SkillConfig:
         for name in ("hidden", "disc_hidden", "learning_starts", "checkpoint_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not (self.reward_scale > 0 and math.isfinite(self.reward_scale)):
+            raise ValueError(f"reward_scale must be a finite number > 0, got {self.reward_scale!r}")
         if not math.isfinite(self.reward_shift):
             raise ValueError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
         if not (self.disc_noise >= 0 and math.isfinite(self.disc_noise)):

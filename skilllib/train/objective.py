@@ -91,11 +91,13 @@ class SkillObjective:
         fit_normalisation: bool = False,
         reward_shift: float = 0.0,
         input_noise: float = 0.0,
+        reward_scale: float = 1.0,
     ):
         self.discriminator = discriminator
         # normalise the discriminator's input by the states collected before learning starts
         self.fit_normalisation = bool(fit_normalisation)
         self.reward_shift = float(reward_shift)
+        self.reward_scale = float(reward_scale)
         # Gaussian noise on the discriminator's normalised input, in training only
         self.input_noise = float(input_noise)
         if not (self.input_noise >= 0 and np.isfinite(self.input_noise)):
@@ -206,6 +208,8 @@ class SkillObjective:
             self.update_discriminator(*self.split(extra.next_observations))
         with torch.no_grad():
             reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
+            if self.reward_scale != 1.0:
+                reward = reward * self.reward_scale
             if self.reward_shift:
                 reward = reward + self.reward_shift
             self._add("train/intrinsic_reward", reward.mean())

@@ -123,6 +123,7 @@ class SkillTrainer:
             seed=config.seed,
             fit_normalisation=config.disc_norm == "warmup",
             reward_shift=config.reward_shift,
+            reward_scale=config.reward_scale,
             input_noise=config.disc_noise,
         )
         self.model.replay_buffer.batch_hook = self.objective
