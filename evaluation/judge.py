@@ -2,7 +2,8 @@
 
 :class:`SpectralJudge` (the default) is inductive: ``fit`` clusters the references alone
 (segments of each primitive skill run alone) with sklearn ``SpectralClustering`` on a sparse
-k-nearest-neighbours affinity into ``N + n_other`` clusters. Distances are measured in units of
+k-nearest-neighbours affinity into ``N + n_other`` clusters (k at least a ``min_reference_share``
+of the smallest skill's references, so a group too small to be mapped cannot take a cluster). Distances are measured in units of
 a skill's own spread: each feature is centred by the references' mean and scaled by its pooled
 within-skill std (a diagonal Fisher metric), so a feature that is the same noise for every
 skill weighs no more than its noise, where scaling by its overall std would make it weigh as
@@ -93,12 +94,22 @@ class _ClusteredReferences:
     def _standardise(self, x: np.ndarray) -> np.ndarray:
         return (x - self.mean_) / self.scale_
 
+    def _affinity_neighbors(self) -> int:
+        """Neighbours per reference in the clustering's graph: ``n_neighbors``, or enough that
+        a group of fewer than ``min_reference_share`` of a skill's references (a cluster too
+        small to be mapped to it) cannot be a component of its own; with 40 episodes per
+        primitive (400 references) two outlying episodes made one, took a cluster, and two
+        skills had to share one."""
+        smallest = int(np.bincount(self.reference_labels_)[
+            np.unique(self.reference_labels_)].min())
+        return max(self.n_neighbors, int(np.ceil(self.min_reference_share * smallest)))
+
     def _cluster(self, x: np.ndarray) -> np.ndarray:
         # ties between (nearly) coinciding rows broken at random, the same for the same seed
         x = x + np.random.default_rng(self.random_state).normal(scale=TIE_JITTER, size=x.shape)
         model = SpectralClustering(
             n_clusters=self.n_skills + self.n_other,
-            affinity="nearest_neighbors", n_neighbors=min(self.n_neighbors, len(x) - 1),
+            affinity="nearest_neighbors", n_neighbors=min(self._affinity_neighbors(), len(x) - 1),
             assign_labels="cluster_qr", random_state=self.random_state, n_jobs=1,
         )
         with warnings.catch_warnings():

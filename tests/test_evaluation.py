@@ -335,13 +335,16 @@ def test_versions_all_pools_every_seed_of_a_library(two_libraries, trained, tmp_
 
 
 @pytest.mark.parametrize("fixture, static", [("pendulum_diayn2_references.npz", [1]),
-                                             ("pendulum_lts4_references.npz", [1, 3])])
-def test_judge_keeps_a_static_skill_in_one_cluster_on_real_references(fixture, static):
+                                             ("pendulum_lts4_references.npz", [1, 3]),
+                                             ("pendulum_diayn2_references_40.npz", [1])])
+def test_judge_purity_is_whole_on_real_references_of_shipped_libraries(fixture, static):
     # references of shipped Pendulum libraries (round 3: DIAYN seed 0, LTS seed 2 as table1
     # --quick drew them, rounded as its report stores them) whose static primitives' segments
     # differ by < 1e-4 (episodes settling apart); the k-NN graph those differences draw split
     # such a skill and merged two others (purity 0.85 and 0.87 with the protocol-1 judge, the
-    # second with a jitter of 1e-6 too)
+    # second with a jitter of 1e-6 too); the third has 40 episodes per primitive, as `table1
+    # --versions all` draws them: two outlying episodes of 400 references made a component of
+    # their own in the 20-NN graph, took a cluster, and two skills shared one (purity 0.63)
     data = np.load(Path(__file__).parent / "data" / fixture)
     refs, labels = data["features"], data["labels"]
     for skill in static:
