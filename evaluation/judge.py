@@ -2,18 +2,20 @@
 
 :class:`SpectralJudge` (the default) is inductive: ``fit`` clusters the references alone
 (segments of each primitive skill run alone) with sklearn ``SpectralClustering`` on a sparse
-k-nearest-neighbours affinity into ``N + n_other`` clusters (k at least a ``min_reference_share``
-of the smallest skill's references, so a group too small to be mapped cannot take a cluster). Distances are measured in units of
+k-nearest-neighbours affinity into ``N + n_other`` clusters. Distances are measured in units of
 a skill's own spread: each feature is centred by the references' mean and scaled by its pooled
 within-skill std (a diagonal Fisher metric), so a feature that is the same noise for every
 skill weighs no more than its noise, where scaling by its overall std would make it weigh as
 much as the features that tell the skills apart. The clustering adds a seeded jitter of
 ``TIE_JITTER`` (a hundredth of a skill's own spread) to the references: a static skill's
 references (nearly) coincide, and the k-NN graph that their float-level differences draw
-(episodes settling 1e-5 apart) would otherwise split such a skill and merge two others. A cluster maps to the skill holding the majority of its references if
-it holds at least ``min_reference_share`` of that skill's references, otherwise to -1; a skill
-may own several clusters (forcing N + 1 clusters on N separated skills splits one). Purity, the
-share of references whose cluster maps to their own skill, is fixed here, before any trial.
+(episodes settling 1e-5 apart) would otherwise split such a skill and merge two others; and
+its k is at least ``min_reference_share`` of the smallest skill's references, so a group too
+small to be mapped to a skill cannot be a component of its own and take a cluster. A cluster
+maps to the skill holding the majority of its references if it holds at least
+``min_reference_share`` of that skill's references, otherwise to -1; a skill may own several
+clusters (forcing N + 1 clusters on N separated skills splits one). Purity, the share of
+references whose cluster maps to their own skill, is fixed here, before any trial.
 
 ``label`` then judges each segment on its own: its ``n_neighbors`` nearest references vote with
 their clusters' skills, and the winner needs ``vote_share`` of the votes; a segment whose mean
@@ -33,12 +35,12 @@ import numpy as np
 from sklearn.cluster import SpectralClustering
 from sklearn.neighbors import NearestNeighbors
 
-__all__ = ["JUDGES", "JUDGE_PROTOCOL", "NO_SKILL", "SpectralJudge", "TooFewReferences", "TransductiveJudge",
-           "make_judge"]
+__all__ = ["JUDGES", "JUDGE_PROTOCOL", "NO_SKILL", "SpectralJudge", "TooFewReferences",
+           "TransductiveJudge", "make_judge"]
 
 NO_SKILL = -1
 # recorded beside every judged figure; manifests without it were judged by protocol 1 (features
-# scaled by their overall std, no tie-breaking), before round 4
+# scaled by their overall std, no tie-breaking jitter, k = n_neighbors), before round 4
 JUDGE_PROTOCOL = 2
 MIN_RADIUS = 1e-6  # in standardised feature units
 TIE_JITTER = 1e-2  # in within-skill std units: finer structure than this is not a skill's
@@ -109,7 +111,8 @@ class _ClusteredReferences:
         x = x + np.random.default_rng(self.random_state).normal(scale=TIE_JITTER, size=x.shape)
         model = SpectralClustering(
             n_clusters=self.n_skills + self.n_other,
-            affinity="nearest_neighbors", n_neighbors=min(self._affinity_neighbors(), len(x) - 1),
+            affinity="nearest_neighbors",
+            n_neighbors=min(self._affinity_neighbors(), len(x) - 1),
             assign_labels="cluster_qr", random_state=self.random_state, n_jobs=1,
         )
         with warnings.catch_warnings():

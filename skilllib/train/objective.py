@@ -8,6 +8,8 @@ recomputes the intrinsic reward from the discriminator as it stands when the bat
 (stored rewards would go stale as q_φ learns), with the relabelled latents. The
 discriminator's forward on the batch's next states serves both its update and the reward
 (relabelling changes z, not s'); its gradient is written out (:mod:`skilllib.train.grads`).
+With ``input_noise`` that forward sees the normalised states plus Gaussian noise (training
+only: the module itself, what export traces, never adds it).
 """
 
 from __future__ import annotations
