@@ -25,6 +25,7 @@ import time
 import torch
 from gymnasium import spaces
 from stable_baselines3 import SAC
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from skilllib.seeding import seed_everything
 from skilllib.train.config import SkillConfig
@@ -45,7 +46,9 @@ def _rate(build, steps: int, repeats: int) -> float:
 def _plain(cls, config: SkillConfig):
     def build():
         seed_everything(config.seed)
-        return cls("MlpPolicy", make_skill_vec_env(config), learning_rate=config.learning_rate,
+        # plain SB3: its own DummyVecEnv (the trainer's SkillVecEnv skips its infos deepcopy)
+        return cls("MlpPolicy", make_skill_vec_env(config, DummyVecEnv),
+                   learning_rate=config.learning_rate,
                    buffer_size=config.buffer_size, learning_starts=config.learning_starts,
                    batch_size=config.batch_size, tau=config.tau, gamma=config.gamma,
                    train_freq=config.train_freq, gradient_steps=config.gradient_steps,

@@ -196,3 +196,30 @@ def test_training_without_tensorboard_leaves_no_sb3_folder_in_tmp(tiny, tmp_path
 def test_reward_scale_and_noise_reach_the_objective(tiny):
     trainer = SkillTrainer(tiny(env="cartpole", reward_scale=3.0, disc_noise=0.2))
     assert trainer.objective.reward_scale == 3.0 and trainer.objective.input_noise == 0.2
+
+
+def test_skill_vec_env_steps_exactly_as_sb3s_dummy_vec_env(tiny):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from skilllib.train.trainer import SkillVecEnv, make_skill_vec_env
+
+    config = tiny(env="cartpole", horizon=30)  # falls and time limits: resets inside step
+    ours, sb3 = make_skill_vec_env(config), make_skill_vec_env(config, DummyVecEnv)
+    assert type(ours) is SkillVecEnv
+    for env in (ours, sb3):
+        env.seed(5)
+    np.testing.assert_array_equal(ours.reset(), sb3.reset())
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(80):
+        actions = rng.integers(0, 2, size=config.n_envs)
+        a, b = ours.step(actions), sb3.step(actions)
+        for x, y in zip(a[:3], b[:3]):
+            np.testing.assert_array_equal(x, y)
+        for info_a, info_b in zip(a[3], b[3]):
+            assert info_a.keys() == info_b.keys()
+            if "terminal_observation" in info_a:
+                ended += 1
+                np.testing.assert_array_equal(info_a["terminal_observation"],
+                                              info_b["terminal_observation"])
+    assert ended > 0

@@ -60,10 +60,11 @@ class SkillReplayBuffer(ReplayBuffer):
         next_obs = self._normalize_obs(self.next_observations[batch_inds, env_indices, :], env)
         collected = self.batch_hook.relabel(obs, next_obs)
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        # every array here is a fresh copy (fancy indexing): shared with torch, not copied again
         batch = ReplayBufferSamples(
-            self.to_torch(obs), self.to_torch(self.actions[batch_inds, env_indices, :]),
-            self.to_torch(next_obs), self.to_torch(dones.reshape(-1, 1)),
-            self.to_torch(self.rewards[batch_inds, env_indices].reshape(-1, 1)), None)
+            *(torch.from_numpy(np.ascontiguousarray(a)) for a in (
+                obs, self.actions[batch_inds, env_indices, :], next_obs, dones.reshape(-1, 1),
+                self.rewards[batch_inds, env_indices].reshape(-1, 1))), None)
         return self.batch_hook(batch, collected)
 
 

@@ -57,13 +57,19 @@ class FusedAdamStep:
                     p.grad = g
             self.optimizer.step()
             states = [self.optimizer.state[p] for p in self.params]
+            # every parameter's step count becomes a view into one tensor, so one add_ counts
+            # them all (``_foreach_add_`` falls back to one add per 0-d CPU tensor, ~13 µs for
+            # ten); torch's own step() (after a load_state_dict) still adds to each view once
+            self._counter = torch.stack([s["step"] for s in states])
+            for i, state in enumerate(states):
+                state["step"] = self._counter[i]
             self._state = [[s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states],
                            [s["step"] for s in states]]
             return
         exp_avgs, exp_avg_sqs, steps = self._state
         group = self.group
         beta1, beta2 = group["betas"]
-        torch._foreach_add_(steps, 1)
+        self._counter.add_(1)
         if grads is None:
             grads = [p.grad for p in self.params]
         torch._fused_adam_(self.params, grads, exp_avgs, exp_avg_sqs,

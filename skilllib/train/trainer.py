@@ -30,7 +30,7 @@ from skilllib.train.metrics import folderless_logger
 from skilllib.train.objective import SkillObjective, SkillReplayBuffer
 from skilllib.train.sac import FastSAC
 
-__all__ = ["SkillTrainer", "bounds_normalisation", "make_skill_vec_env"]
+__all__ = ["SkillTrainer", "SkillVecEnv", "bounds_normalisation", "make_skill_vec_env"]
 
 CHECKPOINT_DIR = "checkpoint"
 METRICS_FILE = "metrics.json"
@@ -45,8 +45,32 @@ def bounds_normalisation(space: spaces.Box, dims: list[int]) -> tuple[np.ndarray
     return shift, scale
 
 
-def make_skill_vec_env(config: SkillConfig) -> DummyVecEnv:
-    """``n_envs`` copies of the config's env, skill-conditioned and monitored."""
+class SkillVecEnv(DummyVecEnv):
+    """SB3's ``DummyVecEnv``, stepping the same way, without its deep copy of the step infos.
+
+    Each env's ``step`` returns a fresh info dict and the vec env only ever replaces its
+    entries, so a new list of the same dicts is as safe as SB3's ``deepcopy`` (about a tenth of
+    a millisecond per step of four HalfCheetahs, recursing into every info value).
+    """
+
+    def step_wait(self):
+        for env_idx in range(self.num_envs):
+            obs, self.buf_rews[env_idx], terminated, truncated, self.buf_infos[env_idx] = (
+                self.envs[env_idx].step(self.actions[env_idx]))
+            self.buf_dones[env_idx] = terminated or truncated
+            self.buf_infos[env_idx]["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[env_idx]:
+                self.buf_infos[env_idx]["terminal_observation"] = obs
+                obs, self.reset_infos[env_idx] = self.envs[env_idx].reset()
+            self._save_obs(env_idx, obs)
+        return (self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones),
+                list(self.buf_infos))
+
+
+def make_skill_vec_env(config: SkillConfig, vec_env_cls: type[DummyVecEnv] = SkillVecEnv
+                       ) -> DummyVecEnv:
+    """``n_envs`` copies of the config's env, skill-conditioned and monitored, in a
+    :class:`SkillVecEnv` (or ``vec_env_cls``, e.g. SB3's own ``DummyVecEnv``)."""
 
     def factory() -> Monitor:
         env = make_env(config.env, max_episode_steps=config.horizon)
@@ -55,7 +79,7 @@ def make_skill_vec_env(config: SkillConfig) -> DummyVecEnv:
         )
         return Monitor(env)
 
-    return DummyVecEnv([factory] * config.n_envs)
+    return vec_env_cls([factory] * config.n_envs)
 
 
 class SkillTrainer:
