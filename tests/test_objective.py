@@ -217,8 +217,11 @@ def test_input_noise_perturbs_what_the_discriminator_sees_in_training_only():
     torch.testing.assert_close(out.rewards, expected_reward)
     for key, value in noisy.discriminator.state_dict().items():
         torch.testing.assert_close(value, expected[key], atol=1e-6, rtol=1e-5)
-    # the module itself (what export traces) stays noise-free
-    torch.testing.assert_close(noisy.discriminator(state), noisy.discriminator(state))
+    # the module itself (what export traces) stays noise-free: its forward is the bare MLP
+    disc = noisy.discriminator
+    with torch.no_grad():
+        torch.testing.assert_close(disc(state),
+                                   torch.log_softmax(disc.net(disc.features(state)), dim=-1))
     assert not torch.equal(plain.apply(batch).rewards, out.rewards)
 
 

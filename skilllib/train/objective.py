@@ -62,7 +62,7 @@ class SkillReplayBuffer(ReplayBuffer):
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
         # every array here is a fresh copy (fancy indexing): shared with torch, not copied again
         batch = ReplayBufferSamples(
-            *(torch.from_numpy(np.ascontiguousarray(a)) for a in (
+            *(torch.from_numpy(a) for a in (
                 obs, self.actions[batch_inds, env_indices, :], next_obs, dones.reshape(-1, 1),
                 self.rewards[batch_inds, env_indices].reshape(-1, 1))), None)
         return self.batch_hook(batch, collected)
