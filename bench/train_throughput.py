@@ -4,7 +4,8 @@
 
 Every side runs on the same skill-conditioned vector env (obs + z) with the same networks,
 batch size, n_envs, learning_starts and gradient steps, one torch thread, best of
-``--repeats`` runs, all in this one process:
+``--repeats`` rounds (each round runs every side once, in turn, so that a slow spell of a shared
+machine does not fall on one side only), all in this one process:
 
 - Box envs: the LTS and the DIAYN trainer (FastSAC with the skill objective: discriminator
   update, relabelling and reward on every sampled batch) against plain
@@ -33,14 +34,17 @@ from skilllib.train.discrete_sac import DiscreteSAC, FastDiscreteSAC
 from skilllib.train.trainer import SkillTrainer, make_skill_vec_env
 
 
-def _rate(build, steps: int, repeats: int) -> float:
-    best = 0.0
+def _rates(builds: dict, steps: int, repeats: int) -> dict[str, float]:
+    """Best env-steps/s of each build over ``repeats`` rounds; every round runs each build once,
+    in turn, so a slow spell of the machine falls on all of them alike."""
+    best = dict.fromkeys(builds, 0.0)
     for _ in range(repeats):
-        model = build()
-        start = time.perf_counter()
-        model.learn(steps)
-        best = max(best, steps / (time.perf_counter() - start))
-    return round(best, 1)
+        for name, build in builds.items():
+            model = build()
+            start = time.perf_counter()
+            model.learn(steps)
+            best[name] = max(best[name], steps / (time.perf_counter() - start))
+    return {name: round(rate, 1) for name, rate in best.items()}
 
 
 def _plain(cls, config: SkillConfig):
@@ -79,7 +83,7 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, default=4)
     parser.add_argument("--gradient-steps", type=int, default=1)
     parser.add_argument("--learning-starts", type=int, default=1000)
-    parser.add_argument("--repeats", type=int, default=2, help="best of this many runs")
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many rounds")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -92,21 +96,21 @@ def main() -> None:
             tensorboard=False) for algo in ("lts", "diayn")}
         lts = configs["lts"]
         discrete = isinstance(make_skill_vec_env(lts).action_space, spaces.Discrete)
-        row = {"lts_steps_per_s": _rate(_trainer(lts), args.steps, args.repeats),
-               "diayn_steps_per_s": _rate(_trainer(configs["diayn"]), args.steps, args.repeats)}
+        builds = {"lts_steps_per_s": _trainer(lts),
+                  "diayn_steps_per_s": _trainer(configs["diayn"])}
         if discrete:
-            row["previous_lts_steps_per_s"] = _rate(_trainer(lts, DiscreteSAC), args.steps,
-                                                    args.repeats)
-            row["fast_discrete_sac_steps_per_s"] = _rate(_plain(FastDiscreteSAC, lts),
-                                                         args.steps, args.repeats)
-            row["discrete_sac_steps_per_s"] = _rate(_plain(DiscreteSAC, lts), args.steps,
-                                                    args.repeats)
+            builds.update({"previous_lts_steps_per_s": _trainer(lts, DiscreteSAC),
+                           "fast_discrete_sac_steps_per_s": _plain(FastDiscreteSAC, lts),
+                           "discrete_sac_steps_per_s": _plain(DiscreteSAC, lts)})
+        else:
+            builds["sb3_sac_steps_per_s"] = _plain(SAC, lts)
+        row = _rates(builds, args.steps, args.repeats)
+        if discrete:
             row["lts_ratio_vs_previous"] = round(row["lts_steps_per_s"]
                                                  / row["previous_lts_steps_per_s"], 3)
             row["sac_update_ratio"] = round(row["fast_discrete_sac_steps_per_s"]
                                             / row["discrete_sac_steps_per_s"], 3)
         else:
-            row["sb3_sac_steps_per_s"] = _rate(_plain(SAC, lts), args.steps, args.repeats)
             row["lts_ratio"] = round(row["lts_steps_per_s"] / row["sb3_sac_steps_per_s"], 3)
             row["diayn_ratio"] = round(row["diayn_steps_per_s"] / row["sb3_sac_steps_per_s"], 3)
         results[env] = row

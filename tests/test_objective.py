@@ -147,12 +147,15 @@ def test_metrics_are_summed_per_batch_and_flushed():
                 "train/intrinsic_reward": []}
     for seed in range(3):
         z = np.eye(N, dtype=np.float32)[np.arange(256) % N]
+        # a quarter of the rows transitional: the accuracy counts the one-hot rows only
+        z[::4] = z[::4] * 0.75 + np.roll(z[::4], 1, axis=1) * 0.25
+        one_hot = np.arange(256) % 4 != 0
         batch = _batch(256, z, seed=seed)
         with torch.no_grad():
             log_q = objective.discriminator(batch.next_observations[:, :OBS])
         zt = torch.as_tensor(z)
         expected["train/discriminator_accuracy"].append(
-            (log_q.argmax(1) == zt.argmax(1)).float().mean().item())
+            (log_q.argmax(1) == zt.argmax(1))[one_hot].float().mean().item())
         expected["train/discriminator_loss"].append(soft_cross_entropy(log_q, zt).item())
         expected["train/intrinsic_reward"].append(
             REWARDS["kl"](log_q, zt, 1.0).mean().item())

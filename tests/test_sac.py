@@ -13,6 +13,7 @@ from torch import nn
 from skilllib.train.config import SkillConfig
 from skilllib.train.discrete_sac import DiscreteSAC, FastDiscreteSAC
 from skilllib.train.grads import (
+    bind,
     linear_stack_backward,
     linear_stack_forward,
     stacked_backward,
@@ -73,6 +74,14 @@ def test_fast_sac_equals_sb3_sac_step_for_step(env, hidden, ent_coef):
     assert _max_diff(expected.critic_target.parameters(), fast.critic_target.parameters()) < 1e-5
     if ent_coef == "auto":
         assert float((reference.log_ent_coef - fast.log_ent_coef).abs()) < 1e-6
+    # the losses FastSAC computes later, from each step's tensors, are the ones SB3 logs
+    logged = fast.train_metrics.means()
+    keys = ["train/actor_loss", "train/critic_loss", "train/ent_coef"]
+    keys += ["train/ent_coef_loss"] if ent_coef == "auto" else []
+    assert sorted(logged) == sorted(keys)
+    for key in keys:
+        assert logged[key] == pytest.approx(reference.logger.name_to_value[key], rel=1e-4,
+                                            abs=1e-6), key
     # and the updates moved every tensor: the comparison is not of untouched weights
     start = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
     same_start(start, SAC("MlpPolicy", make_skill_vec_env(config), **kw))
@@ -111,9 +120,10 @@ def test_hand_written_gradients_equal_autograd():
     torch.manual_seed(0)
     layers = [nn.Linear(5, 8), nn.Linear(8, 8), nn.Linear(8, 3)]
     x = torch.randn(40, 5)
-    out, inputs = linear_stack_forward(layers, x, relu_last=True)
+    bound = [bind(layer) for layer in layers]
+    out, inputs = linear_stack_forward(bound, x, relu_last=True)
     upstream = torch.randn(30, 3)
-    grads, grad_x = linear_stack_backward(layers, inputs, out, upstream, relu_last=True, rows=30,
+    grads, grad_x = linear_stack_backward(bound, inputs, out, upstream, relu_last=True, rows=30,
                                           input_grad=True)
     mine = list(zip(grads[::2], grads[1::2]))
     xr = x[:30].clone().requires_grad_(True)

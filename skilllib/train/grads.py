@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import torch
 from torch import nn
@@ -26,13 +27,15 @@ from torch import nn
 _relu_backward = torch.ops.aten.threshold_backward.default
 
 __all__ = [
-    "stacked_parameters",
+    "BoundLinear",
+    "bind",
     "linear_stack_backward",
     "linear_stack_forward",
     "linears",
     "stacked_backward",
     "stacked_forward",
     "stacked_mlp",
+    "stacked_parameters",
 ]
 
 
@@ -51,18 +54,41 @@ def stacked_parameters(sizes: Sequence[int], n: int) -> tuple[nn.ParameterList,
     return weights, biases
 
 
-def linears(module: nn.Module) -> list[nn.Linear]:
-    """The ``nn.Linear`` layers of a Linear-ReLU ``nn.Sequential``, checked to be just that."""
+class BoundLinear(NamedTuple):
+    """One ``nn.Linear``'s parameters, bound once: reading a module attribute costs a
+    ``Module.__getattr__`` call, and ``weight.t()`` a view op, on every use otherwise.
+
+    The tensors are the layer's own parameters (and a transposed view of its weight), so the
+    binding follows every in-place update (optimiser steps, ``load_state_dict``); a layer whose
+    parameters are replaced by new tensors needs binding again.
+    """
+
+    weight: torch.Tensor
+    """(out, in)"""
+    weight_t: torch.Tensor
+    """(in, out): a view of ``weight``"""
+    bias: torch.Tensor
+
+
+def linears(module: nn.Module) -> list[BoundLinear]:
+    """The ``nn.Linear`` layers of a Linear-ReLU ``nn.Sequential`` (checked to be just that),
+    bound (:class:`BoundLinear`) for the passes of this module."""
     layers = []
     for m in module:
         if isinstance(m, nn.Linear):
-            layers.append(m)
+            layers.append(bind(m))
         elif not isinstance(m, nn.ReLU):
             raise TypeError(f"hand-written gradients cover Linear and ReLU layers, got {m}")
     return layers
 
 
-def linear_stack_forward(layers: Sequence[nn.Linear], x: torch.Tensor, relu_last: bool
+def bind(layer: nn.Linear) -> BoundLinear:
+    """``layer``'s parameters as a :class:`BoundLinear`."""
+    with torch.no_grad():
+        return BoundLinear(layer.weight, layer.weight.t(), layer.bias)
+
+
+def linear_stack_forward(layers: Sequence[BoundLinear], x: torch.Tensor, relu_last: bool
                          ) -> tuple[torch.Tensor, list[torch.Tensor]]:
     """``x`` through Linear layers with ReLU between them (and after the last if ``relu_last``).
 
@@ -74,13 +100,13 @@ def linear_stack_forward(layers: Sequence[nn.Linear], x: torch.Tensor, relu_last
     with torch.no_grad():
         for index, layer in enumerate(layers):
             inputs.append(h)
-            h = torch.addmm(layer.bias, h, layer.weight.t())
+            h = torch.addmm(layer.bias, h, layer.weight_t)
             if index < last or relu_last:
                 h = torch.relu(h)
     return h, inputs
 
 
-def linear_stack_backward(layers: Sequence[nn.Linear], inputs: list[torch.Tensor],
+def linear_stack_backward(layers: Sequence[BoundLinear], inputs: list[torch.Tensor],
                           output: torch.Tensor, grad: torch.Tensor, relu_last: bool,
                           rows: int | None = None, input_grad: bool = False
                           ) -> tuple[list[torch.Tensor], torch.Tensor | None]:
@@ -140,17 +166,22 @@ def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tens
 
 def stacked_backward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
                      inputs: list[torch.Tensor], grad: torch.Tensor, weight_grads: bool = True,
-                     input_grad: bool = False
+                     input_grad: bool = False,
+                     weights_t: Sequence[torch.Tensor] | None = None
                      ) -> tuple[list[torch.Tensor], torch.Tensor | None]:
     """Backward of :func:`stacked_forward` from ``grad`` (n, B, out).
 
     Returns ``([dW_0, dW_1, ..., db_0, db_1, ...] or [], dL/dx or None)``: the weight gradients
     when ``weight_grads`` (weights first, then biases, as a :class:`StackedCritic` registers
     them), and when ``input_grad`` dL/dx (B, in), summed over the n networks sharing the input.
+    ``weights_t`` may pass the weights' transposes (n, out, in), bound once; the first may keep
+    only some input columns (n, out, k), and dL/dx is then (B, k) for those columns.
     """
     layers = len(weights)
     grads: list[torch.Tensor] = [None] * (2 * layers) if weight_grads else []  # type: ignore
     with torch.no_grad():
+        if weights_t is None:
+            weights_t = [w.transpose(1, 2) for w in weights]
         for index in range(layers - 1, -1, -1):
             h = inputs[index]
             if weight_grads:
@@ -158,7 +189,7 @@ def stacked_backward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Ten
                 grads[layers + index] = grad.sum(dim=1, keepdim=True)
             if index == 0 and not input_grad:
                 return grads, None
-            grad = torch.bmm(grad, weights[index].transpose(1, 2))
+            grad = torch.bmm(grad, weights_t[index])
             if index > 0:
                 grad = _relu_backward(grad, h, 0.0)
         return grads, grad.sum(dim=0)

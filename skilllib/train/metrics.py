@@ -6,6 +6,8 @@ per value; summing tensors and converting once per ``train()`` call costs a few 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 
 __all__ = ["LogAtDump", "MetricSums", "flush_hook_metrics", "folderless_logger"]
@@ -25,8 +27,10 @@ def folderless_logger(verbose: int = 0):
 class MetricSums:
     """Per-key sums and counts of scalar tensors; :meth:`means` converts them all at once.
 
-    ``add`` only keeps the value (a list append); the values are summed, in float64, when the
-    sums are read.
+    ``add`` only keeps the value (a list append); ``defer`` keeps a step's raw tensors for a
+    function that computes that step's metrics later, for many steps in one batched pass (on
+    small batches every torch op costs microseconds, whatever its size). The values are summed,
+    in float64, when the sums are read.
     """
 
     CONSOLIDATE = 1024
@@ -34,24 +38,57 @@ class MetricSums:
     def __init__(self) -> None:
         self._sums: dict[str, torch.Tensor] = {}  # float64
         self._pending: dict[str, list[torch.Tensor]] = {}
-        self.counts: dict[str, int] = {}
+        self._deferred: dict[Callable[..., dict[str, torch.Tensor]],
+                             list[tuple[torch.Tensor, ...]]] = {}
+        self._n_deferred = 0
+        self._counts: dict[str, int] = {}
 
     def add(self, key: str, value: torch.Tensor) -> None:
         """Add one scalar (a tensor of one element, or a float); no computation here."""
         pending = self._pending.setdefault(key, [])
         pending.append(value)
-        self.counts[key] = self.counts.get(key, 0) + 1
+        self._counts[key] = self._counts.get(key, 0) + 1
         if len(pending) >= self.CONSOLIDATE:
             self.sums  # noqa: B018 - sums what is pending, so long runs hold few tensors
+
+    def defer(self, reduce: Callable[..., dict[str, torch.Tensor]], *tensors: torch.Tensor
+              ) -> None:
+        """Add the metrics ``reduce`` computes from one step's ``tensors``, later.
+
+        ``reduce`` receives every argument stacked over the kept steps, (K, *shape), and returns
+        ``{key: (K,) values}``, one value per step. The tensors must keep their shape from step
+        to step and must not be changed in place afterwards (they are read when summed).
+        """
+        self._deferred.setdefault(reduce, []).append(tensors)
+        self._n_deferred += 1
+        if self._n_deferred >= self.CONSOLIDATE:
+            self.sums  # noqa: B018
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """How many values each key has summed (deferred steps included)."""
+        self.sums  # noqa: B018 - counts the deferred steps
+        return self._counts
+
+    def _accumulate(self, key: str, total: torch.Tensor, count: int) -> None:
+        self._sums[key] = self._sums[key] + total if key in self._sums else total
+        self._counts[key] = self._counts.get(key, 0) + count
 
     @property
     def sums(self) -> dict[str, torch.Tensor]:
         """float64 sums per key (a checkpoint stores them as Python floats without rounding)."""
-        for key, values in self._pending.items():
-            total = torch.stack([torch.as_tensor(v).detach().reshape(()) for v in values]).to(
-                torch.float64).sum()
-            self._sums[key] = self._sums[key] + total if key in self._sums else total
-        self._pending.clear()
+        with torch.no_grad():
+            for key, values in self._pending.items():
+                total = torch.stack([torch.as_tensor(v).detach().reshape(()) for v in values]
+                                    ).to(torch.float64).sum()
+                self._sums[key] = self._sums[key] + total if key in self._sums else total
+            self._pending.clear()
+            for reduce, steps in self._deferred.items():
+                stacked = [torch.stack(column) for column in zip(*steps)]
+                for key, values in reduce(*stacked).items():
+                    self._accumulate(key, values.detach().to(torch.float64).sum(), len(steps))
+            self._deferred.clear()
+            self._n_deferred = 0
         return self._sums
 
     def means(self) -> dict[str, float]:
@@ -61,23 +98,27 @@ class MetricSums:
             return {}
         keys = list(sums)
         values = torch.stack([sums[k] for k in keys]).tolist()
-        return {k: v / self.counts[k] for k, v in zip(keys, values)}
+        return {k: v / self._counts[k] for k, v in zip(keys, values)}
 
     def clear(self) -> None:
         self._sums.clear()
         self._pending.clear()
-        self.counts.clear()
+        self._deferred.clear()
+        self._n_deferred = 0
+        self._counts.clear()
 
     def state(self) -> dict[str, dict]:
         """JSON-ready sums and counts (for a checkpoint)."""
         sums = {k: float(v) for k, v in self.sums.items()}
-        return {"sums": sums, "counts": dict(self.counts)}
+        return {"sums": sums, "counts": dict(self._counts)}
 
     def load(self, state: dict[str, dict]) -> None:
         """Restore :meth:`state`."""
         self._pending.clear()
+        self._deferred.clear()
+        self._n_deferred = 0
         self._sums = {k: torch.tensor(v, dtype=torch.float64) for k, v in state["sums"].items()}
-        self.counts = {k: int(v) for k, v in state["counts"].items()}
+        self._counts = {k: int(v) for k, v in state["counts"].items()}
 
 
 def flush_hook_metrics(model, replay_buffer) -> None:

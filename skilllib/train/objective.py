@@ -14,6 +14,8 @@ only: the module itself, what export traces, never adds it).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from stable_baselines3.common.buffers import ReplayBuffer
@@ -24,9 +26,27 @@ from skilllib.train.discriminator import Discriminator
 from skilllib.train.grads import linear_stack_backward, linear_stack_forward, linears
 from skilllib.train.metrics import MetricSums
 from skilllib.train.optim import FusedAdamStep
-from skilllib.train.rewards import REWARDS
+from skilllib.train.rewards import REWARDS, lts_reward
 
 __all__ = ["SkillObjective", "SkillReplayBuffer"]
+
+def _discriminator_metrics(log_q: torch.Tensor, logits: torch.Tensor, z: torch.Tensor
+                           ) -> dict[str, torch.Tensor]:
+    """Per step, from (K, B, N) stacks: the soft-label cross-entropy and the accuracy on the
+    one-hot rows (a step without any counts as 0; with batch 256 and p_transition 0.5 that has
+    probability 2^-256). A mixed latent has no entry above 0.999, so the latent's entry at the
+    predicted primitive exceeds it exactly on the one-hot rows predicted right."""
+    loss = (z * log_q).sum(dim=(1, 2)) / -z.shape[1]
+    hits = (z.gather(2, logits.argmax(dim=2, keepdim=True)) > 0.999).sum(dim=(1, 2))
+    primitives = (z.max(dim=2).values > 0.999).sum(dim=1)
+    return {"train/discriminator_loss": loss,
+            "train/discriminator_accuracy": hits / primitives.clamp(min=1)}
+
+
+def _reward_metrics(reward: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The mean intrinsic reward per step, from a (K, B, 1) stack."""
+    return {"train/intrinsic_reward": reward.mean(dim=(1, 2))}
+
 
 class SkillReplayBuffer(ReplayBuffer):
     """SB3's replay buffer whose sampled batches pass through ``batch_hook`` when one is set.
@@ -119,6 +139,7 @@ class SkillObjective:
                              f"{p_transition!r} lie in [0, 1]")
         self.alpha = float(alpha)
         self.reward_fn = REWARDS[reward]
+        self._log_n = math.log(self.n_skills)
         self.relabel_fraction = float(relabel_fraction)
         self.disc_updates = int(disc_updates)
         self.primitive_only = bool(primitive_only)
@@ -129,6 +150,10 @@ class SkillObjective:
     def _add(self, key: str, value: torch.Tensor) -> None:
         self.totals.add(key, value)
         self.window.add(key, value)
+
+    def _defer(self, reduce, *tensors: torch.Tensor) -> None:
+        self.totals.defer(reduce, *tensors)
+        self.window.defer(reduce, *tensors)
 
     def flush_metrics(self) -> dict[str, float]:
         """Means of the metrics since the last call (then forgotten; ``totals`` keeps them)."""
@@ -177,23 +202,23 @@ class SkillObjective:
         ``forward`` may pass :meth:`_forward`'s output on ``state``, already computed.
         """
         log_q, logits, inputs = self._forward(state) if forward is None else forward
-        primitive = z.max(dim=1).values > 0.999
-        if self.primitive_only:
-            if not bool(primitive.any()):
-                return
-            log_q, logits, z = log_q[primitive], logits[primitive], z[primitive]
-            inputs = [h[primitive] for h in inputs]
-            primitive = primitive[primitive]
         with torch.no_grad():
+            if self.primitive_only:
+                primitive = z.max(dim=1).values > 0.999
+                if not bool(primitive.any()):
+                    return
+                log_q, logits, z = log_q[primitive], logits[primitive], z[primitive]
+                inputs = [h[primitive] for h in inputs]
+                # the kept rows change in number from batch to batch: metrics now, not deferred
+                for key, value in _discriminator_metrics(log_q[None], logits[None],
+                                                         z[None]).items():
+                    self._add(key, value[0])
+            else:
+                self._defer(_discriminator_metrics, log_q, logits, z)
             rows = len(z)
-            self._add("train/discriminator_loss", (z * log_q).sum() / -rows)
-            # accuracy on the batch's one-hot rows (a batch without any counts as 0; with
-            # batch 256 and p_transition 0.5 that has probability 2^-256)
-            hits = (logits.argmax(dim=1) == z.argmax(dim=1)) & primitive
-            self._add("train/discriminator_accuracy", hits.sum() / primitive.sum().clamp(min=1))
             # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z, and Σz = 1 (latents
             # lie on the simplex), per row / rows
-            grad = (log_q.exp() - z) / rows
+            grad = torch.sub(log_q.exp(), z).div_(rows)
             self._step.step(linear_stack_backward(self._layers, inputs, logits, grad,
                                                   relu_last=False)[0])
 
@@ -210,12 +235,18 @@ class SkillObjective:
             extra = self.buffer.sample_raw(len(batch.observations))
             self.update_discriminator(*self.split(extra.next_observations))
         with torch.no_grad():
-            reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
+            if self.reward_fn is lts_reward:
+                # lts_reward in three fused ops: log N + Σ (z log q - α z log z)
+                reward = torch.sub(z * forward[0], torch.special.xlogy(z, z),
+                                   alpha=self.alpha).sum(dim=1, keepdim=True)
+                reward.add_(self._log_n)
+            else:
+                reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
             if self.reward_scale != 1.0:
-                reward = reward * self.reward_scale
+                reward.mul_(self.reward_scale)
             if self.reward_shift:
-                reward = reward + self.reward_shift
-            self._add("train/intrinsic_reward", reward.mean())
+                reward.add_(self.reward_shift)
+            self._defer(_reward_metrics, reward)
         return batch._replace(rewards=reward)
 
     def apply(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:

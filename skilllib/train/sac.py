@@ -13,11 +13,15 @@ calls:
   in the same order as SB3;
 - the gradients of actor, critics and entropy coefficient are written out
   (:mod:`skilllib.train.grads`): no autograd graph is built, and the actor loss reads the
-  critics without computing critic gradients that SB3 would throw away;
+  critics without computing critic gradients that SB3 would throw away, and only their
+  gradient with respect to the action;
+- every tensor the update reads is bound once (:class:`skilllib.train.grads.BoundLinear`,
+  transposed views included): a module attribute read or a ``.t()`` costs a dispatch each time;
 - fused Adam steps without ``torch.optim``'s per-call overhead
   (:class:`skilllib.train.optim.FusedAdamStep`), one ``torch._foreach_lerp_`` for the target
-  update, and metrics summed as tensors and recorded as means when SB3 dumps its logs
-  (:class:`skilllib.train.metrics.LogAtDump`);
+  update, and the losses computed later from each step's tensors, many steps at once
+  (:meth:`skilllib.train.metrics.MetricSums.defer`), and recorded as means when SB3 dumps its
+  logs (:class:`skilllib.train.metrics.LogAtDump`);
 - collection: the policy's ``predict`` takes the vector env's float32 batch without copies and
   samples with the same fused sampler under ``torch.inference_mode``; the mode switches SB3
   makes around every collection step only set flags (no batch norm or dropout here).
@@ -44,6 +48,8 @@ from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, Actor, SACP
 from torch import nn
 
 from skilllib.train.grads import (
+    BoundLinear,
+    bind,
     linear_stack_backward,
     linear_stack_forward,
     linears,
@@ -55,11 +61,13 @@ from skilllib.train.grads import (
 from skilllib.train.metrics import LogAtDump
 from skilllib.train.optim import FusedAdamStep
 
-__all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "begin_train", "fused_steps",
-           "is_flat_batch", "same_start", "sample_squashed", "set_training_mode_fast"]
+__all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "actor_layers", "begin_train",
+           "fused_steps", "is_flat_batch", "same_start", "sample_squashed",
+           "set_training_mode_fast"]
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _SQUASH_EPS = 1e-6  # SB3's SquashedDiagGaussianDistribution epsilon
+_ONE = torch.ones(())
 
 
 class StackedCritic(BaseModel):
@@ -132,11 +140,13 @@ def _mean_log_std(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torch.
     return actor.mu(latent), torch.clamp(actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
 
 
-def _sample_fast(actor: Actor, hidden: list[nn.Linear], obs: torch.Tensor) -> torch.Tensor:
+def _sample_fast(hidden: list[BoundLinear], heads: tuple[BoundLinear, BoundLinear],
+                 obs: torch.Tensor) -> torch.Tensor:
     """The action of :func:`sample_squashed` without module calls or the log-probability."""
+    mu, log_std = heads
     latent, _ = linear_stack_forward(hidden, obs, relu_last=True)
-    mean = torch.addmm(actor.mu.bias, latent, actor.mu.weight.t())
-    log_std = torch.clamp(torch.addmm(actor.log_std.bias, latent, actor.log_std.weight.t()),
+    mean = torch.addmm(mu.bias, latent, mu.weight_t)
+    log_std = torch.clamp(torch.addmm(log_std.bias, latent, log_std.weight_t),
                           LOG_STD_MIN, LOG_STD_MAX)
     return torch.tanh(torch.addcmul(mean, torch.empty_like(mean).normal_(), log_std.exp()))
 
@@ -154,40 +164,53 @@ def sample_squashed(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torc
     return action, gaussian - torch.log(1 - action.square() + _SQUASH_EPS).sum(dim=1)
 
 
+# dL/dx of clamp(x, min, max) given dL/dy: zero where x lies outside [min, max] (the mask autograd
+# applies, one kernel instead of two comparisons, an "and" and a product)
+_clamp_backward = torch.ops.aten.hardtanh_backward.default
+
+
+def actor_layers(actor: Actor) -> tuple[list[BoundLinear], tuple[BoundLinear, BoundLinear]]:
+    """An SB3 ``Actor``'s hidden layers and its ``(mu, log_std)`` heads, bound once."""
+    return linears(actor.latent_pi), (bind(actor.mu), bind(actor.log_std))
+
+
 class _ActorPass:
     """The actor's forward on a batch with what its hand-written backward needs."""
 
-    def __init__(self, actor: Actor, obs: torch.Tensor, hidden: list[nn.Linear]):
-        self.actor = actor
-        self.hidden = hidden  # linears(actor.latent_pi), bound once
+    def __init__(self, layers: tuple[list[BoundLinear], tuple[BoundLinear, BoundLinear]],
+                 obs: torch.Tensor):
+        self.hidden, self.heads = layers  # actor_layers(actor), bound once
+        mu, log_std = self.heads
         with torch.no_grad():
             self.latent, self.inputs = linear_stack_forward(self.hidden, obs, relu_last=True)
-            self.mean = torch.addmm(actor.mu.bias, self.latent, actor.mu.weight.t())
-            self.raw_log_std = torch.addmm(actor.log_std.bias, self.latent,
-                                           actor.log_std.weight.t())
-            log_std = torch.clamp(self.raw_log_std, LOG_STD_MIN, LOG_STD_MAX)
-            self.std = log_std.exp()
+            self.mean = torch.addmm(mu.bias, self.latent, mu.weight_t)
+            self.raw_log_std = torch.addmm(log_std.bias, self.latent, log_std.weight_t)
+            clamped = torch.clamp(self.raw_log_std, LOG_STD_MIN, LOG_STD_MAX)
+            self.std = clamped.exp()
             self.eps = torch.empty_like(self.mean).normal_()
             self.action = torch.tanh(torch.addcmul(self.mean, self.eps, self.std))
-            self.one_minus = 1 - self.action.square()
-            gaussian = (-0.5 * self.eps.square() - log_std).sum(dim=1)
-            self.log_prob = (gaussian - _HALF_LOG_2PI * self.mean.shape[1]
-                             - torch.log(self.one_minus + _SQUASH_EPS).sum(dim=1))
+            self.one_minus = torch.addcmul(_ONE, self.action, self.action, value=-1.0)
+            self.one_minus_eps = self.one_minus + _SQUASH_EPS
+            # log π = Σ(-ε²/2 - log σ - log(1 - a² + ε')) - (A/2)·log 2π
+            terms = torch.addcmul(clamped, self.eps, self.eps, value=0.5).add_(
+                self.one_minus_eps.log())
+            self.log_prob = torch.sub(-_HALF_LOG_2PI * self.mean.shape[1], terms.sum(dim=1))
 
     def backward(self, rows: int, grad_action: torch.Tensor, grad_log_prob: torch.Tensor
                  ) -> list[torch.Tensor]:
         """The actor's gradients (in ``actor.parameters()`` order: the hidden layers, ``mu``,
-        ``log_std``) from dL/d(action) (rows, A) and dL/d(log π) per row."""
+        ``log_std``) from dL/d(action) (rows, A) and dL/d(log π) per row (a scalar tensor)."""
         with torch.no_grad():
             a, om = self.action[:rows], self.one_minus[:rows]
             # d/du of tanh(u) and of -log(1 - tanh(u)^2 + eps); the Gaussian term's u-path
             # cancels (u - mean = eps·std), leaving -log_std
-            grad_u = grad_action * om + grad_log_prob * (2 * a * om / (om + _SQUASH_EPS))
-            grad_log_std = grad_u * self.eps[:rows] * self.std[:rows] - grad_log_prob
-            raw = self.raw_log_std[:rows]
-            grad_log_std = grad_log_std * ((raw >= LOG_STD_MIN) & (raw <= LOG_STD_MAX))
+            squash = torch.mul(a, om).div_(self.one_minus_eps[:rows])
+            grad_u = torch.addcmul(grad_action * om, squash, 2 * grad_log_prob)
+            grad_log_std = torch.addcmul(-grad_log_prob, grad_u, self.eps[:rows] * self.std[:rows])
+            grad_log_std = _clamp_backward(grad_log_std, self.raw_log_std[:rows], LOG_STD_MIN,
+                                           LOG_STD_MAX)
             latent = self.latent[:rows]
-            mu, log_std = self.actor.mu, self.actor.log_std
+            mu, log_std = self.heads
             heads = [torch.mm(grad_u.t(), latent), grad_u.sum(dim=0),
                      torch.mm(grad_log_std.t(), latent), grad_log_std.sum(dim=0)]
             grad_latent = torch.addmm(torch.mm(grad_u, mu.weight), grad_log_std, log_std.weight)
@@ -222,10 +245,10 @@ class FastSACPolicy(SACPolicy):
         if deterministic or not isinstance(self.actor.features_extractor, FlattenExtractor):
             actions = self._predict(obs, deterministic)
         else:
-            if getattr(self, "_hidden", None) is None:
-                self._hidden = linears(self.actor.latent_pi)
+            if getattr(self, "_bound_actor", None) is None:
+                self._bound_actor = actor_layers(self.actor)
             with torch.no_grad():
-                actions = _sample_fast(self.actor, self._hidden, obs)
+                actions = _sample_fast(*self._bound_actor, obs)
         return self.unscale_action(actions.numpy()), state
 
 
@@ -284,64 +307,100 @@ class FastSAC(LogAtDump, SAC):
         super()._setup_model()
         _check_flat(self)
         self._steps = fused_steps(self)
-        self._actor_hidden = linears(self.actor.latent_pi)
+        self._bind()
+
+    def _bind(self) -> None:
+        """Bind the tensors the update reads once: attribute reads of modules and parameter lists
+        and the transposed views cost more per call than the arithmetic they lead to."""
+        self._actor_layers = actor_layers(self.actor)
+        obs_dim = int(self.observation_space.shape[0])
+        with torch.no_grad():
+            self._critic_layers = (list(self.critic.weights), list(self.critic.biases))
+            self._target_layers = (list(self.critic_target.weights),
+                                   list(self.critic_target.biases))
+            weights_t = [w.transpose(1, 2) for w in self._critic_layers[0]]
+            # the actor loss needs dQ/d(action) only: the action columns of the first layer
+            self._critic_action_t = [weights_t[0][:, :, obs_dim:], *weights_t[1:]]
+            self._critic_t = weights_t
+        self._online_params = self._critic_layers[0] + self._critic_layers[1]
+        self._target_params = self._target_layers[0] + self._target_layers[1]
 
     def _critic_pass(self, layers, obs: torch.Tensor, actions: torch.Tensor):
-        return stacked_forward(*layers, torch.cat([obs, actions], dim=1), len(layers[0][0]))
+        return stacked_forward(*layers, torch.cat([obs, actions], dim=1), self.critic.n_critics)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         begin_train(self)
         metrics = self.train_metrics
-        steps, hidden = self._steps, self._actor_hidden
-        # plain lists: indexing an nn.ParameterList costs more than the arithmetic here
-        critic = (list(self.critic.weights), list(self.critic.biases))
-        target = (list(self.critic_target.weights), list(self.critic_target.biases))
-        online_params, target_params = critic[0] + critic[1], target[0] + target[1]
-        obs_dim = int(self.observation_space.shape[0])
+        steps, critic, target = self._steps, self._critic_layers, self._target_layers
+        learn_ent = self.ent_coef_optimizer is not None
         for gradient_step in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             discounts = data.discounts if data.discounts is not None else self.gamma
             n = len(data.observations)
             # one actor pass for the sampled and the next states (the same actor parameters)
-            actor = _ActorPass(self.actor, torch.cat([data.observations,
-                                                      data.next_observations]), hidden)
+            actor = _ActorPass(self._actor_layers, torch.cat([data.observations,
+                                                              data.next_observations]))
             log_prob = actor.log_prob[:n].reshape(-1, 1)
 
             with torch.no_grad():
-                if self.ent_coef_optimizer is not None:
+                if learn_ent:
                     ent_coef = torch.exp(self.log_ent_coef.detach())
-                    shifted = log_prob + self.target_entropy
-                    metrics.add("train/ent_coef_loss", -(self.log_ent_coef * shifted).mean())
-                    steps["ent_coef"].step([-shifted.mean().reshape(1)])
+                    # d/d(log α) of SB3's -(log α · (log π + target)).mean()
+                    ent_grad = torch.sub(-self.target_entropy, log_prob.mean()).reshape(1)
+                    steps["ent_coef"].step([ent_grad])
                 else:
-                    ent_coef = self.ent_coef_tensor
-                metrics.add("train/ent_coef", ent_coef)
+                    ent_coef = ent_grad = self.ent_coef_tensor
 
                 next_q, _ = self._critic_pass(target, data.next_observations,
                                               actor.action[n:])
-                next_q = next_q.min(dim=0).values - ent_coef * actor.log_prob[n:].reshape(-1, 1)
-                target_q = data.rewards + (1 - data.dones) * discounts * next_q
+                next_q = torch.addcmul(next_q.min(dim=0).values, ent_coef,
+                                       actor.log_prob[n:].reshape(-1, 1), value=-1.0)
+                if isinstance(discounts, float):
+                    target_q = torch.addcmul(data.rewards, 1 - data.dones, next_q,
+                                             value=discounts)
+                else:
+                    target_q = data.rewards + (1 - data.dones) * discounts * next_q
 
-                # SB3: 0.5 * sum over critics of mse(current_q, target_q)
+                # SB3: 0.5 * sum over critics of mse(current_q, target_q); the gradient of
+                # the mean over the batch is error / n
                 current_q, inputs = self._critic_pass(critic, data.observations, data.actions)
-                error = current_q - target_q
-                metrics.add("train/critic_loss", 0.5 * error.square().mean(dim=(1, 2)).sum())
-                steps["critic"].step(stacked_backward(*critic, inputs, error / n)[0])
+                error = torch.sub(current_q, target_q).div_(n)
+                steps["critic"].step(stacked_backward(*critic, inputs, error,
+                                                      weights_t=self._critic_t)[0])
 
                 # the actor loss reads the critics as updated, without their gradients
                 q_pi, inputs = self._critic_pass(critic, data.observations, actor.action[:n])
                 min_q, which = q_pi.min(dim=0)
-                metrics.add("train/actor_loss", (ent_coef * log_prob - min_q).mean())
                 grad_q = torch.zeros_like(q_pi).scatter_(0, which.unsqueeze(0), -1.0 / n)
-                _, grad_x = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
-                                             input_grad=True)
-                steps["actor"].step(actor.backward(n, grad_x[:, obs_dim:], ent_coef / n))
+                _, grad_action = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
+                                                  input_grad=True,
+                                                  weights_t=self._critic_action_t)
+                steps["actor"].step(actor.backward(n, grad_action, ent_coef / n))
+                metrics.defer(_sac_metrics if learn_ent else _sac_metrics_fixed_ent,
+                              ent_coef, ent_grad, error, log_prob, min_q)
 
                 if gradient_step % self.target_update_interval == 0:
-                    torch._foreach_lerp_(target_params, online_params, self.tau)
+                    torch._foreach_lerp_(self._target_params, self._online_params, self.tau)
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+def _sac_metrics_fixed_ent(ent_coef, ent_grad, error, log_prob, min_q
+                           ) -> dict[str, torch.Tensor]:
+    """SB3's SAC losses per step from :meth:`FastSAC.train`'s tensors stacked over K steps:
+    ``error`` (K, n_critics, B, 1) is (Q - target) / B, ``log_prob`` and ``min_q`` (K, B, 1)."""
+    rows = error.shape[2]
+    return {"train/ent_coef": ent_coef.reshape(-1),
+            "train/critic_loss": 0.5 * (error * rows).square().mean(dim=(2, 3)).sum(dim=1),
+            "train/actor_loss": (ent_coef.reshape(-1, 1, 1) * log_prob - min_q).mean(dim=(1, 2))}
+
+
+def _sac_metrics(ent_coef, ent_grad, error, log_prob, min_q) -> dict[str, torch.Tensor]:
+    """:func:`_sac_metrics_fixed_ent` and the entropy coefficient's loss, SB3's
+    ``-(log α · (log π + target)).mean()`` = log α · ``ent_grad``."""
+    return {"train/ent_coef_loss": torch.log(ent_coef).reshape(-1) * ent_grad.reshape(-1),
+            **_sac_metrics_fixed_ent(ent_coef, ent_grad, error, log_prob, min_q)}
 
 
 def same_start(fast: FastSAC, reference: SAC) -> None:
