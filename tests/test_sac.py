@@ -181,6 +181,54 @@ def test_fused_adam_step_is_torchs_adam_bit_for_bit():
         FusedAdamStep(torch.optim.Adam(a.parameters()))
 
 
+def test_fused_adam_step_on_one_flat_buffer_keeps_the_parameters_and_their_state():
+    torch.manual_seed(0)
+    a, b = nn.Linear(4, 3), nn.Linear(4, 3)
+    b.load_state_dict(a.state_dict())
+    weight = b.weight
+    opt_a = torch.optim.Adam(a.parameters(), lr=1e-2, fused=True)
+    opt_b = torch.optim.Adam(b.parameters(), lr=1e-2, fused=True)
+    fast = FusedAdamStep(opt_b)
+    # the same Parameter objects and values, now views of one buffer
+    assert b.weight is weight and torch.equal(b.weight, a.weight)
+    assert b.weight.data_ptr() == fast.flat.data_ptr()
+    for step in range(3):
+        x = torch.randn(8, 4)
+        a.zero_grad()
+        a(x).square().sum().backward()
+        opt_a.step()
+        # gradients written straight into the step's flat gradient buffer
+        b.zero_grad()
+        b(x).square().sum().backward()
+        for view, p in zip(fast.grads, b.parameters()):
+            view.copy_(p.grad)
+        fast.step(fast.grads)
+        assert all(torch.equal(p, q) for p, q in zip(a.parameters(), b.parameters())), step
+    # the optimiser's state is torch's, per parameter
+    for key in ("exp_avg", "exp_avg_sq", "step"):
+        for p, q in zip(a.parameters(), b.parameters()):
+            assert torch.equal(opt_a.state[p][key], opt_b.state[q][key]), key
+
+
+def test_collection_samples_the_actions_sb3_would():
+    config = SkillConfig(env="pendulum", n_envs=3, tensorboard=False)  # actions in [-2, 2]
+    kw = dict(learning_starts=0, policy_kwargs={"net_arch": [32] * 3}, device="cpu", seed=0)
+    reference = SAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    fast = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    same_start(fast, reference)
+    obs = np.random.default_rng(0).normal(size=(3, reference.observation_space.shape[0]))
+    for model in (reference, fast):
+        model._last_obs = obs.astype(np.float32)
+        model.num_timesteps = 10
+    torch.manual_seed(3)
+    expected_action, expected_buffer = reference._sample_action(learning_starts=0, n_envs=3)
+    torch.manual_seed(3)
+    action, buffer_action = fast._sample_action(learning_starts=0, n_envs=3)
+    np.testing.assert_allclose(action, expected_action, atol=1e-6)
+    np.testing.assert_allclose(buffer_action, expected_buffer, atol=1e-6)
+    assert np.all(np.abs(buffer_action) <= 1)
+
+
 def test_fused_sampler_has_sb3s_distribution():
     config = SkillConfig(env="pendulum", n_envs=1, tensorboard=False)
     model = SAC("MlpPolicy", make_skill_vec_env(config), policy_kwargs={"net_arch": [32] * 3},

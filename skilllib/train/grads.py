@@ -15,8 +15,9 @@ Weights follow ``nn.Linear`` (out, in) for :func:`linear_stack_forward`, and are
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import torch
@@ -29,6 +30,7 @@ _relu_backward = torch.ops.aten.threshold_backward.default
 __all__ = [
     "BoundLinear",
     "bind",
+    "graph_free",
     "linear_stack_backward",
     "linear_stack_forward",
     "linears",
@@ -37,6 +39,21 @@ __all__ = [
     "stacked_mlp",
     "stacked_parameters",
 ]
+
+
+def graph_free(fn: Callable) -> Callable:
+    """``fn`` run without autograd: under ``torch.no_grad()`` when the caller has gradients
+    enabled, as it is when the caller already disabled them (the training steps do, once);
+    entering the context costs a few microseconds, a dozen times per gradient step otherwise."""
+
+    @functools.wraps(fn)
+    def run(*args, **kwargs):
+        if torch.is_grad_enabled():
+            with torch.no_grad():
+                return fn(*args, **kwargs)
+        return fn(*args, **kwargs)
+
+    return run
 
 
 def stacked_parameters(sizes: Sequence[int], n: int) -> tuple[nn.ParameterList,
@@ -88,6 +105,7 @@ def bind(layer: nn.Linear) -> BoundLinear:
         return BoundLinear(layer.weight, layer.weight.t(), layer.bias)
 
 
+@graph_free
 def linear_stack_forward(layers: Sequence[BoundLinear], x: torch.Tensor, relu_last: bool
                          ) -> tuple[torch.Tensor, list[torch.Tensor]]:
     """``x`` through Linear layers with ReLU between them (and after the last if ``relu_last``).
@@ -97,40 +115,43 @@ def linear_stack_forward(layers: Sequence[BoundLinear], x: torch.Tensor, relu_la
     inputs = []
     h = x
     last = len(layers) - 1
-    with torch.no_grad():
-        for index, layer in enumerate(layers):
-            inputs.append(h)
-            h = torch.addmm(layer.bias, h, layer.weight_t)
-            if index < last or relu_last:
-                h = torch.relu(h)
+    for index, layer in enumerate(layers):
+        inputs.append(h)
+        h = torch.addmm(layer.bias, h, layer.weight_t)
+        if index < last or relu_last:
+            h = h.relu_()  # in place: the pre-activation is not needed, its memory stays hot
     return h, inputs
 
 
+@graph_free
 def linear_stack_backward(layers: Sequence[BoundLinear], inputs: list[torch.Tensor],
                           output: torch.Tensor, grad: torch.Tensor, relu_last: bool,
-                          rows: int | None = None, input_grad: bool = False
+                          rows: int | None = None, input_grad: bool = False,
+                          out: Sequence[torch.Tensor] | None = None
                           ) -> tuple[list[torch.Tensor], torch.Tensor | None]:
     """The gradients of every layer from ``grad`` = dL/d(output) of :func:`linear_stack_forward`.
 
     Returns ``([dW_0, db_0, dW_1, db_1, ...], dL/dx or None)``: the layers' parameters in their
     ``parameters()`` order. ``rows`` limits the pass to the first rows of the batch the forward
-    saw (the rest had no gradient); dL/dx is computed when ``input_grad``.
+    saw (the rest had no gradient); dL/dx is computed when ``input_grad``. ``out`` may give a
+    tensor per parameter to write its gradient into (e.g. views of an optimiser's flat gradient
+    buffer, :attr:`skilllib.train.optim.FusedAdamStep.grads`).
     """
-    grads: list[torch.Tensor] = [None] * (2 * len(layers))  # type: ignore[list-item]
-    with torch.no_grad():
-        n = grad.shape[0] if rows is None else rows
-        if relu_last:
-            grad = _relu_backward(grad, output[:n], 0.0)
-        for index in range(len(layers) - 1, -1, -1):
-            layer, h = layers[index], inputs[index][:n]
-            grads[2 * index] = torch.mm(grad.t(), h)
-            grads[2 * index + 1] = grad.sum(dim=0)
-            if index == 0 and not input_grad:
-                return grads, None
-            grad = torch.mm(grad, layer.weight)
-            if index > 0:
-                grad = _relu_backward(grad, h, 0.0)  # h is the previous layer's ReLU output
-        return grads, grad
+    # with ``out`` the gradients land in it (the very list is returned)
+    grads = out if out is not None else [None] * (2 * len(layers))
+    n = grad.shape[0] if rows is None else rows
+    if relu_last:
+        grad = _relu_backward(grad, output[:n], 0.0)
+    for index in range(len(layers) - 1, -1, -1):
+        layer, h = layers[index], inputs[index][:n]
+        grads[2 * index] = torch.mm(grad.t(), h, out=grads[2 * index] if out else None)
+        grads[2 * index + 1] = torch.sum(grad, dim=0, out=grads[2 * index + 1] if out else None)
+        if index == 0 and not input_grad:
+            return grads, None
+        grad = torch.mm(grad, layer.weight)
+        if index > 0:
+            grad = _relu_backward(grad, h, 0.0)  # h is the previous layer's ReLU output
+    return grads, grad
 
 
 def stacked_mlp(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
@@ -146,6 +167,7 @@ def stacked_mlp(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
     return h
 
 
+@graph_free
 def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
                     x: torch.Tensor, n: int) -> tuple[torch.Tensor, list[torch.Tensor]]:
     """``n`` MLPs with stacked weights (n, in, out) on one shared input (B, in): (n, B, out).
@@ -155,19 +177,20 @@ def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tens
     inputs = []
     h = x.unsqueeze(0).expand(n, -1, -1)
     last = len(weights) - 1
-    with torch.no_grad():
-        for index, (w, b) in enumerate(zip(weights, biases)):
-            inputs.append(h)
-            h = torch.baddbmm(b, h, w)
-            if index < last:
-                h = torch.relu(h)
+    for index, (w, b) in enumerate(zip(weights, biases)):
+        inputs.append(h)
+        h = torch.baddbmm(b, h, w)
+        if index < last:
+            h = h.relu_()
     return h, inputs
 
 
+@graph_free
 def stacked_backward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor],
                      inputs: list[torch.Tensor], grad: torch.Tensor, weight_grads: bool = True,
                      input_grad: bool = False,
-                     weights_t: Sequence[torch.Tensor] | None = None
+                     weights_t: Sequence[torch.Tensor] | None = None,
+                     out: Sequence[torch.Tensor] | None = None
                      ) -> tuple[list[torch.Tensor], torch.Tensor | None]:
     """Backward of :func:`stacked_forward` from ``grad`` (n, B, out).
 
@@ -175,21 +198,26 @@ def stacked_backward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Ten
     when ``weight_grads`` (weights first, then biases, as a :class:`StackedCritic` registers
     them), and when ``input_grad`` dL/dx (B, in), summed over the n networks sharing the input.
     ``weights_t`` may pass the weights' transposes (n, out, in), bound once; the first may keep
-    only some input columns (n, out, k), and dL/dx is then (B, k) for those columns.
+    only some input columns (n, out, k), and dL/dx is then (B, k) for those columns. ``out``
+    may give a tensor per parameter to write its gradient into.
     """
     layers = len(weights)
-    grads: list[torch.Tensor] = [None] * (2 * layers) if weight_grads else []  # type: ignore
-    with torch.no_grad():
-        if weights_t is None:
-            weights_t = [w.transpose(1, 2) for w in weights]
-        for index in range(layers - 1, -1, -1):
-            h = inputs[index]
-            if weight_grads:
-                grads[index] = torch.bmm(h.transpose(1, 2), grad)
-                grads[layers + index] = grad.sum(dim=1, keepdim=True)
-            if index == 0 and not input_grad:
-                return grads, None
-            grad = torch.bmm(grad, weights_t[index])
-            if index > 0:
-                grad = _relu_backward(grad, h, 0.0)
-        return grads, grad.sum(dim=0)
+    if not weight_grads:
+        grads = []
+    else:  # with ``out`` the gradients land in it (the very list is returned)
+        grads = out if out is not None else [None] * (2 * layers)
+    if weights_t is None:
+        weights_t = [w.transpose(1, 2) for w in weights]
+    for index in range(layers - 1, -1, -1):
+        h = inputs[index]
+        if weight_grads:
+            grads[index] = torch.bmm(h.transpose(1, 2), grad,
+                                     out=grads[index] if out else None)
+            grads[layers + index] = torch.sum(grad, dim=1, keepdim=True,
+                                              out=grads[layers + index] if out else None)
+        if index == 0 and not input_grad:
+            return grads, None
+        grad = torch.bmm(grad, weights_t[index])
+        if index > 0:
+            grad = _relu_backward(grad, h, 0.0)
+    return grads, grad.sum(dim=0)

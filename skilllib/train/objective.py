@@ -23,7 +23,12 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from skilllib.latents import draw_latents, validate_mixes
 from skilllib.train.discriminator import Discriminator
-from skilllib.train.grads import linear_stack_backward, linear_stack_forward, linears
+from skilllib.train.grads import (
+    graph_free,
+    linear_stack_backward,
+    linear_stack_forward,
+    linears,
+)
 from skilllib.train.metrics import MetricSums
 from skilllib.train.optim import FusedAdamStep
 from skilllib.train.rewards import REWARDS, lts_reward
@@ -196,32 +201,33 @@ class SkillObjective:
         logits, inputs = linear_stack_forward(self._layers, x, relu_last=False)
         return torch.log_softmax(logits, dim=-1), logits, inputs
 
+    @graph_free
     def update_discriminator(self, state: torch.Tensor, z: torch.Tensor, forward=None) -> None:
         """One Adam step of the soft-label cross-entropy ``-E[Σ z log q(ω|s')]`` on ``(s', z)``.
 
         ``forward`` may pass :meth:`_forward`'s output on ``state``, already computed.
         """
         log_q, logits, inputs = self._forward(state) if forward is None else forward
-        with torch.no_grad():
-            if self.primitive_only:
-                primitive = z.max(dim=1).values > 0.999
-                if not bool(primitive.any()):
-                    return
-                log_q, logits, z = log_q[primitive], logits[primitive], z[primitive]
-                inputs = [h[primitive] for h in inputs]
-                # the kept rows change in number from batch to batch: metrics now, not deferred
-                for key, value in _discriminator_metrics(log_q[None], logits[None],
-                                                         z[None]).items():
-                    self._add(key, value[0])
-            else:
-                self._defer(_discriminator_metrics, log_q, logits, z)
-            rows = len(z)
-            # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z, and Σz = 1 (latents
-            # lie on the simplex), per row / rows
-            grad = torch.sub(log_q.exp(), z).div_(rows)
-            self._step.step(linear_stack_backward(self._layers, inputs, logits, grad,
-                                                  relu_last=False)[0])
+        if self.primitive_only:
+            primitive = z.max(dim=1).values > 0.999
+            if not bool(primitive.any()):
+                return
+            log_q, logits, z = log_q[primitive], logits[primitive], z[primitive]
+            inputs = [h[primitive] for h in inputs]
+            # the kept rows change in number from batch to batch: metrics now, not deferred
+            for key, value in _discriminator_metrics(log_q[None], logits[None],
+                                                     z[None]).items():
+                self._add(key, value[0])
+        else:
+            self._defer(_discriminator_metrics, log_q, logits, z)
+        rows = len(z)
+        # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z, and Σz = 1 (latents
+        # lie on the simplex), per row / rows
+        grad = torch.sub(log_q.exp(), z).div_(rows)
+        self._step.step(linear_stack_backward(self._layers, inputs, logits, grad,
+                                              relu_last=False, out=self._step.grads)[0])
 
+    @graph_free
     def __call__(self, batch: ReplayBufferSamples, collected: np.ndarray) -> ReplayBufferSamples:
         """The batch (already relabelled by :meth:`relabel`) with its intrinsic reward; the
         discriminator learns from the ``collected`` latents."""
@@ -234,19 +240,18 @@ class SkillObjective:
         for _ in range(self.disc_updates - 1):
             extra = self.buffer.sample_raw(len(batch.observations))
             self.update_discriminator(*self.split(extra.next_observations))
-        with torch.no_grad():
-            if self.reward_fn is lts_reward:
-                # lts_reward in three fused ops: log N + Σ (z log q - α z log z)
-                reward = torch.sub(z * forward[0], torch.special.xlogy(z, z),
-                                   alpha=self.alpha).sum(dim=1, keepdim=True)
-                reward.add_(self._log_n)
-            else:
-                reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
-            if self.reward_scale != 1.0:
-                reward.mul_(self.reward_scale)
-            if self.reward_shift:
-                reward.add_(self.reward_shift)
-            self._defer(_reward_metrics, reward)
+        if self.reward_fn is lts_reward:
+            # lts_reward in three fused ops: log N + Σ (z log q - α z log z)
+            reward = torch.sub(z * forward[0], torch.special.xlogy(z, z),
+                               alpha=self.alpha).sum(dim=1, keepdim=True)
+            reward.add_(self._log_n)
+        else:
+            reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
+        if self.reward_scale != 1.0:
+            reward.mul_(self.reward_scale)
+        if self.reward_shift:
+            reward.add_(self.reward_shift)
+        self._defer(_reward_metrics, reward)
         return batch._replace(rewards=reward)
 
     def apply(self, batch: ReplayBufferSamples) -> ReplayBufferSamples:

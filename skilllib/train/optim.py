@@ -1,26 +1,48 @@
-"""Adam steps without ``torch.optim``'s per-call Python overhead.
+"""Adam steps without ``torch.optim``'s per-call Python overhead, on one flat buffer.
 
 On the small networks of this project a ``torch.optim.Adam(fused=True).step()`` spends ~150 µs
 in Python (grouping tensors by device, reading state) around a ~15 µs fused kernel, and it runs
-three or four times per gradient step. :class:`FusedAdamStep` keeps the optimiser (its state,
-``state_dict`` and learning-rate schedule stay torch's and SB3's) and calls the same kernel,
-``torch._fused_adam_``, on lists bound once: the same update, bit for bit.
+three or four times per gradient step; the kernel itself costs a few microseconds more per
+tensor it updates. :class:`FusedAdamStep` keeps the optimiser (its state, ``state_dict`` and
+learning-rate schedule stay torch's and SB3's) and calls the same kernel,
+``torch._fused_adam_``, once, on one flat buffer that holds every parameter (each parameter's
+data is a view of it, as are its moments): the same update, bit for bit.
 """
 
 from __future__ import annotations
 
 import torch
 
-__all__ = ["FusedAdamStep"]
+__all__ = ["FusedAdamStep", "flatten_into_one"]
+
+
+def flatten_into_one(tensors: list[torch.Tensor]) -> torch.Tensor:
+    """One contiguous buffer holding ``tensors``' values, each tensor's data made a view of it.
+
+    The tensors keep their identity, shape and values (a ``Parameter`` stays the module's
+    parameter), so whatever updates them in place, or reads them, sees the buffer, and one
+    kernel on the buffer updates them all. A view taken of a tensor before this call still
+    reads the old storage: flatten first, then bind views.
+    """
+    with torch.no_grad():
+        flat = torch.cat([t.detach().reshape(-1) for t in tensors])
+        offset = 0
+        for t in tensors:
+            size = t.numel()
+            t.data = flat[offset:offset + size].view_as(t)
+            offset += size
+    return flat
 
 
 class FusedAdamStep:
     """``step()`` and ``zero_grad()`` of one ``torch.optim.Adam(fused=True)`` optimiser, fast.
 
-    The first step (and any step after the optimiser's state was replaced, e.g. by
-    ``load_state_dict`` on resume) runs ``optimizer.step()`` itself, which creates the state;
-    later steps call the fused kernel on the bound state tensors directly. Every parameter must
-    have a gradient when ``step()`` runs: passed in, or in its ``.grad``.
+    The parameters are moved into one flat buffer when this is built (:func:`flatten_into_one`;
+    build it before binding views of them). The first step (and any step after the optimiser's
+    state was replaced, e.g. by ``load_state_dict`` on resume) runs ``optimizer.step()`` itself,
+    which creates the state, and the moments are then flattened the same way; later steps call
+    the fused kernel once on the flat buffers. Every parameter must have a gradient when
+    ``step()`` runs: passed in, or in its ``.grad``.
     """
 
     def __init__(self, optimizer: torch.optim.Adam):
@@ -33,7 +55,16 @@ class FusedAdamStep:
         self.optimizer = optimizer
         self.group = group
         self.params: list[torch.Tensor] = list(group["params"])
-        self._state: list[list[torch.Tensor]] | None = None
+        self.flat = flatten_into_one(self.params)
+        self._flat_grad = torch.zeros_like(self.flat)
+        #: views of one flat gradient buffer shaped as the parameters: a backward pass that
+        #: writes its gradients into them saves :meth:`step` gathering them
+        self.grads: list[torch.Tensor] = []
+        offset = 0
+        for p in self.params:
+            self.grads.append(self._flat_grad[offset:offset + p.numel()].view_as(p))
+            offset += p.numel()
+        self._state: list[torch.Tensor] | None = None
 
     def zero_grad(self) -> None:
         """Set every gradient to None (``zero_grad(set_to_none=True)``)."""
@@ -44,11 +75,12 @@ class FusedAdamStep:
         if self._state is None:
             return False
         first = self.optimizer.state.get(self.params[0])
-        return first is not None and first.get("exp_avg") is self._state[0][0]
+        return first is not None and first.get("exp_avg") is self._first_exp_avg
 
     def step(self, grads: list[torch.Tensor] | None = None) -> None:
-        """One Adam update of every parameter from ``grads`` (in the parameters' order) or,
-        when None, from each parameter's ``.grad``."""
+        """One Adam update of every parameter from ``grads`` (in the parameters' order; when
+        they are :attr:`grads` themselves, already in the flat buffer) or, when None, from each
+        parameter's ``.grad``."""
         if grads is not None and len(grads) != len(self.params):
             raise ValueError(f"{len(grads)} gradients for {len(self.params)} parameters")
         if not self._bound():
@@ -58,21 +90,25 @@ class FusedAdamStep:
             self.optimizer.step()
             states = [self.optimizer.state[p] for p in self.params]
             # every parameter's step count becomes a view into one tensor, so one add_ counts
-            # them all (``_foreach_add_`` falls back to one add per 0-d CPU tensor, ~13 µs for
-            # ten); torch's own step() (after a load_state_dict) still adds to each view once
+            # them all; torch's own step() (after a load_state_dict) still adds to each view
             self._counter = torch.stack([s["step"] for s in states])
             for i, state in enumerate(states):
                 state["step"] = self._counter[i]
-            self._state = [[s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states],
-                           [s["step"] for s in states]]
+            moments = [[s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states]]
+            self._state = [flatten_into_one(m) for m in moments]
+            self._first_exp_avg = states[0]["exp_avg"]
+            self._step = [self._counter[0]]
             return
-        exp_avgs, exp_avg_sqs, steps = self._state
         group = self.group
         beta1, beta2 = group["betas"]
         self._counter.add_(1)
         if grads is None:
             grads = [p.grad for p in self.params]
-        torch._fused_adam_(self.params, grads, exp_avgs, exp_avg_sqs,
-                           [], steps, amsgrad=False, lr=group["lr"], beta1=beta1, beta2=beta2,
-                           weight_decay=group["weight_decay"], eps=group["eps"],
+        if grads is self.grads:
+            flat_grad = self._flat_grad
+        else:
+            flat_grad = torch.cat([g.reshape(-1) for g in grads])
+        torch._fused_adam_([self.flat], [flat_grad], [self._state[0]], [self._state[1]],
+                           [], self._step, amsgrad=False, lr=group["lr"], beta1=beta1,
+                           beta2=beta2, weight_decay=group["weight_decay"], eps=group["eps"],
                            maximize=False, grad_scale=None, found_inf=None)

@@ -18,8 +18,8 @@ calls:
 - every tensor the update reads is bound once (:class:`skilllib.train.grads.BoundLinear`,
   transposed views included): a module attribute read or a ``.t()`` costs a dispatch each time;
 - fused Adam steps without ``torch.optim``'s per-call overhead
-  (:class:`skilllib.train.optim.FusedAdamStep`), one ``torch._foreach_lerp_`` for the target
-  update, and the losses computed later from each step's tensors, many steps at once
+  (:class:`skilllib.train.optim.FusedAdamStep`: one kernel on one flat buffer per optimiser),
+  one ``lerp_`` on the flat target pair for the target update, and the losses computed later from each step's tensors, many steps at once
   (:meth:`skilllib.train.metrics.MetricSums.defer`), and recorded as means when SB3 dumps its
   logs (:class:`skilllib.train.metrics.LogAtDump`);
 - collection: the policy's ``predict`` takes the vector env's float32 batch without copies and
@@ -50,6 +50,7 @@ from torch import nn
 from skilllib.train.grads import (
     BoundLinear,
     bind,
+    graph_free,
     linear_stack_backward,
     linear_stack_forward,
     linears,
@@ -59,7 +60,7 @@ from skilllib.train.grads import (
     stacked_parameters,
 )
 from skilllib.train.metrics import LogAtDump
-from skilllib.train.optim import FusedAdamStep
+from skilllib.train.optim import FusedAdamStep, flatten_into_one
 
 __all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "actor_layers", "begin_train",
            "fused_steps", "is_flat_batch", "same_start", "sample_squashed",
@@ -177,46 +178,52 @@ def actor_layers(actor: Actor) -> tuple[list[BoundLinear], tuple[BoundLinear, Bo
 class _ActorPass:
     """The actor's forward on a batch with what its hand-written backward needs."""
 
+    @graph_free
     def __init__(self, layers: tuple[list[BoundLinear], tuple[BoundLinear, BoundLinear]],
                  obs: torch.Tensor):
         self.hidden, self.heads = layers  # actor_layers(actor), bound once
         mu, log_std = self.heads
-        with torch.no_grad():
-            self.latent, self.inputs = linear_stack_forward(self.hidden, obs, relu_last=True)
-            self.mean = torch.addmm(mu.bias, self.latent, mu.weight_t)
-            self.raw_log_std = torch.addmm(log_std.bias, self.latent, log_std.weight_t)
-            clamped = torch.clamp(self.raw_log_std, LOG_STD_MIN, LOG_STD_MAX)
-            self.std = clamped.exp()
-            self.eps = torch.empty_like(self.mean).normal_()
-            self.action = torch.tanh(torch.addcmul(self.mean, self.eps, self.std))
-            self.one_minus = torch.addcmul(_ONE, self.action, self.action, value=-1.0)
-            self.one_minus_eps = self.one_minus + _SQUASH_EPS
-            # log π = Σ(-ε²/2 - log σ - log(1 - a² + ε')) - (A/2)·log 2π
-            terms = torch.addcmul(clamped, self.eps, self.eps, value=0.5).add_(
-                self.one_minus_eps.log())
-            self.log_prob = torch.sub(-_HALF_LOG_2PI * self.mean.shape[1], terms.sum(dim=1))
+        self.latent, self.inputs = linear_stack_forward(self.hidden, obs, relu_last=True)
+        self.mean = torch.addmm(mu.bias, self.latent, mu.weight_t)
+        self.raw_log_std = torch.addmm(log_std.bias, self.latent, log_std.weight_t)
+        clamped = torch.clamp(self.raw_log_std, LOG_STD_MIN, LOG_STD_MAX)
+        self.std = clamped.exp()
+        self.eps = torch.empty_like(self.mean).normal_()
+        self.action = torch.tanh(torch.addcmul(self.mean, self.eps, self.std))
+        self.one_minus = torch.addcmul(_ONE, self.action, self.action, value=-1.0)
+        self.one_minus_eps = self.one_minus + _SQUASH_EPS
+        # log π = Σ(-ε²/2 - log σ - log(1 - a² + ε')) - (A/2)·log 2π
+        terms = torch.addcmul(clamped, self.eps, self.eps, value=0.5).add_(
+            self.one_minus_eps.log())
+        self.log_prob = torch.sub(-_HALF_LOG_2PI * self.mean.shape[1], terms.sum(dim=1))
 
-    def backward(self, rows: int, grad_action: torch.Tensor, grad_log_prob: torch.Tensor
-                 ) -> list[torch.Tensor]:
+    @graph_free
+    def backward(self, rows: int, grad_action: torch.Tensor, grad_log_prob: torch.Tensor,
+                 out: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
         """The actor's gradients (in ``actor.parameters()`` order: the hidden layers, ``mu``,
-        ``log_std``) from dL/d(action) (rows, A) and dL/d(log π) per row (a scalar tensor)."""
-        with torch.no_grad():
-            a, om = self.action[:rows], self.one_minus[:rows]
-            # d/du of tanh(u) and of -log(1 - tanh(u)^2 + eps); the Gaussian term's u-path
-            # cancels (u - mean = eps·std), leaving -log_std
-            squash = torch.mul(a, om).div_(self.one_minus_eps[:rows])
-            grad_u = torch.addcmul(grad_action * om, squash, 2 * grad_log_prob)
-            grad_log_std = torch.addcmul(-grad_log_prob, grad_u, self.eps[:rows] * self.std[:rows])
-            grad_log_std = _clamp_backward(grad_log_std, self.raw_log_std[:rows], LOG_STD_MIN,
-                                           LOG_STD_MAX)
-            latent = self.latent[:rows]
-            mu, log_std = self.heads
-            heads = [torch.mm(grad_u.t(), latent), grad_u.sum(dim=0),
-                     torch.mm(grad_log_std.t(), latent), grad_log_std.sum(dim=0)]
-            grad_latent = torch.addmm(torch.mm(grad_u, mu.weight), grad_log_std, log_std.weight)
-            grads, _ = linear_stack_backward(self.hidden, self.inputs, self.latent, grad_latent,
-                                             relu_last=True, rows=rows)
-            return grads + heads
+        ``log_std``) from dL/d(action) (rows, A) and dL/d(log π) per row (a scalar tensor);
+        written into ``out`` (and that list returned) when given."""
+        a, om = self.action[:rows], self.one_minus[:rows]
+        # d/du of tanh(u) and of -log(1 - tanh(u)^2 + eps); the Gaussian term's u-path
+        # cancels (u - mean = eps·std), leaving -log_std
+        squash = torch.mul(a, om).div_(self.one_minus_eps[:rows])
+        grad_u = torch.addcmul(grad_action * om, squash, 2 * grad_log_prob)
+        grad_log_std = torch.addcmul(-grad_log_prob, grad_u, self.eps[:rows] * self.std[:rows])
+        grad_log_std = _clamp_backward(grad_log_std, self.raw_log_std[:rows], LOG_STD_MIN,
+                                       LOG_STD_MAX)
+        latent = self.latent[:rows]
+        mu, log_std = self.heads
+        hidden = 2 * len(self.hidden)
+        head_out = out[hidden:] if out is not None else [None] * 4
+        heads = [torch.mm(grad_u.t(), latent, out=head_out[0]),
+                 torch.sum(grad_u, dim=0, out=head_out[1]),
+                 torch.mm(grad_log_std.t(), latent, out=head_out[2]),
+                 torch.sum(grad_log_std, dim=0, out=head_out[3])]
+        grad_latent = torch.addmm(torch.mm(grad_u, mu.weight), grad_log_std, log_std.weight)
+        grads, _ = linear_stack_backward(self.hidden, self.inputs, self.latent, grad_latent,
+                                         relu_last=True, rows=rows,
+                                         out=out[:hidden] if out is not None else None)
+        return out if out is not None else grads + heads
 
 
 class FastSACPolicy(SACPolicy):
@@ -243,13 +250,18 @@ class FastSACPolicy(SACPolicy):
             return super().predict(observation, state, episode_start, deterministic)
         obs = torch.from_numpy(observation)
         if deterministic or not isinstance(self.actor.features_extractor, FlattenExtractor):
-            actions = self._predict(obs, deterministic)
+            actions = self._predict(obs, deterministic).numpy()
         else:
-            if getattr(self, "_bound_actor", None) is None:
-                self._bound_actor = actor_layers(self.actor)
-            with torch.no_grad():
-                actions = _sample_fast(*self._bound_actor, obs)
-        return self.unscale_action(actions.numpy()), state
+            actions = self.sample_squashed_batch(observation)
+        return self.unscale_action(actions), state
+
+    def sample_squashed_batch(self, observation: np.ndarray) -> np.ndarray:
+        """Sampled actions in [-1, 1] (before scaling to the action space's bounds) for a float32
+        batch of observations, with the fused sampler and a Flatten features extractor."""
+        if getattr(self, "_bound_actor", None) is None:
+            self._bound_actor = actor_layers(self.actor)
+        with torch.no_grad():
+            return _sample_fast(*self._bound_actor, torch.from_numpy(observation)).numpy()
 
 
 def fused_steps(model) -> dict[str, FusedAdamStep]:
@@ -266,12 +278,18 @@ def fused_steps(model) -> dict[str, FusedAdamStep]:
 
 
 def begin_train(model) -> None:
-    """What SB3's SAC ``train()`` does first: training mode and the learning-rate schedule."""
+    """What SB3's SAC ``train()`` does first: training mode and the learning-rate schedule
+    (SB3's ``_update_learning_rate``: the rate logged and set in every optimiser), the schedule
+    read once."""
     model.policy.set_training_mode(True)
+    rate = model.lr_schedule(model._current_progress_remaining)
+    model.logger.record("train/learning_rate", rate)
     optimizers = [model.actor.optimizer, model.critic.optimizer]
     if model.ent_coef_optimizer is not None:
         optimizers.append(model.ent_coef_optimizer)
-    model._update_learning_rate(optimizers)
+    for optimizer in optimizers:
+        for group in optimizer.param_groups:
+            group["lr"] = rate
 
 
 def _check_flat(model) -> None:
@@ -311,7 +329,9 @@ class FastSAC(LogAtDump, SAC):
 
     def _bind(self) -> None:
         """Bind the tensors the update reads once: attribute reads of modules and parameter lists
-        and the transposed views cost more per call than the arithmetic they lead to."""
+        and the transposed views cost more per call than the arithmetic they lead to. Runs after
+        :func:`fused_steps`, which moves the parameters into flat buffers."""
+        self._target_flat = flatten_into_one(list(self.critic_target.parameters()))
         self._actor_layers = actor_layers(self.actor)
         obs_dim = int(self.observation_space.shape[0])
         with torch.no_grad():
@@ -322,14 +342,34 @@ class FastSAC(LogAtDump, SAC):
             # the actor loss needs dQ/d(action) only: the action columns of the first layer
             self._critic_action_t = [weights_t[0][:, :, obs_dim:], *weights_t[1:]]
             self._critic_t = weights_t
-        self._online_params = self._critic_layers[0] + self._critic_layers[1]
-        self._target_params = self._target_layers[0] + self._target_layers[1]
+        # the target pair is one buffer laid out as the critic optimiser's: one lerp updates it
+        if [p.shape for p in self.critic_target.parameters()] != [
+                p.shape for p in self._steps["critic"].params]:
+            raise AssertionError("the critic optimiser's parameters are not the critic's")
+        self._online_flat = self._steps["critic"].flat
+
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """SB3's, with one conversion where SB3 makes three: the policy's squashed sample is the
+        buffer's action as it is (SB3 scales it to the action space's bounds, back to [-1, 1]
+        for the buffer, and to the bounds again for the env); the same random draws."""
+        if (self.num_timesteps < learning_starts or action_noise is not None
+                or not is_flat_batch(self._last_obs, self.observation_space)):
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        buffer_action = self.policy.sample_squashed_batch(self._last_obs)
+        return self.policy.unscale_action(buffer_action), buffer_action
 
     def _critic_pass(self, layers, obs: torch.Tensor, actions: torch.Tensor):
         return stacked_forward(*layers, torch.cat([obs, actions], dim=1), self.critic.n_critics)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         begin_train(self)
+        with torch.no_grad():  # one context for every step (the passes need no autograd)
+            self._train_steps(gradient_steps, batch_size)
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+    def _train_steps(self, gradient_steps: int, batch_size: int) -> None:
         metrics = self.train_metrics
         steps, critic, target = self._steps, self._critic_layers, self._target_layers
         learn_ent = self.ent_coef_optimizer is not None
@@ -342,48 +382,44 @@ class FastSAC(LogAtDump, SAC):
                                                               data.next_observations]))
             log_prob = actor.log_prob[:n].reshape(-1, 1)
 
-            with torch.no_grad():
-                if learn_ent:
-                    ent_coef = torch.exp(self.log_ent_coef.detach())
-                    # d/d(log α) of SB3's -(log α · (log π + target)).mean()
-                    ent_grad = torch.sub(-self.target_entropy, log_prob.mean()).reshape(1)
-                    steps["ent_coef"].step([ent_grad])
-                else:
-                    ent_coef = ent_grad = self.ent_coef_tensor
+            if learn_ent:
+                ent_coef = torch.exp(self.log_ent_coef.detach())
+                # d/d(log α) of SB3's -(log α · (log π + target)).mean()
+                ent_grad = torch.sub(-self.target_entropy, log_prob.mean()).reshape(1)
+                steps["ent_coef"].step([ent_grad])
+            else:
+                ent_coef = ent_grad = self.ent_coef_tensor
 
-                next_q, _ = self._critic_pass(target, data.next_observations,
-                                              actor.action[n:])
-                next_q = torch.addcmul(next_q.min(dim=0).values, ent_coef,
-                                       actor.log_prob[n:].reshape(-1, 1), value=-1.0)
-                if isinstance(discounts, float):
-                    target_q = torch.addcmul(data.rewards, 1 - data.dones, next_q,
-                                             value=discounts)
-                else:
-                    target_q = data.rewards + (1 - data.dones) * discounts * next_q
+            next_q, _ = self._critic_pass(target, data.next_observations, actor.action[n:])
+            next_q = torch.addcmul(next_q.min(dim=0).values, ent_coef,
+                                   actor.log_prob[n:].reshape(-1, 1), value=-1.0)
+            if isinstance(discounts, float):
+                target_q = torch.addcmul(data.rewards, 1 - data.dones, next_q, value=discounts)
+            else:
+                target_q = data.rewards + (1 - data.dones) * discounts * next_q
 
-                # SB3: 0.5 * sum over critics of mse(current_q, target_q); the gradient of
-                # the mean over the batch is error / n
-                current_q, inputs = self._critic_pass(critic, data.observations, data.actions)
-                error = torch.sub(current_q, target_q).div_(n)
-                steps["critic"].step(stacked_backward(*critic, inputs, error,
-                                                      weights_t=self._critic_t)[0])
+            # SB3: 0.5 * sum over critics of mse(current_q, target_q); the gradient of
+            # the mean over the batch is error / n
+            current_q, inputs = self._critic_pass(critic, data.observations, data.actions)
+            error = torch.sub(current_q, target_q).div_(n)
+            steps["critic"].step(stacked_backward(*critic, inputs, error,
+                                                  weights_t=self._critic_t,
+                                                  out=steps["critic"].grads)[0])
 
-                # the actor loss reads the critics as updated, without their gradients
-                q_pi, inputs = self._critic_pass(critic, data.observations, actor.action[:n])
-                min_q, which = q_pi.min(dim=0)
-                grad_q = torch.zeros_like(q_pi).scatter_(0, which.unsqueeze(0), -1.0 / n)
-                _, grad_action = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
-                                                  input_grad=True,
-                                                  weights_t=self._critic_action_t)
-                steps["actor"].step(actor.backward(n, grad_action, ent_coef / n))
-                metrics.defer(_sac_metrics if learn_ent else _sac_metrics_fixed_ent,
-                              ent_coef, ent_grad, error, log_prob, min_q)
+            # the actor loss reads the critics as updated, without their gradients
+            q_pi, inputs = self._critic_pass(critic, data.observations, actor.action[:n])
+            min_q, which = q_pi.min(dim=0)
+            grad_q = torch.zeros_like(q_pi).scatter_(0, which.unsqueeze(0), -1.0 / n)
+            _, grad_action = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
+                                              input_grad=True,
+                                              weights_t=self._critic_action_t)
+            steps["actor"].step(actor.backward(n, grad_action, ent_coef / n,
+                                               out=steps["actor"].grads))
+            metrics.defer(_sac_metrics if learn_ent else _sac_metrics_fixed_ent,
+                          ent_coef, ent_grad, error, log_prob, min_q)
 
-                if gradient_step % self.target_update_interval == 0:
-                    torch._foreach_lerp_(self._target_params, self._online_params, self.tau)
-
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+            if gradient_step % self.target_update_interval == 0:
+                self._target_flat.lerp_(self._online_flat, self.tau)
 
 
 def _sac_metrics_fixed_ent(ent_coef, ent_grad, error, log_prob, min_q
