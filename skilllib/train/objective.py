@@ -35,12 +35,14 @@ from skilllib.train.rewards import REWARDS, lts_reward
 
 __all__ = ["SkillObjective", "SkillReplayBuffer"]
 
+
 def _discriminator_metrics(log_q: torch.Tensor, logits: torch.Tensor, z: torch.Tensor
                            ) -> dict[str, torch.Tensor]:
     """Per step, from (K, B, N) stacks: the soft-label cross-entropy and the accuracy on the
     one-hot rows (a step without any counts as 0; with batch 256 and p_transition 0.5 that has
-    probability 2^-256). A mixed latent has no entry above 0.999, so the latent's entry at the
-    predicted primitive exceeds it exactly on the one-hot rows predicted right."""
+    probability 2^-256). A row counts as one-hot when an entry exceeds 0.999 (no other entry can
+    then), so the latent's entry at the predicted primitive exceeds 0.999 exactly on the one-hot
+    rows predicted right."""
     loss = (z * log_q).sum(dim=(1, 2)) / -z.shape[1]
     hits = (z.gather(2, logits.argmax(dim=2, keepdim=True)) > 0.999).sum(dim=(1, 2))
     primitives = (z.max(dim=2).values > 0.999).sum(dim=1)

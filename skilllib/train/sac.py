@@ -19,9 +19,9 @@ calls:
   transposed views included): a module attribute read or a ``.t()`` costs a dispatch each time;
 - fused Adam steps without ``torch.optim``'s per-call overhead
   (:class:`skilllib.train.optim.FusedAdamStep`: one kernel on one flat buffer per optimiser),
-  one ``lerp_`` on the flat target pair for the target update, and the losses computed later from each step's tensors, many steps at once
-  (:meth:`skilllib.train.metrics.MetricSums.defer`), and recorded as means when SB3 dumps its
-  logs (:class:`skilllib.train.metrics.LogAtDump`);
+  one ``lerp_`` on the flat target pair for the target update, and the losses computed later
+  from each step's tensors, many steps at once (:meth:`skilllib.train.metrics.MetricSums.defer`),
+  and recorded as means when SB3 dumps its logs (:class:`skilllib.train.metrics.LogAtDump`);
 - collection: the policy's ``predict`` takes the vector env's float32 batch without copies and
   samples with the same fused sampler under ``torch.inference_mode``; the mode switches SB3
   makes around every collection step only set flags (no batch norm or dropout here).
