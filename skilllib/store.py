@@ -22,6 +22,7 @@ import re
 import shutil
 import time
 import uuid
+import warnings
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from datetime import datetime, timezone
@@ -48,6 +49,7 @@ from skilllib.library_checks import (
     validate_name,
     write_synced,
 )
+from skilllib.provenance import package_versions
 from skilllib.runtime import SkillSet
 
 __all__ = ["SCHEMA_VERSION", "SkillLibrary", "parse_reference", "validate_name"]
@@ -74,6 +76,31 @@ REQUIRED = {
     ),
 }
 _ALIAS = re.compile(r"^[a-z][a-z0-9._-]*$")
+
+
+def _warn_on_other_simulator(label: str, manifest: dict[str, Any]) -> None:
+    """Warn when a MuJoCo env's skills were trained with another MuJoCo than the installed one:
+    a simulator release can change the dynamics, and a skill policy is a controller for the
+    dynamics it was trained on (MuJoCo 4.1.0 moves the shipped HalfCheetah libraries' Table 1
+    cells by up to 16 points against the 4.0.1 they were trained with)."""
+    trained = (manifest.get("package_versions") or {}).get("mujoco")
+    gym_id = (manifest.get("env") or {}).get("gym_id", "")
+    if not trained or trained == "not installed":
+        return
+    try:
+        import gymnasium as gym
+
+        entry = str(gym.spec(gym_id).entry_point)
+    except gym.error.Error:  # an id this gymnasium does not know: the env's make reports it
+        return
+    if not entry.startswith("gymnasium.envs.mujoco"):
+        return
+    installed = package_versions().get("mujoco", "not installed")
+    if installed != trained:
+        warnings.warn(f"{label} was trained with mujoco {trained}, and mujoco {installed} is "
+                      f"installed: its skills may behave differently (pip install "
+                      f"mujoco=={trained} restores the simulator they were trained on)",
+                      RuntimeWarning, stacklevel=3)
 
 
 class SkillLibrary:
@@ -229,6 +256,7 @@ class SkillLibrary:
             )
         blobs = self._read_verified(name, number, manifest)
         policy, discriminator = (blobs[f] for f in MODEL_FILES["skills"])
+        _warn_on_other_simulator(f"{name}@{number}", manifest)
         try:
             return SkillSet(manifest, policy, discriminator, intra_op_threads, inter_op_threads,
                             seed)

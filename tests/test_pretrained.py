@@ -53,3 +53,22 @@ def test_every_shipped_skill_version_has_its_master():
     trained_on = {(LIB.manifest(n, v)["skills"]["name"], LIB.manifest(n, v)["skills"]["version"])
                   for n, v in MASTERS}
     assert set(SKILLS) <= trained_on, sorted(set(SKILLS) - trained_on)
+
+
+def test_loading_mujoco_skills_under_another_mujoco_warns(monkeypatch):
+    import warnings
+
+    import skilllib.store
+
+    lib = pretrained()
+    trained = lib.manifest("halfcheetah/lts", "latest")["package_versions"]["mujoco"]
+    monkeypatch.setattr(skilllib.store, "package_versions", lambda: {"mujoco": "0.0.1"})
+    with pytest.warns(RuntimeWarning, match=f"trained with mujoco {trained}.*0.0.1"):
+        lib.load("halfcheetah/lts")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lib.load("pendulum/lts")  # a classic-control env: no simulator version to match
+    monkeypatch.setattr(skilllib.store, "package_versions", lambda: {"mujoco": trained})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lib.load("halfcheetah/lts")
