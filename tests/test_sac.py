@@ -114,6 +114,13 @@ def test_fast_discrete_sac_equals_discrete_sac_step_for_step():
     assert _max_diff(expected.critic.parameters(), fast.critic.parameters()) < 1e-5
     assert _max_diff(expected.critic_target.parameters(), fast.critic_target.parameters()) < 1e-5
     assert float((reference.log_ent_coef - fast.log_ent_coef).abs()) < 1e-6
+    # the losses computed later from each step's tensors are the ones DiscreteSAC logs
+    logged = fast.train_metrics.means()
+    keys = ["train/actor_loss", "train/critic_loss", "train/ent_coef", "train/ent_coef_loss"]
+    assert sorted(logged) == keys
+    for key in keys:
+        assert logged[key] == pytest.approx(reference.logger.name_to_value[key], rel=1e-4,
+                                            abs=1e-6), key
 
 
 def test_hand_written_gradients_equal_autograd():

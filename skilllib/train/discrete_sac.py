@@ -35,6 +35,7 @@ from skilllib.train.grads import (
     stacked_parameters,
 )
 from skilllib.train.metrics import LogAtDump
+from skilllib.train.optim import flatten_into_one
 from skilllib.train.sac import begin_train, fused_steps, is_flat_batch, set_training_mode_fast
 
 __all__ = ["DiscreteActor", "DiscreteCritic", "DiscreteSAC", "DiscreteSACPolicy",
@@ -441,18 +442,26 @@ class FastDiscreteSAC(LogAtDump, DiscreteSAC):
         super()._setup_model()
         if not isinstance(self.actor.features_extractor, FlattenExtractor):
             raise TypeError("FastDiscreteSAC needs SB3's FlattenExtractor")
-        self._steps = fused_steps(self)
+        self._steps = fused_steps(self)  # moves the parameters into flat buffers: bind after
         self._actor_layers = linears(self.actor.logits_net)
+        with th.no_grad():
+            self._critic_layers = (list(self.critic.weights), list(self.critic.biases))
+            self._target_layers = (list(self.critic_target.weights),
+                                   list(self.critic_target.biases))
+            self._critic_t = [w.transpose(1, 2) for w in self._critic_layers[0]]
+        # the target pair is one buffer laid out as the critic optimiser's: one lerp updates it
+        if [p.shape for p in self.critic_target.parameters()] != [
+                p.shape for p in self._steps["critic"].params]:
+            raise AssertionError("the critic optimiser's parameters are not the critic's")
+        self._target_flat = flatten_into_one(list(self.critic_target.parameters()))
+        self._online_flat = self._steps["critic"].flat
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         begin_train(self)
         metrics = self.train_metrics
         steps, n_critics = self._steps, self.critic.n_critics
-        # plain lists: indexing an nn.ParameterList costs more than the arithmetic here
-        critic = (list(self.critic.weights), list(self.critic.biases))
-        target = (list(self.critic_target.weights), list(self.critic_target.biases))
-        online_params, target_params = critic[0] + critic[1], target[0] + target[1]
-        layers = self._actor_layers
+        critic, target, layers = self._critic_layers, self._target_layers, self._actor_layers
+        learn_ent = self.ent_coef_optimizer is not None
         with th.no_grad():
             for gradient_step in range(gradient_steps):
                 data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
@@ -466,14 +475,13 @@ class FastDiscreteSAC(LogAtDump, DiscreteSAC):
                 probs, log_probs = probs_all[:n], log_probs_all[:n]
                 entropy = -(probs * log_probs).sum(dim=1, keepdim=True)
 
-                if self.ent_coef_optimizer is not None:
+                if learn_ent:
                     ent_coef = th.exp(self.log_ent_coef.detach())
-                    shifted = entropy - self.target_entropy
-                    metrics.add("train/ent_coef_loss", (self.log_ent_coef * shifted).mean())
-                    steps["ent_coef"].step([shifted.mean().reshape(1)])
+                    # d/d(log α) of (log α · (H - target)).mean()
+                    ent_grad = th.sub(entropy.mean(), self.target_entropy).reshape(1)
+                    steps["ent_coef"].step([ent_grad])
                 else:
-                    ent_coef = self.ent_coef_tensor
-                metrics.add("train/ent_coef", ent_coef)
+                    ent_coef = ent_grad = self.ent_coef_tensor
 
                 next_q = stacked_forward(*target, data.next_observations, n_critics)[0]
                 next_q = next_q.min(dim=0).values
@@ -485,21 +493,42 @@ class FastDiscreteSAC(LogAtDump, DiscreteSAC):
                 actions = data.actions.long().reshape(1, -1, 1).expand(n_critics, -1, -1)
                 q_all, critic_inputs = stacked_forward(*critic, data.observations, n_critics)
                 error = q_all.gather(2, actions) - target_q
-                metrics.add("train/critic_loss", 0.5 * error.square().mean(dim=(1, 2)).sum())
                 grad_q = th.zeros_like(q_all).scatter_(2, actions, error / n)
-                steps["critic"].step(stacked_backward(*critic, critic_inputs, grad_q)[0])
+                steps["critic"].step(stacked_backward(*critic, critic_inputs, grad_q,
+                                                      weights_t=self._critic_t,
+                                                      out=steps["critic"].grads)[0])
 
                 min_q = stacked_forward(*critic, data.observations, n_critics)[0]
                 min_q = min_q.min(dim=0).values
                 f = ent_coef * log_probs - min_q
-                metrics.add("train/actor_loss", (probs * f).sum(dim=1).mean())
+                expected_f = (probs * f).sum(dim=1, keepdim=True)  # the actor loss per row
                 # d/dlogits of Σ_a p_a (α log p_a - m_a): p ⊙ (f - Σ p f)
-                grad_logits = probs * (f - (probs * f).sum(dim=1, keepdim=True)) / n
+                grad_logits = probs * (f - expected_f) / n
                 steps["actor"].step(linear_stack_backward(layers, inputs, logits, grad_logits,
-                                                          relu_last=False, rows=n)[0])
+                                                          relu_last=False, rows=n,
+                                                          out=steps["actor"].grads)[0])
+                metrics.defer(_discrete_metrics if learn_ent else _discrete_metrics_fixed_ent,
+                              ent_coef, ent_grad, error, expected_f)
 
                 if gradient_step % self.target_update_interval == 0:
-                    th._foreach_lerp_(target_params, online_params, self.tau)
+                    self._target_flat.lerp_(self._online_flat, self.tau)
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+def _discrete_metrics_fixed_ent(ent_coef, ent_grad, error, expected_f
+                                ) -> dict[str, th.Tensor]:
+    """The discrete SAC's losses per step from :meth:`FastDiscreteSAC.train`'s tensors stacked
+    over K steps: ``error`` (K, n_critics, B, 1) is Q - target, ``expected_f`` (K, B, 1) the
+    actor loss of each row, Σ_a p_a (α log p_a - min Q_a)."""
+    return {"train/ent_coef": ent_coef.reshape(-1),
+            "train/critic_loss": 0.5 * error.square().mean(dim=(2, 3)).sum(dim=1),
+            "train/actor_loss": expected_f.mean(dim=(1, 2))}
+
+
+def _discrete_metrics(ent_coef, ent_grad, error, expected_f) -> dict[str, th.Tensor]:
+    """:func:`_discrete_metrics_fixed_ent` and the entropy coefficient's loss,
+    ``(log α · (H - target)).mean()`` = log α · ``ent_grad``."""
+    return {"train/ent_coef_loss": th.log(ent_coef).reshape(-1) * ent_grad.reshape(-1),
+            **_discrete_metrics_fixed_ent(ent_coef, ent_grad, error, expected_f)}
