@@ -427,8 +427,9 @@ class FastDiscreteSACPolicy(DiscreteSACPolicy):
 
 class FastDiscreteSAC(LogAtDump, DiscreteSAC):
     """:class:`DiscreteSAC` with the update written as :class:`skilllib.train.sac.FastSAC`'s:
-    stacked critics, hand-written gradients, fused Adam without ``torch.optim``'s overhead,
-    metrics logged once per ``train()``. The same mathematics (tests/test_sac.py)."""
+    stacked critics, hand-written gradients written into the fused Adam steps' flat buffers,
+    one ``lerp_`` for the flat target pair, tensors bound once, losses deferred and logged when
+    SB3 dumps its logs. The same mathematics and the same logged losses (tests/test_sac.py)."""
 
     policy_aliases = {"MlpPolicy": FastDiscreteSACPolicy}  # noqa: RUF012
     policy: FastDiscreteSACPolicy
