@@ -215,6 +215,10 @@ def test_fused_adam_step_on_one_flat_buffer_keeps_the_parameters_and_their_state
     for key in ("exp_avg", "exp_avg_sq", "step"):
         for p, q in zip(a.parameters(), b.parameters()):
             assert torch.equal(opt_a.state[p][key], opt_b.state[q][key]), key
+    # parameters whose data were replaced would no longer be updated: refused, not silent
+    b.weight.data = b.weight.detach().clone()
+    with pytest.raises(RuntimeError, match="replaced"):
+        fast.step(fast.grads)
 
 
 def test_collection_samples_the_actions_sb3_would():

@@ -99,6 +99,13 @@ class FusedAdamStep:
             self._first_exp_avg = states[0]["exp_avg"]
             self._step = [self._counter[0]]
             return
+        if self.params[0].data_ptr() != self.flat.data_ptr():
+            # an update of the flat buffer would no longer reach the parameters: refuse (the
+            # first stands for all: .to() or an assigning load replaces every one)
+            raise RuntimeError("FusedAdamStep: the parameters' data were replaced after it was "
+                               "built (e.g. .to() another device or dtype, or load_state_dict "
+                               "with assign=True); build the step (and the model's bindings) "
+                               "again")
         group = self.group
         beta1, beta2 = group["betas"]
         self._counter.add_(1)
