@@ -4,18 +4,20 @@ from __future__ import annotations
 
 from importlib import metadata as importlib_metadata
 
-__all__ = ["PACKAGES", "package_versions"]
+__all__ = ["PACKAGES", "package_version", "package_versions"]
 
 PACKAGES = ("skilllib", "torch", "gymnasium", "mujoco", "stable-baselines3", "onnx", "onnxruntime",
             "numpy", "scikit-learn")
 
 
+def package_version(name: str) -> str:
+    """The installed version of one package ("not installed" where absent)."""
+    try:
+        return importlib_metadata.version(name)
+    except importlib_metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def package_versions() -> dict[str, str]:
     """Installed versions of the packages that decide a result ("not installed" where absent)."""
-    out = {}
-    for name in PACKAGES:
-        try:
-            out[name] = importlib_metadata.version(name)
-        except importlib_metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
+    return {name: package_version(name) for name in PACKAGES}

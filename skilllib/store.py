@@ -49,7 +49,7 @@ from skilllib.library_checks import (
     validate_name,
     write_synced,
 )
-from skilllib.provenance import package_versions
+from skilllib.provenance import package_version
 from skilllib.runtime import SkillSet
 
 __all__ = ["SCHEMA_VERSION", "SkillLibrary", "parse_reference", "validate_name"]
@@ -95,7 +95,7 @@ def _warn_on_other_simulator(label: str, manifest: dict[str, Any]) -> None:
         return
     if not entry.startswith("gymnasium.envs.mujoco"):
         return
-    installed = package_versions().get("mujoco", "not installed")
+    installed = package_version("mujoco")
     if installed != trained:
         warnings.warn(f"{label} was trained with mujoco {trained}, and mujoco {installed} is "
                       f"installed: its skills may behave differently (pip install "

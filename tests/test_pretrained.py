@@ -62,13 +62,13 @@ def test_loading_mujoco_skills_under_another_mujoco_warns(monkeypatch):
 
     lib = pretrained()
     trained = lib.manifest("halfcheetah/lts", "latest")["package_versions"]["mujoco"]
-    monkeypatch.setattr(skilllib.store, "package_versions", lambda: {"mujoco": "0.0.1"})
+    monkeypatch.setattr(skilllib.store, "package_version", lambda name: "0.0.1")
     with pytest.warns(RuntimeWarning, match=f"trained with mujoco {trained}.*0.0.1"):
         lib.load("halfcheetah/lts")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         lib.load("pendulum/lts")  # a classic-control env: no simulator version to match
-    monkeypatch.setattr(skilllib.store, "package_versions", lambda: {"mujoco": trained})
+    monkeypatch.setattr(skilllib.store, "package_version", lambda name: trained)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         lib.load("halfcheetah/lts")

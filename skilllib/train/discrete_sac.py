@@ -35,8 +35,13 @@ from skilllib.train.grads import (
     stacked_parameters,
 )
 from skilllib.train.metrics import LogAtDump
-from skilllib.train.optim import flatten_into_one
-from skilllib.train.sac import begin_train, fused_steps, is_flat_batch, set_training_mode_fast
+from skilllib.train.sac import (
+    begin_train,
+    bind_critic_pair,
+    fused_steps,
+    is_flat_batch,
+    set_training_mode_fast,
+)
 
 __all__ = ["DiscreteActor", "DiscreteCritic", "DiscreteSAC", "DiscreteSACPolicy",
            "FastDiscreteSAC", "FastDiscreteSACPolicy", "StackedDiscreteCritic"]
@@ -445,17 +450,7 @@ class FastDiscreteSAC(LogAtDump, DiscreteSAC):
             raise TypeError("FastDiscreteSAC needs SB3's FlattenExtractor")
         self._steps = fused_steps(self)  # moves the parameters into flat buffers: bind after
         self._actor_layers = linears(self.actor.logits_net)
-        with th.no_grad():
-            self._critic_layers = (list(self.critic.weights), list(self.critic.biases))
-            self._target_layers = (list(self.critic_target.weights),
-                                   list(self.critic_target.biases))
-            self._critic_t = [w.transpose(1, 2) for w in self._critic_layers[0]]
-        # the target pair is one buffer laid out as the critic optimiser's: one lerp updates it
-        if [p.shape for p in self.critic_target.parameters()] != [
-                p.shape for p in self._steps["critic"].params]:
-            raise AssertionError("the critic optimiser's parameters are not the critic's")
-        self._target_flat = flatten_into_one(list(self.critic_target.parameters()))
-        self._online_flat = self._steps["critic"].flat
+        bind_critic_pair(self)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         begin_train(self)

@@ -47,7 +47,6 @@ class MetricSums:
         """Add one scalar (a tensor of one element, or a float); no computation here."""
         pending = self._pending.setdefault(key, [])
         pending.append(value)
-        self._counts[key] = self._counts.get(key, 0) + 1
         if len(pending) >= self.CONSOLIDATE:
             self.sums  # noqa: B018 - sums what is pending, so long runs hold few tensors
 
@@ -66,8 +65,8 @@ class MetricSums:
 
     @property
     def counts(self) -> dict[str, int]:
-        """How many values each key has summed (deferred steps included)."""
-        self.sums  # noqa: B018 - counts the deferred steps
+        """How many values each key has summed (pending and deferred ones included)."""
+        self.sums  # noqa: B018 - counts what is pending
         return self._counts
 
     def _accumulate(self, key: str, total: torch.Tensor, count: int) -> None:
@@ -81,7 +80,7 @@ class MetricSums:
             for key, values in self._pending.items():
                 total = torch.stack([torch.as_tensor(v).detach().reshape(()) for v in values]
                                     ).to(torch.float64).sum()
-                self._sums[key] = self._sums[key] + total if key in self._sums else total
+                self._accumulate(key, total, len(values))
             self._pending.clear()
             for reduce, steps in self._deferred.items():
                 stacked = [torch.stack(column) for column in zip(*steps)]

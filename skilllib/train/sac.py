@@ -63,7 +63,7 @@ from skilllib.train.metrics import LogAtDump
 from skilllib.train.optim import FusedAdamStep, flatten_into_one
 
 __all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "actor_layers", "begin_train",
-           "fused_steps", "is_flat_batch", "same_start", "sample_squashed",
+           "bind_critic_pair", "fused_steps", "is_flat_batch", "same_start", "sample_squashed",
            "set_training_mode_fast"]
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -255,13 +255,17 @@ class FastSACPolicy(SACPolicy):
             actions = self.sample_squashed_batch(observation)
         return self.unscale_action(actions), state
 
+    def bound_actor(self) -> tuple[list[BoundLinear], tuple[BoundLinear, BoundLinear]]:
+        """The actor's layers, bound once (:func:`actor_layers`), for collection and update."""
+        if getattr(self, "_bound_actor", None) is None:
+            self._bound_actor = actor_layers(self.actor)
+        return self._bound_actor
+
     def sample_squashed_batch(self, observation: np.ndarray) -> np.ndarray:
         """Sampled actions in [-1, 1] (before scaling to the action space's bounds) for a float32
         batch of observations, with the fused sampler and a Flatten features extractor."""
-        if getattr(self, "_bound_actor", None) is None:
-            self._bound_actor = actor_layers(self.actor)
         with torch.no_grad():
-            return _sample_fast(*self._bound_actor, torch.from_numpy(observation)).numpy()
+            return _sample_fast(*self.bound_actor(), torch.from_numpy(observation)).numpy()
 
 
 def fused_steps(model) -> dict[str, FusedAdamStep]:
@@ -277,19 +281,32 @@ def fused_steps(model) -> dict[str, FusedAdamStep]:
     return steps
 
 
+def bind_critic_pair(model) -> None:
+    """Bind a stacked-critic model's critic and target tensors once, after :func:`fused_steps`
+    (which moves the parameters into flat buffers): ``_critic_layers`` and ``_target_layers``
+    (weights and biases as plain lists: indexing an ``nn.ParameterList`` costs more than the
+    arithmetic here), ``_critic_t`` (the weights' transposed views), and ``_target_flat`` /
+    ``_online_flat``, the target pair as one buffer laid out as the critic optimiser's, so one
+    ``lerp_`` updates it."""
+    with torch.no_grad():
+        model._critic_layers = (list(model.critic.weights), list(model.critic.biases))
+        model._target_layers = (list(model.critic_target.weights),
+                                list(model.critic_target.biases))
+        model._critic_t = [w.transpose(1, 2) for w in model._critic_layers[0]]
+    if [p.shape for p in model.critic_target.parameters()] != [
+            p.shape for p in model._steps["critic"].params]:
+        raise AssertionError("the critic optimiser's parameters are not the critic's")
+    model._target_flat = flatten_into_one(list(model.critic_target.parameters()))
+    model._online_flat = model._steps["critic"].flat
+
+
 def begin_train(model) -> None:
-    """What SB3's SAC ``train()`` does first: training mode and the learning-rate schedule
-    (SB3's ``_update_learning_rate``: the rate logged and set in every optimiser), the schedule
-    read once."""
+    """What SB3's SAC ``train()`` does first: training mode and the learning-rate schedule."""
     model.policy.set_training_mode(True)
-    rate = model.lr_schedule(model._current_progress_remaining)
-    model.logger.record("train/learning_rate", rate)
     optimizers = [model.actor.optimizer, model.critic.optimizer]
     if model.ent_coef_optimizer is not None:
         optimizers.append(model.ent_coef_optimizer)
-    for optimizer in optimizers:
-        for group in optimizer.param_groups:
-            group["lr"] = rate
+    model._update_learning_rate(optimizers)
 
 
 def _check_flat(model) -> None:
@@ -331,22 +348,11 @@ class FastSAC(LogAtDump, SAC):
         """Bind the tensors the update reads once: attribute reads of modules and parameter lists
         and the transposed views cost more per call than the arithmetic they lead to. Runs after
         :func:`fused_steps`, which moves the parameters into flat buffers."""
-        self._target_flat = flatten_into_one(list(self.critic_target.parameters()))
-        self._actor_layers = actor_layers(self.actor)
+        bind_critic_pair(self)
+        self._actor_layers = self.policy.bound_actor()
         obs_dim = int(self.observation_space.shape[0])
-        with torch.no_grad():
-            self._critic_layers = (list(self.critic.weights), list(self.critic.biases))
-            self._target_layers = (list(self.critic_target.weights),
-                                   list(self.critic_target.biases))
-            weights_t = [w.transpose(1, 2) for w in self._critic_layers[0]]
-            # the actor loss needs dQ/d(action) only: the action columns of the first layer
-            self._critic_action_t = [weights_t[0][:, :, obs_dim:], *weights_t[1:]]
-            self._critic_t = weights_t
-        # the target pair is one buffer laid out as the critic optimiser's: one lerp updates it
-        if [p.shape for p in self.critic_target.parameters()] != [
-                p.shape for p in self._steps["critic"].params]:
-            raise AssertionError("the critic optimiser's parameters are not the critic's")
-        self._online_flat = self._steps["critic"].flat
+        # the actor loss needs dQ/d(action) only: the action columns of the first layer
+        self._critic_action_t = [self._critic_t[0][:, :, obs_dim:], *self._critic_t[1:]]
 
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1
                        ) -> tuple[np.ndarray, np.ndarray]:
