@@ -10,7 +10,10 @@ posterior and training seconds. Reads manifests only (no rollouts), except with 
 then every skill version judged by an older judge protocol than today's
 (``evaluation.judge.JUDGE_PROTOCOL``) has its reference purity measured again with today's
 judge (the same references as ``skilllib ship``), shown beside the manifest's and used for the
-misses. With ``--curves ENV`` also draws the learning curves of that env's masters to ``--png``.
+misses; and every skill version whose static primitives were decided by an older rule (the
+episodes pooled: ``static_rule`` absent) has them decided again by today's
+(``evaluation.library_quality.STATIC_RULE``, within each episode) on the same references.
+With ``--curves ENV`` also draws the learning curves of that env's masters to ``--png``.
 """
 
 from __future__ import annotations
@@ -18,19 +21,22 @@ from __future__ import annotations
 import argparse
 
 from evaluation.judge import JUDGE_PROTOCOL
+from evaluation.library_quality import STATIC_RULE
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 
 
-def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None) -> list[str]:
-    """The shipping bar's misses of one skill manifest's metrics (``purity`` overrides the
-    manifest's judge purity)."""
+def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
+                 static: list[int] | None = None) -> list[str]:
+    """The shipping bar's misses of one skill manifest's metrics (``purity`` and ``static``
+    override the manifest's judge purity and static primitives)."""
     misses = []
     if m["heldout_primitive_accuracy"] < 0.95:
         misses.append("accuracy")
     if (m["judge_purity"] if purity is None else purity) < 0.9:
         misses.append("purity")
-    if m["static_primitives"]:
-        misses.append(f"static {m['static_primitives']}")
+    static = m["static_primitives"] if static is None else static
+    if static:
+        misses.append(f"static {static}")
     if env == "halfcheetah":
         features = m["primitive_features"]
         velocity = [f["mean"][0] for f in features]
@@ -46,15 +52,16 @@ def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None)
     return misses
 
 
-def _purity_now(lib: SkillLibrary, name: str, version: int) -> float:
-    """The reference purity of a skill version under today's judge, as ``skilllib ship``
-    measures it."""
-    from evaluation.library_quality import reference_purity
+def _measured_now(lib: SkillLibrary, name: str, version: int) -> tuple[float, list[int]]:
+    """The reference purity and static primitives of a skill version under today's judge and
+    static rule, on the references ``skilllib ship`` draws."""
+    from evaluation.library_quality import reference_purity, static_primitives
     from evaluation.transition import TrialConfig, reference_segments
 
     skills = lib.load(name, version)
     refs = reference_segments(skills, TrialConfig(reference_episodes=20))
-    return reference_purity(refs, skills.num_skills)
+    return (reference_purity(refs, skills.num_skills),
+            static_primitives(refs["episode_feature_std"]))
 
 
 def main() -> None:
@@ -93,11 +100,17 @@ def main() -> None:
                       f"`skilllib ship` (no figures) |")
                 continue
             protocol = m.get("judge_protocol", 1)
-            purity, shown = None, f"{m['judge_purity']:.3f} ({protocol})"
-            if args.rejudge and protocol < JUDGE_PROTOCOL:
-                purity = _purity_now(lib, name, version)
-                shown += f" → {purity:.3f} ({JUDGE_PROTOCOL})"
-            misses = skill_misses(env, algorithm, m, purity)
+            purity, static, shown = None, None, f"{m['judge_purity']:.3f} ({protocol})"
+            old_rule = m.get("static_rule") != STATIC_RULE
+            if args.rejudge and (protocol < JUDGE_PROTOCOL or old_rule):
+                purity, static = _measured_now(lib, name, version)
+                if protocol < JUDGE_PROTOCOL:
+                    shown += f" → {purity:.3f} ({JUDGE_PROTOCOL})"
+                else:
+                    purity = None  # the manifest's own, measured by today's judge
+                if not old_rule:
+                    static = None
+            misses = skill_misses(env, algorithm, m, purity, static)
             print(f"| {name}@{version} | {manifest['training']['seed']} | {m['env_steps']} | "
                   f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "
                   f"{shown} | {m['between_skill_variance']:.3g} / "

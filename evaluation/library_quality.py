@@ -10,8 +10,12 @@ Measured on a loaded :class:`skilllib.SkillSet` (the ONNX runtime users run), fr
 - transitions: calibration error and largest jump of the posterior shares along every pair's
   path (``skilllib.quality.transition_quality``), for LTS and DIAYN alike;
 - movement: per primitive, the mean and std of each judge feature over the judged window
-  (steps 200-700 of a Table 1 episode); a primitive whose features are constant is static;
-  and how many of the 700 steps its episodes live (a falling CartPole ends early).
+  (steps 200-700 of a Table 1 episode) of all its episodes pooled, the std within an episode
+  (the mean over episodes), and how many of the 700 steps its episodes live (a falling
+  CartPole ends early). A primitive is static when in most of its episodes (the median) no
+  judge feature moves within the judged window (std < ``STATIC_STD``): holding still at
+  another place in every episode is static too, though the pooled std is not small
+  (``STATIC_RULE``; manifests before it pooled the episodes, ``static_rule`` absent).
 """
 
 from __future__ import annotations
@@ -25,9 +29,27 @@ from evaluation.judge import JUDGE_PROTOCOL, SpectralJudge, TooFewReferences
 from evaluation.transition import TrialConfig, reference_segments
 from skilllib.quality import primitive_accuracy, transition_quality
 
-__all__ = ["STATIC_STD", "library_figures", "reference_purity"]
+__all__ = ["STATIC_RULE", "STATIC_STD", "library_figures", "reference_purity",
+           "static_primitives"]
 
 STATIC_STD = 1e-3  # a feature whose std over the judged window is below this does not move
+STATIC_RULE = "within-episode"  # recorded in manifests: how ``static_primitives`` was decided
+
+
+def static_primitives(episode_feature_std) -> list[int]:
+    """The primitives that stand still: in most of their episodes (the median over those that
+    reach the judged window) every feature's std within the window is below ``STATIC_STD``.
+
+    ``episode_feature_std[i]`` is (episodes, F), as ``reference_segments`` returns it; a
+    primitive none of whose episodes reaches the window is not called static (it falls, which
+    ``mean_live_steps`` shows)."""
+    static = []
+    for i, stds in enumerate(episode_feature_std):
+        largest = np.asarray(stds, np.float64).max(axis=1)
+        largest = largest[~np.isnan(largest)]
+        if len(largest) and float(np.median(largest)) < STATIC_STD:
+            static.append(i)
+    return static
 
 
 def reference_purity(refs: dict[str, Any], n_skills: int) -> float:
@@ -55,9 +77,11 @@ def library_figures(skills, config: TrialConfig | None = None,
         values = np.asarray(values, np.float64)
         movement.append({"mean": np.round(values.mean(axis=0), 4).tolist(),
                          "std": np.round(values.std(axis=0), 4).tolist()})
-    for m, live in zip(movement, refs["live_steps"]):
+    for m, live, stds in zip(movement, refs["live_steps"], refs["episode_feature_std"]):
         m["mean_live_steps"] = float(np.mean(live))
-    static = [i for i, m in enumerate(movement) if max(m["std"]) < STATIC_STD]
+        m["episode_std"] = np.round(np.nanmean(stds, axis=0), 4).tolist() if (
+            not np.isnan(stds).all()) else None
+    static = static_primitives(refs["episode_feature_std"])
     return {
         "heldout_primitive_accuracy": accuracy["accuracy"],
         "heldout_per_skill_accuracy": accuracy["per_skill_accuracy"],
@@ -72,5 +96,6 @@ def library_figures(skills, config: TrialConfig | None = None,
         "primitive_features": movement,
         "feature_dims": config.dims(skills),
         "static_primitives": static,
+        "static_rule": STATIC_RULE,
         "episode_steps": config.warmup + config.horizon,
     }

@@ -200,7 +200,10 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
 
     Only whole windows of live steps count; a skill whose every episode ends before one has no
     references (the judge can then never name it). Also returns the primitive rollouts' feature
-    values and states per skill (for diversity and plots).
+    values and states per skill (for diversity and plots), and per skill the std of each feature
+    within each episode's judged window (``episode_feature_std``, (episodes, F); NaN for an
+    episode that ends before its window): a primitive that holds still at a different place in
+    every episode varies over the pooled values, not within an episode.
     """
     n = skills.num_skills
     length = config.warmup + config.horizon
@@ -208,9 +211,9 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
                                np.eye(n, dtype=np.float32), config.reference_episodes,
                                seed=config.seed + 7_000_000, horizon=length)
     dims = config.dims(skills)
-    features, labels, values, states = [], [], [], []
+    features, labels, values, states, episode_std = [], [], [], [], []
     for i in range(n):
-        per_skill = []
+        per_skill, stds = [], []
         for e in range(config.reference_episodes):
             alive = rollouts.alive[i, e]
             trajectory = rollouts.observations[i, e][alive]
@@ -218,15 +221,19 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
             if len(segs):
                 features.append(segment_features(segs, dims))
                 labels += [i] * len(segs)
-            per_skill.append(trajectory[config.warmup:] if len(trajectory) > config.warmup
-                             else trajectory)
+            judged = trajectory[config.warmup:]
+            stds.append(judged[:, dims].std(axis=0) if len(judged) > 1
+                        else np.full(len(dims), np.nan))
+            per_skill.append(judged if len(trajectory) > config.warmup else trajectory)
         skill_states = np.concatenate(per_skill)
         values.append(skill_states[:, dims])
         states.append(skill_states)
+        episode_std.append(np.stack(stds))
     return {
         "features": np.concatenate(features) if features else np.zeros((0, 2 * len(dims))),
         "labels": np.asarray(labels, dtype=np.int64),
         "feature_values": values,
+        "episode_feature_std": episode_std,
         "states": states,
         "live_steps": rollouts.alive.sum(axis=2),  # (N, episodes) of warmup + horizon steps
     }

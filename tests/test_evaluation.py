@@ -299,12 +299,38 @@ def test_references_are_whole_live_windows_and_fallen_trials_fail(published):
     live = rollouts.alive.sum(axis=2)  # (skill, episode) live steps
     expected = [int(sum(n // config.segment for n in live[i])) for i in range(4)]
     assert np.bincount(refs["labels"], minlength=4).tolist() == expected
+    # the std of each judge feature within each episode's live steps (warmup 0 here)
+    dims = config.dims(cartpole)
+    for i in range(4):
+        assert refs["episode_feature_std"][i].shape == (3, len(dims))
+        for e in range(3):
+            lived = rollouts.observations[i, e][rollouts.alive[i, e]][:, dims]
+            np.testing.assert_allclose(refs["episode_feature_std"][i][e], lived.std(axis=0),
+                                       rtol=1e-6)
     assert refs["features"].shape == (sum(expected), 4)  # mean and std of angle and position
     chunk = make_chunks(str(lib.root), ("cartpole/lts", 1), "lts", None, 4, config,
                         controllers=("smooth",))[0]
     for record in run_trial_chunk(chunk):
         assert record["complete"] == (record["base_steps"] == 60)
         assert (record["features"] is None) == (not record["complete"])
+
+
+def test_a_primitive_that_holds_still_in_each_episode_is_static_wherever_it_holds():
+    from evaluation.library_quality import STATIC_STD, static_primitives
+
+    rng = np.random.default_rng(0)
+    still = np.zeros((5, 2))  # every feature constant within each of five episodes ...
+    moving = rng.uniform(0.1, 1.0, size=(5, 2))
+    # ... where a pooled std would not call it static: it holds at another place each time
+    pooled = np.concatenate([np.full((100, 2), place) for place in rng.normal(size=(5, 2))])
+    assert pooled.std(axis=0).max() > 0.1
+    mostly_moving = np.concatenate([still[:2], moving[:3]])  # still in 2 episodes of 5
+    mostly_still = np.concatenate([still[:3], moving[:2]])
+    one_feature_moves = np.column_stack([np.zeros(5), np.full(5, 10 * STATIC_STD)])
+    fell = np.full((5, 2), np.nan)  # no episode reached the judged window
+    fell_mostly = np.concatenate([np.full((4, 2), np.nan), still[:1]])
+    assert static_primitives([still, moving, mostly_moving, mostly_still, one_feature_moves,
+                              fell, fell_mostly]) == [0, 3, 6]
 
 
 def test_static_references_still_name_a_segment_on_them():

@@ -76,6 +76,11 @@ def test_ship_trains_measures_and_publishes_one_version_per_seed(tmp_path, capsy
         assert metrics["env_steps"] == 300 and metrics["heldout_episodes"] == 4
         # Pendulum never ends early: 20 reference episodes x 10 windows of 50 steps x 4 skills
         assert metrics["judge_references"] == 800 and len(metrics["primitive_features"]) == 4
+        assert metrics["static_rule"] == "within-episode"
+        for primitive in metrics["primitive_features"]:
+            assert len(primitive["episode_std"]) == len(primitive["std"])
+            # the pooled std of a feature is never below its mean within-episode std
+            assert all(p >= e - 1e-4 for p, e in zip(primitive["std"], primitive["episode_std"]))
         assert manifest["recipe"]["name"] == "pendulum/lts"
         assert manifest["recipe"]["overrides"]["total_steps"] == 300
     # the figures are those of the published ONNX skills, measured again the same way
