@@ -79,8 +79,8 @@ def library_figures(skills, config: TrialConfig | None = None,
                          "std": np.round(values.std(axis=0), 4).tolist()})
     for m, live, stds in zip(movement, refs["live_steps"], refs["episode_feature_std"]):
         m["mean_live_steps"] = float(np.mean(live))
-        m["episode_std"] = np.round(np.nanmean(stds, axis=0), 4).tolist() if (
-            not np.isnan(stds).all()) else None
+        reached = np.asarray(stds, np.float64)[~np.isnan(stds).any(axis=1)]  # the window
+        m["episode_std"] = np.round(reached.mean(axis=0), 4).tolist() if len(reached) else None
     static = static_primitives(refs["episode_feature_std"])
     return {
         "heldout_primitive_accuracy": accuracy["accuracy"],
