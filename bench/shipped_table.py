@@ -101,15 +101,15 @@ def main() -> None:
                 continue
             protocol = m.get("judge_protocol", 1)
             purity, static, shown = None, None, f"{m['judge_purity']:.3f} ({protocol})"
+            old_protocol = protocol < JUDGE_PROTOCOL
             old_rule = m.get("static_rule") != STATIC_RULE
-            if args.rejudge and (protocol < JUDGE_PROTOCOL or old_rule):
-                purity, static = _measured_now(lib, name, version)
-                if protocol < JUDGE_PROTOCOL:
+            if args.rejudge and (old_protocol or old_rule):
+                measured_purity, measured_static = _measured_now(lib, name, version)
+                if old_protocol:
+                    purity = measured_purity
                     shown += f" → {purity:.3f} ({JUDGE_PROTOCOL})"
-                else:
-                    purity = None  # the manifest's own, measured by today's judge
-                if not old_rule:
-                    static = None
+                if old_rule:
+                    static = measured_static
             misses = skill_misses(env, algorithm, m, purity, static)
             print(f"| {name}@{version} | {manifest['training']['seed']} | {m['env_steps']} | "
                   f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "

@@ -45,11 +45,17 @@ def static_primitives(episode_feature_std) -> list[int]:
     ``mean_live_steps`` shows)."""
     static = []
     for i, stds in enumerate(episode_feature_std):
-        largest = np.asarray(stds, np.float64).max(axis=1)
-        largest = largest[~np.isnan(largest)]
+        largest = _reached_window(stds).max(axis=1)
         if len(largest) and float(np.median(largest)) < STATIC_STD:
             static.append(i)
     return static
+
+
+def _reached_window(stds) -> np.ndarray:
+    """The rows (episodes) of a primitive's (episodes, F) within-window stds that reached the
+    window (``reference_segments`` leaves NaN in the others), as float64."""
+    stds = np.asarray(stds, np.float64)
+    return stds[~np.isnan(stds).any(axis=1)]
 
 
 def reference_purity(refs: dict[str, Any], n_skills: int) -> float:
@@ -79,7 +85,7 @@ def library_figures(skills, config: TrialConfig | None = None,
                          "std": np.round(values.std(axis=0), 4).tolist()})
     for m, live, stds in zip(movement, refs["live_steps"], refs["episode_feature_std"]):
         m["mean_live_steps"] = float(np.mean(live))
-        reached = np.asarray(stds, np.float64)[~np.isnan(stds).any(axis=1)]  # the window
+        reached = _reached_window(stds)
         m["episode_std"] = np.round(reached.mean(axis=0), 4).tolist() if len(reached) else None
     static = static_primitives(refs["episode_feature_std"])
     return {

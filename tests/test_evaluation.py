@@ -319,11 +319,10 @@ def test_a_primitive_that_holds_still_in_each_episode_is_static_wherever_it_hold
     from evaluation.library_quality import STATIC_STD, static_primitives
 
     rng = np.random.default_rng(0)
-    still = np.zeros((5, 2))  # every feature constant within each of five episodes ...
+    # every feature constant within each of five episodes: static, whether it holds at one
+    # place or at another in each episode (the within-episode stds do not tell them apart)
+    still = np.zeros((5, 2))
     moving = rng.uniform(0.1, 1.0, size=(5, 2))
-    # ... where a pooled std would not call it static: it holds at another place each time
-    pooled = np.concatenate([np.full((100, 2), place) for place in rng.normal(size=(5, 2))])
-    assert pooled.std(axis=0).max() > 0.1
     mostly_moving = np.concatenate([still[:2], moving[:3]])  # still in 2 episodes of 5
     mostly_still = np.concatenate([still[:3], moving[:2]])
     one_feature_moves = np.column_stack([np.zeros(5), np.full(5, 10 * STATIC_STD)])
