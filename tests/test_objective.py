@@ -232,3 +232,49 @@ def test_input_noise_must_be_a_finite_non_negative_number():
     for bad in (-0.1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="input_noise"):
             _objective(input_noise=bad)
+
+
+def test_still_transitions_teach_the_uniform_posterior_and_pay_a_uniform_posteriors_reward():
+    rows = 256
+    z = _one_hot(rows)
+    batch = _batch(rows, z)
+    # half the rows hold still: s' = s + 0.01 (below 0.05 in every dim); the rest move
+    obs = batch.observations.clone()
+    still = torch.arange(rows) % 2 == 0
+    obs[still, :OBS] = batch.next_observations[still, :OBS] + 0.01
+    batch = batch._replace(observations=obs)
+    plain = _objective(relabel_fraction=0.0)
+    objective = _objective(relabel_fraction=0.0, still_below=0.05)
+    state, latents = plain.split(batch.next_observations)
+    torch.testing.assert_close(objective.still(obs[:, :OBS], state), still)
+    targets = torch.where(still[:, None], 1.0 / N, latents)
+    expected = _expected_step(plain.discriminator, 5e-4, state, targets)
+    log_q = plain.discriminator(state).detach()
+    expected_reward = REWARDS["kl"](torch.where(still[:, None], -np.log(N), log_q), latents,
+                                    1.0).reshape(-1, 1)
+    out = objective.apply(batch)
+    for key, value in objective.discriminator.state_dict().items():
+        torch.testing.assert_close(value, expected[key], atol=1e-6, rtol=1e-5)
+    torch.testing.assert_close(out.rewards, expected_reward)
+    # a still primitive is paid exactly 0 (log N + log 1/N); the moving rows as without it
+    torch.testing.assert_close(out.rewards[still], torch.zeros(int(still.sum()), 1))
+    torch.testing.assert_close(out.rewards[~still], plain.apply(batch).rewards[~still])
+    assert objective.flush_metrics()["train/still_share"] == pytest.approx(0.5)
+
+
+def test_still_is_measured_on_what_the_discriminator_sees_normalised():
+    objective = _objective(still_below=0.05)
+    prev = torch.zeros(3, OBS)
+    state = torch.tensor([[0.02, 0.0, 0.0], [0.0, 0.0, 0.08], [0.04, -0.04, 0.049]])
+    assert objective.still(prev, state).tolist() == [True, False, True]
+    # scaled by 1/10 before the discriminator: a change of 0.08 becomes 0.008, still
+    objective.discriminator.set_normalisation(np.zeros(OBS), np.full(OBS, 10.0))
+    assert objective.still(prev, state).tolist() == [True, True, True]
+    # off (0): nothing is still, whatever moves
+    assert not _objective().still(prev, prev).any()
+
+
+def test_still_below_must_be_a_finite_non_negative_number():
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="still_below"):
+            _objective(still_below=bad)

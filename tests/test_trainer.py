@@ -158,7 +158,8 @@ def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
     ("ent_coef", "auto_0", "ent_coef"), ("disc_norm", "zscore", "disc_norm"),
     ("disc_dims", (1, 1), "distinct"), ("disc_noise", -0.5, "disc_noise"),
     ("disc_noise", float("inf"), "disc_noise"), ("reward_scale", 0.0, "reward_scale"),
-    ("reward_scale", float("nan"), "reward_scale"),
+    ("reward_scale", float("nan"), "reward_scale"), ("disc_still", -0.01, "disc_still"),
+    ("disc_still", float("nan"), "disc_still"),
 ])
 def test_bad_new_config_fields(tiny, field, value, needle):
     with pytest.raises(ValueError, match=needle):
@@ -196,6 +197,14 @@ def test_training_without_tensorboard_leaves_no_sb3_folder_in_tmp(tiny, tmp_path
 def test_reward_scale_and_noise_reach_the_objective(tiny):
     trainer = SkillTrainer(tiny(env="cartpole", reward_scale=3.0, disc_noise=0.2))
     assert trainer.objective.reward_scale == 3.0 and trainer.objective.input_noise == 0.2
+
+
+def test_disc_still_reaches_the_objective_and_logs_the_still_share(tiny):
+    trainer = SkillTrainer(tiny(env="pendulum", total_steps=400, disc_still=0.05))
+    assert trainer.objective.still_below == 0.05
+    trainer.train()
+    share = trainer.objective.totals.means()["train/still_share"]
+    assert 0.0 <= share <= 1.0
 
 
 def test_skill_vec_env_steps_exactly_as_sb3s_dummy_vec_env(tiny):

@@ -67,6 +67,11 @@ class SkillConfig:
     """std of Gaussian noise added to the discriminator's (normalised) input in training, in its
     update and in the reward, never in an exported graph: states closer than about this far
     cannot be told apart, so the skills must spread further (0: none, the paper)"""
+    disc_still: float = 0.0
+    """a transition whose discriminator input (normalised, the dims it sees) changes by less than
+    this in every dim carries no skill: the discriminator learns the uniform posterior there and
+    the reward is a uniform posterior's, so a skill that holds still is paid nothing (a stated
+    deviation from the paper, against static skills; 0: off, the paper)"""
     ent_coef: str = "auto"
     """SAC entropy coefficient α_SAC: auto (learned to a target entropy, SB3's), auto_X (learned
     from X) or a fixed number such as 0.1"""
@@ -138,6 +143,8 @@ class SkillConfig:
             raise ValueError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
         if not (self.disc_noise >= 0 and math.isfinite(self.disc_noise)):
             raise ValueError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
+        if not (self.disc_still >= 0 and math.isfinite(self.disc_still)):
+            raise ValueError(f"disc_still must be a finite number >= 0, got {self.disc_still!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):

@@ -9,7 +9,11 @@ recomputes the intrinsic reward from the discriminator as it stands when the bat
 discriminator's forward on the batch's next states serves both its update and the reward
 (relabelling changes z, not s'); its gradient is written out (:mod:`skilllib.train.grads`).
 With ``input_noise`` that forward sees the normalised states plus Gaussian noise (training
-only: the module itself, what export traces, never adds it).
+only: the module itself, what export traces, never adds it). With ``still_below`` a transition
+whose discriminator input changes by less than that in every dim (s -> s', normalised) carries
+no skill: the discriminator's target there is the uniform posterior and the reward is that of a
+uniform posterior, so holding still pays what an uninformative state pays (a stated deviation
+from the paper, against static skills).
 """
 
 from __future__ import annotations
@@ -53,6 +57,11 @@ def _discriminator_metrics(log_q: torch.Tensor, logits: torch.Tensor, z: torch.T
 def _reward_metrics(reward: torch.Tensor) -> dict[str, torch.Tensor]:
     """The mean intrinsic reward per step, from a (K, B, 1) stack."""
     return {"train/intrinsic_reward": reward.mean(dim=(1, 2))}
+
+
+def _still_metrics(still: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The share of each step's batch whose transition is still, from a (K, B) stack."""
+    return {"train/still_share": still.float().mean(dim=1)}
 
 
 class SkillReplayBuffer(ReplayBuffer):
@@ -122,6 +131,7 @@ class SkillObjective:
         reward_shift: float = 0.0,
         input_noise: float = 0.0,
         reward_scale: float = 1.0,
+        still_below: float = 0.0,
     ):
         self.discriminator = discriminator
         # normalise the discriminator's input by the states collected before learning starts
@@ -132,6 +142,10 @@ class SkillObjective:
         self.input_noise = float(input_noise)
         if not (self.input_noise >= 0 and np.isfinite(self.input_noise)):
             raise ValueError(f"input_noise must be a finite number >= 0, got {input_noise!r}")
+        # a transition that moves the discriminator's input less than this in every dim is still
+        self.still_below = float(still_below)
+        if not (self.still_below >= 0 and np.isfinite(self.still_below)):
+            raise ValueError(f"still_below must be a finite number >= 0, got {still_below!r}")
         self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr, fused=True)
         self._step = FusedAdamStep(self.optimizer)
         self._layers = linears(discriminator.net)
@@ -203,6 +217,20 @@ class SkillObjective:
         logits, inputs = linear_stack_forward(self._layers, x, relu_last=False)
         return torch.log_softmax(logits, dim=-1), logits, inputs
 
+    def still(self, prev_state: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """(B,) True where s -> s' moves the discriminator's (normalised) input by less than
+        ``still_below`` in every dim; all False when ``still_below`` is 0."""
+        if not self.still_below:
+            return torch.zeros(len(state), dtype=torch.bool)
+        features = self.discriminator.features
+        return (features(state) - features(prev_state)).abs_().amax(dim=1) < self.still_below
+
+    def _targets(self, z: torch.Tensor, still: torch.Tensor) -> torch.Tensor:
+        """The discriminator's soft labels: ``z``, and the uniform posterior on still rows."""
+        if not self.still_below:
+            return z
+        return torch.where(still[:, None], 1.0 / self.n_skills, z)
+
     @graph_free
     def update_discriminator(self, state: torch.Tensor, z: torch.Tensor, forward=None) -> None:
         """One Adam step of the soft-label cross-entropy ``-E[Σ z log q(ω|s')]`` on ``(s', z)``.
@@ -236,19 +264,28 @@ class SkillObjective:
         state, z = self.split(batch.next_observations)
         if self.fit_normalisation and not bool(self.discriminator.normalised):
             self._fit_normalisation()
+        still = self.still(self.split(batch.observations)[0], state)
         # one forward serves the first update and the reward: relabelling changes z, not s'
         forward = self._forward(state)
-        self.update_discriminator(state, torch.from_numpy(collected), forward)
+        self.update_discriminator(state, self._targets(torch.from_numpy(collected), still),
+                                  forward)
         for _ in range(self.disc_updates - 1):
             extra = self.buffer.sample_raw(len(batch.observations))
-            self.update_discriminator(*self.split(extra.next_observations))
+            extra_state, extra_z = self.split(extra.next_observations)
+            self.update_discriminator(extra_state, self._targets(
+                extra_z, self.still(self.split(extra.observations)[0], extra_state)))
+        log_q = forward[0]
+        if self.still_below:
+            # a still transition tells nothing of the skill: a uniform posterior's reward
+            log_q = torch.where(still[:, None], -self._log_n, log_q)
+            self._defer(_still_metrics, still)
         if self.reward_fn is lts_reward:
             # lts_reward in three fused ops: log N + Σ (z log q - α z log z)
-            reward = torch.sub(z * forward[0], torch.special.xlogy(z, z),
+            reward = torch.sub(z * log_q, torch.special.xlogy(z, z),
                                alpha=self.alpha).sum(dim=1, keepdim=True)
             reward.add_(self._log_n)
         else:
-            reward = self.reward_fn(forward[0], z, self.alpha).reshape(-1, 1)
+            reward = self.reward_fn(log_q, z, self.alpha).reshape(-1, 1)
         if self.reward_scale != 1.0:
             reward.mul_(self.reward_scale)
         if self.reward_shift:

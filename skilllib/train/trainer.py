@@ -149,6 +149,7 @@ class SkillTrainer:
             reward_shift=config.reward_shift,
             reward_scale=config.reward_scale,
             input_noise=config.disc_noise,
+            still_below=config.disc_still,
         )
         self.model.replay_buffer.batch_hook = self.objective
         if tb is None:
