@@ -262,6 +262,23 @@ def test_still_transitions_teach_the_uniform_posterior_and_pay_a_uniform_posteri
     assert objective.flush_metrics()["train/still_share"] == pytest.approx(0.5)
 
 
+def test_still_penalty_lowers_the_still_rows_reward_only():
+    rows = 64
+    batch = _batch(rows, _one_hot(rows))
+    obs = batch.observations.clone()
+    still = torch.arange(rows) < 16
+    obs[still, :OBS] = batch.next_observations[still, :OBS]
+    batch = batch._replace(observations=obs)
+    uniform = _objective(relabel_fraction=0.0, still_below=0.05).apply(batch).rewards
+    penalised = _objective(relabel_fraction=0.0, still_below=0.05,
+                           still_penalty=np.log(N)).apply(batch).rewards
+    # a still primitive is paid -penalty (its log-posterior -log N - penalty), the rest alike
+    torch.testing.assert_close(penalised[still], torch.full((16, 1), -float(np.log(N))))
+    torch.testing.assert_close(penalised[~still], uniform[~still])
+    with pytest.raises(ValueError, match="still_penalty"):
+        _objective(still_penalty=-1.0)
+
+
 def test_still_is_measured_on_what_the_discriminator_sees_normalised():
     objective = _objective(still_below=0.05)
     prev = torch.zeros(3, OBS)

@@ -72,6 +72,9 @@ class SkillConfig:
     this in every dim carries no skill: the discriminator learns the uniform posterior there and
     the reward is a uniform posterior's, so a skill that holds still is paid nothing (a stated
     deviation from the paper, against static skills; 0: off, the paper)"""
+    disc_still_penalty: float = 0.0
+    """with ``disc_still``: a still transition's log-posterior is the uniform one's less this, so
+    a still primitive is paid -disc_still_penalty instead of 0 (holding still costs)"""
     ent_coef: str = "auto"
     """SAC entropy coefficient α_SAC: auto (learned to a target entropy, SB3's), auto_X (learned
     from X) or a fixed number such as 0.1"""
@@ -145,6 +148,9 @@ class SkillConfig:
             raise ValueError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
         if not (self.disc_still >= 0 and math.isfinite(self.disc_still)):
             raise ValueError(f"disc_still must be a finite number >= 0, got {self.disc_still!r}")
+        if not (self.disc_still_penalty >= 0 and math.isfinite(self.disc_still_penalty)):
+            raise ValueError(f"disc_still_penalty must be a finite number >= 0, got "
+                             f"{self.disc_still_penalty!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):

@@ -12,8 +12,8 @@ With ``input_noise`` that forward sees the normalised states plus Gaussian noise
 only: the module itself, what export traces, never adds it). With ``still_below`` a transition
 whose discriminator input changes by less than that in every dim (s -> s', normalised) carries
 no skill: the discriminator's target there is the uniform posterior and the reward is that of a
-uniform posterior, so holding still pays what an uninformative state pays (a stated deviation
-from the paper, against static skills).
+uniform posterior, so holding still pays what an uninformative state pays, less
+``still_penalty`` (a stated deviation from the paper, against static skills).
 """
 
 from __future__ import annotations
@@ -132,6 +132,7 @@ class SkillObjective:
         input_noise: float = 0.0,
         reward_scale: float = 1.0,
         still_below: float = 0.0,
+        still_penalty: float = 0.0,
     ):
         self.discriminator = discriminator
         # normalise the discriminator's input by the states collected before learning starts
@@ -146,6 +147,11 @@ class SkillObjective:
         self.still_below = float(still_below)
         if not (self.still_below >= 0 and np.isfinite(self.still_below)):
             raise ValueError(f"still_below must be a finite number >= 0, got {still_below!r}")
+        # a still transition's log-posterior: the uniform one's, lowered by still_penalty
+        self.still_penalty = float(still_penalty)
+        if not (self.still_penalty >= 0 and np.isfinite(self.still_penalty)):
+            raise ValueError(f"still_penalty must be a finite number >= 0, got "
+                             f"{still_penalty!r}")
         self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr, fused=True)
         self._step = FusedAdamStep(self.optimizer)
         self._layers = linears(discriminator.net)
@@ -276,8 +282,9 @@ class SkillObjective:
                 extra_z, self.still(self.split(extra.observations)[0], extra_state)))
         log_q = forward[0]
         if self.still_below:
-            # a still transition tells nothing of the skill: a uniform posterior's reward
-            log_q = torch.where(still[:, None], -self._log_n, log_q)
+            # a still transition tells nothing of the skill: a uniform posterior's reward, less
+            # the penalty (a still primitive is paid -still_penalty)
+            log_q = torch.where(still[:, None], -self._log_n - self.still_penalty, log_q)
             self._defer(_still_metrics, still)
         if self.reward_fn is lts_reward:
             # lts_reward in three fused ops: log N + Σ (z log q - α z log z)

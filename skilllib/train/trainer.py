@@ -150,6 +150,7 @@ class SkillTrainer:
             reward_scale=config.reward_scale,
             input_noise=config.disc_noise,
             still_below=config.disc_still,
+            still_penalty=config.disc_still_penalty,
         )
         self.model.replay_buffer.batch_hook = self.objective
         if tb is None:
