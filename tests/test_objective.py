@@ -295,3 +295,66 @@ def test_still_below_must_be_a_finite_non_negative_number():
     for bad in (-0.1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="still_below"):
             _objective(still_below=bad)
+
+
+def _sequence_buffer(size: int, steps: int, done_at: tuple[int, ...] = ()) -> SkillReplayBuffer:
+    """Two envs; env e's state at step t is (t, e, 0) with one-hot skill 0; ``done_at`` steps end
+    an episode in both envs."""
+    space = spaces.Box(-np.inf, np.inf, (OBS + N,), np.float32)
+    # SB3 splits the capacity over the envs: ``size`` rows per env
+    buffer = SkillReplayBuffer(2 * size, space, spaces.Box(-1, 1, (1,), np.float32),
+                               device="cpu", n_envs=2)
+    z = np.eye(N, dtype=np.float32)[0]
+    for t in range(steps):
+        obs = np.stack([np.concatenate([[t, e, 0.0], z]) for e in (0, 1)]).astype(np.float32)
+        nxt = obs.copy()
+        nxt[:, 0] += 1
+        done = np.full(2, float(t in done_at))
+        buffer.add(obs, nxt, np.zeros((2, 1)), np.zeros(2), done, [{}, {}])
+    return buffer
+
+
+def test_earlier_states_are_k_minus_1_steps_back_in_the_same_episode_and_buffer():
+    buffer = _sequence_buffer(16, 10, done_at=(4,))
+    rows, envs = np.array([9, 9, 6, 5, 2, 0]), np.array([0, 1, 1, 0, 1, 0])
+    states, valid = buffer.earlier_states(rows, envs, 3)
+    np.testing.assert_array_equal(states, buffer.observations[(rows - 2) % 16, envs])
+    np.testing.assert_array_equal(states[:4, 0], rows[:4] - 2)  # the state of step t - 2
+    np.testing.assert_array_equal(states[:, 1], envs)
+    # row 6 looks back over transition 4, which ended an episode; rows 2 and 0 before the first
+    # row; row 5 starts at 3 and crosses 4 too
+    assert valid.tolist() == [True, True, False, False, True, False]
+    # k = 1: the rows' own states, all valid
+    own, ok = buffer.earlier_states(rows, envs, 1)
+    np.testing.assert_array_equal(own, buffer.observations[rows, envs])
+    assert ok.all()
+    # a full buffer: the oldest rows (just at and after pos) have no earlier states left
+    full = _sequence_buffer(8, 11)  # rows hold steps 8, 9, 10 at 0, 1, 2 and 3..7 at 3..7
+    assert full.full and full.pos == 3
+    states, valid = full.earlier_states(np.array([3, 4, 5, 1, 0]), np.zeros(5, int), 3)
+    assert valid.tolist() == [False, False, True, True, True]
+    np.testing.assert_array_equal(states[2:, 0], [3, 7, 6])
+
+
+def test_still_over_k_steps_compares_next_state_with_the_state_k_minus_1_back():
+    buffer = _sequence_buffer(64, 40)
+    one = _objective(buffer, relabel_fraction=0.0, still_below=1.5)
+    three = _objective(buffer, relabel_fraction=0.0, still_below=1.5, still_steps=3)
+    rows, envs = np.array([10, 20, 1]), np.array([0, 1, 0])
+    batch = ReplayBufferSamples(*(torch.from_numpy(a) for a in (
+        buffer.observations[rows, envs], buffer.actions[rows, envs],
+        buffer.next_observations[rows, envs], np.zeros((3, 1), np.float32),
+        np.zeros((3, 1), np.float32))), None)
+    # one step moves the state by 1 (< 1.5: still), three steps by 3 (not still); row 1 has no
+    # state two steps back, so it is not still
+    collected = np.tile(np.eye(N, dtype=np.float32)[0], (3, 1))
+    out_one = one(batch, collected)
+    out_three = three(batch, collected, buffer.earlier_states(rows, envs, 3))
+    assert one.flush_metrics()["train/still_share"] == pytest.approx(1.0)
+    assert three.flush_metrics()["train/still_share"] == pytest.approx(0.0)
+    torch.testing.assert_close(out_one.rewards, torch.zeros(3, 1))
+    assert not torch.equal(out_three.rewards, out_one.rewards)
+    with pytest.raises(ValueError, match="still_steps"):
+        _objective(still_steps=0)
+    with pytest.raises(ValueError, match="disc_updates"):
+        _objective(still_steps=2, disc_updates=2)

@@ -160,6 +160,7 @@ def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
     ("disc_noise", float("inf"), "disc_noise"), ("reward_scale", 0.0, "reward_scale"),
     ("reward_scale", float("nan"), "reward_scale"), ("disc_still", -0.01, "disc_still"),
     ("disc_still", float("nan"), "disc_still"), ("disc_still_penalty", -1.0, "disc_still_penalty"),
+    ("disc_still_steps", 0, "disc_still_steps"), ("disc_still_steps", 1.5, "disc_still_steps"),
 ])
 def test_bad_new_config_fields(tiny, field, value, needle):
     with pytest.raises(ValueError, match=needle):
@@ -201,8 +202,9 @@ def test_reward_scale_and_noise_reach_the_objective(tiny):
 
 def test_disc_still_reaches_the_objective_and_logs_the_still_share(tiny):
     trainer = SkillTrainer(tiny(env="pendulum", total_steps=400, disc_still=0.05,
-                                disc_still_penalty=0.5))
+                                disc_still_penalty=0.5, disc_still_steps=4))
     assert trainer.objective.still_below == 0.05 and trainer.objective.still_penalty == 0.5
+    assert trainer.objective.still_steps == 4
     trainer.train()
     share = trainer.objective.totals.means()["train/still_share"]
     assert 0.0 <= share <= 1.0

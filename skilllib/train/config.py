@@ -75,6 +75,10 @@ class SkillConfig:
     disc_still_penalty: float = 0.0
     """with ``disc_still``: a still transition's log-posterior is the uniform one's less this, so
     a still primitive is paid -disc_still_penalty instead of 0 (holding still costs)"""
+    disc_still_steps: int = 1
+    """with ``disc_still``: the change is measured over this many transitions of one episode
+    (s' against the state this many steps back), for envs whose state changes little in a step;
+    a window that leaves the episode is not still (1: s -> s')"""
     ent_coef: str = "auto"
     """SAC entropy coefficient α_SAC: auto (learned to a target entropy, SB3's), auto_X (learned
     from X) or a fixed number such as 0.1"""
@@ -148,6 +152,13 @@ class SkillConfig:
             raise ValueError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
         if not (self.disc_still >= 0 and math.isfinite(self.disc_still)):
             raise ValueError(f"disc_still must be a finite number >= 0, got {self.disc_still!r}")
+        if isinstance(self.disc_still_steps, bool) or int(self.disc_still_steps) != (
+                self.disc_still_steps) or self.disc_still_steps < 1:
+            raise ValueError(f"disc_still_steps must be an integer >= 1, got "
+                             f"{self.disc_still_steps!r}")
+        if self.disc_still_steps > 1 and self.disc_updates > 1:
+            raise ValueError(f"disc_still_steps {self.disc_still_steps} > 1 needs disc_updates "
+                             f"1, got {self.disc_updates}")
         if not (self.disc_still_penalty >= 0 and math.isfinite(self.disc_still_penalty)):
             raise ValueError(f"disc_still_penalty must be a finite number >= 0, got "
                              f"{self.disc_still_penalty!r}")

@@ -13,7 +13,9 @@ only: the module itself, what export traces, never adds it). With ``still_below`
 whose discriminator input changes by less than that in every dim (s -> s', normalised) carries
 no skill: the discriminator's target there is the uniform posterior and the reward is that of a
 uniform posterior, so holding still pays what an uninformative state pays, less
-``still_penalty`` (a stated deviation from the paper, against static skills).
+``still_penalty`` (a stated deviation from the paper, against static skills); with
+``still_steps`` k the change is measured over k transitions of the same episode (s_{t-k+1} ->
+s'), for envs whose states change little in one step.
 """
 
 from __future__ import annotations
@@ -87,10 +89,27 @@ class SkillReplayBuffer(ReplayBuffer):
             raise ValueError("SkillReplayBuffer does not support optimize_memory_usage")
         return self._get_samples(self._indices(batch_size), env=env)
 
+    def earlier_states(self, batch_inds: np.ndarray, env_indices: np.ndarray, steps: int,
+                       env=None) -> tuple[np.ndarray, np.ndarray]:
+        """The observations ``steps - 1`` transitions before the rows' own (s_{t-k+1} for
+        ``steps`` k; k = 1 gives the rows' s), and whether each lies in the same episode as its
+        row and is still in the buffer (not overwritten, not before the first row)."""
+        back = int(steps) - 1
+        oldest = self.pos if self.full else 0
+        valid = (batch_inds - oldest) % self.buffer_size >= back
+        for j in range(1, back + 1):  # transitions t-1 .. t-k+1 must not end an episode
+            valid &= self.dones[(batch_inds - j) % self.buffer_size, env_indices] == 0
+        earlier = self.observations[(batch_inds - back) % self.buffer_size, env_indices, :]
+        return self._normalize_obs(earlier, env), valid
+
     def _get_samples(self, batch_inds: np.ndarray, env=None) -> ReplayBufferSamples:
         if self.batch_hook is None:
             return super()._get_samples(batch_inds, env=env)
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        earlier = None
+        if self.batch_hook.still_steps > 1:
+            earlier = self.earlier_states(batch_inds, env_indices, self.batch_hook.still_steps,
+                                          env)
         # fancy indexing copies: relabelling these rows leaves the buffer as it is
         obs = self._normalize_obs(self.observations[batch_inds, env_indices, :], env)
         next_obs = self._normalize_obs(self.next_observations[batch_inds, env_indices, :], env)
@@ -101,7 +120,7 @@ class SkillReplayBuffer(ReplayBuffer):
             *(torch.from_numpy(a) for a in (
                 obs, self.actions[batch_inds, env_indices, :], next_obs, dones.reshape(-1, 1),
                 self.rewards[batch_inds, env_indices].reshape(-1, 1))), None)
-        return self.batch_hook(batch, collected)
+        return self.batch_hook(batch, collected, earlier)
 
 
 class SkillObjective:
@@ -133,6 +152,7 @@ class SkillObjective:
         reward_scale: float = 1.0,
         still_below: float = 0.0,
         still_penalty: float = 0.0,
+        still_steps: int = 1,
     ):
         self.discriminator = discriminator
         # normalise the discriminator's input by the states collected before learning starts
@@ -147,6 +167,14 @@ class SkillObjective:
         self.still_below = float(still_below)
         if not (self.still_below >= 0 and np.isfinite(self.still_below)):
             raise ValueError(f"still_below must be a finite number >= 0, got {still_below!r}")
+        # still over this many transitions: s' against the state steps - 1 before s
+        if int(still_steps) != still_steps or still_steps < 1:
+            raise ValueError(f"still_steps must be an integer >= 1, got {still_steps!r}")
+        self.still_steps = int(still_steps)
+        if self.still_steps > 1 and disc_updates > 1:
+            raise ValueError(f"still_steps {still_steps!r} > 1 needs disc_updates 1 (extra "
+                             f"discriminator batches carry no earlier states), got "
+                             f"{disc_updates!r}")
         # a still transition's log-posterior: the uniform one's, lowered by still_penalty
         self.still_penalty = float(still_penalty)
         if not (self.still_penalty >= 0 and np.isfinite(self.still_penalty)):
@@ -264,13 +292,19 @@ class SkillObjective:
                                               relu_last=False, out=self._step.grads)[0])
 
     @graph_free
-    def __call__(self, batch: ReplayBufferSamples, collected: np.ndarray) -> ReplayBufferSamples:
+    def __call__(self, batch: ReplayBufferSamples, collected: np.ndarray,
+                 earlier: tuple[np.ndarray, np.ndarray] | None = None) -> ReplayBufferSamples:
         """The batch (already relabelled by :meth:`relabel`) with its intrinsic reward; the
         discriminator learns from the ``collected`` latents."""
         state, z = self.split(batch.next_observations)
         if self.fit_normalisation and not bool(self.discriminator.normalised):
             self._fit_normalisation()
-        still = self.still(self.split(batch.observations)[0], state)
+        if earlier is None:
+            still = self.still(self.split(batch.observations)[0], state)
+        else:  # over still_steps transitions; a window that leaves the episode is not still
+            states, valid = earlier
+            still = self.still(torch.from_numpy(states[:, : self.obs_dim]), state)
+            still &= torch.from_numpy(valid)
         # one forward serves the first update and the reward: relabelling changes z, not s'
         forward = self._forward(state)
         self.update_discriminator(state, self._targets(torch.from_numpy(collected), still),

@@ -151,6 +151,7 @@ class SkillTrainer:
             input_noise=config.disc_noise,
             still_below=config.disc_still,
             still_penalty=config.disc_still_penalty,
+            still_steps=config.disc_still_steps,
         )
         self.model.replay_buffer.batch_hook = self.objective
         if tb is None:
