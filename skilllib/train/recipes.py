@@ -13,6 +13,7 @@ records it in every manifest (docs/results.md puts the full-state result beside 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -42,9 +43,21 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
     # five seeds, docs/results.md); twice that budget for the judge's purity (DIAYN's round-1
     # library had 0.60) and smoother LTS transitions, still about two minutes on one core
-    "pendulum": {algorithm: Recipe({**_COMMON, "total_steps": 100_000},
-                                   "Full state, SB3's automatic entropy, 100k steps.")
-                 for algorithm in ALGORITHMS},
+    # with the whole state every library kept a primitive that holds the pendulum still at
+    # an angle (a held state is as discriminable as any motion); a transition that moves no
+    # discriminator input by 0.02 of its bounds in a step is still: it carries no skill
+    # (uniform target) and a still primitive is paid -log 4 (docs/results.md, round 7: paid 0,
+    # LTS seeds keep a held primitive; bounds normalisation alone removes none)
+    "pendulum": {algorithm: Recipe(
+        {**_COMMON, "total_steps": 100_000, "disc_norm": "bounds", "disc_still": 0.02,
+         "disc_still_penalty": math.log(4)},
+        "Full state, bounds-normalised; still transitions carry no skill and cost log 4; "
+        "SB3's automatic entropy, 100k steps.",
+        prior="a transition that moves no discriminator input by 0.02 of its bounds is still: "
+              "the discriminator learns the uniform posterior there and a still primitive is "
+              "paid -log 4 (the paper pays holding still like any state: every seed kept a "
+              "primitive that holds still)")
+        for algorithm in ALGORITHMS},
     # an episode ends when the pole falls, so every primitive gets an alive bonus and a
     # 1000-step time limit; with the whole state, skills that separate lean the pole and run the
     # cart off the track (docs/results.md), so the discriminator sees the cart position and the
