@@ -354,6 +354,8 @@ def test_still_over_k_steps_compares_next_state_with_the_state_k_minus_1_back():
     assert three.flush_metrics()["train/still_share"] == pytest.approx(0.0)
     torch.testing.assert_close(out_one.rewards, torch.zeros(3, 1))
     assert not torch.equal(out_three.rewards, out_one.rewards)
+    with pytest.raises(ValueError, match="earlier states"):
+        three(batch, collected)  # without the buffer's earlier states
     with pytest.raises(ValueError, match="still_steps"):
         _objective(still_steps=0)
     with pytest.raises(ValueError, match="disc_updates"):

@@ -70,8 +70,9 @@ class SkillConfig:
     disc_still: float = 0.0
     """a transition whose discriminator input (normalised, the dims it sees) changes by less than
     this in every dim carries no skill: the discriminator learns the uniform posterior there and
-    the reward is a uniform posterior's, so a skill that holds still is paid nothing (a stated
-    deviation from the paper, against static skills; 0: off, the paper)"""
+    the reward is a uniform posterior's (less ``disc_still_penalty``), so holding still pays no
+    more than an uninformative state (a stated deviation from the paper, against static skills;
+    0: off, the paper)"""
     disc_still_penalty: float = 0.0
     """with ``disc_still``: a still transition's log-posterior is the uniform one's less this, so
     a still primitive is paid -disc_still_penalty instead of 0 (holding still costs)"""

@@ -300,6 +300,9 @@ class SkillObjective:
         if self.fit_normalisation and not bool(self.discriminator.normalised):
             self._fit_normalisation()
         if earlier is None:
+            if self.still_steps > 1:
+                raise ValueError(f"still_steps {self.still_steps} needs the earlier states of "
+                                 f"the batch's rows (SkillReplayBuffer.earlier_states)")
             still = self.still(self.split(batch.observations)[0], state)
         else:  # over still_steps transitions; a window that leaves the episode is not still
             states, valid = earlier
