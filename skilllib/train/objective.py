@@ -97,8 +97,9 @@ class SkillReplayBuffer(ReplayBuffer):
         back = int(steps) - 1
         oldest = self.pos if self.full else 0
         valid = (batch_inds - oldest) % self.buffer_size >= back
-        for j in range(1, back + 1):  # transitions t-1 .. t-k+1 must not end an episode
-            valid &= self.dones[(batch_inds - j) % self.buffer_size, env_indices] == 0
+        # transitions t-1 .. t-k+1 must not end an episode
+        window = (batch_inds[:, None] - np.arange(1, back + 1)) % self.buffer_size
+        valid &= ~self.dones[window, env_indices[:, None]].any(axis=1)
         earlier = self.observations[(batch_inds - back) % self.buffer_size, env_indices, :]
         return self._normalize_obs(earlier, env), valid
 
@@ -242,8 +243,9 @@ class SkillObjective:
         self.discriminator.set_normalisation(values.mean(axis=0),
                                              np.maximum(values.std(axis=0), 1e-3))
 
-    def _forward(self, state: torch.Tensor):
-        x = self.discriminator.features(state)
+    def _forward(self, state: torch.Tensor, features: torch.Tensor | None = None):
+        """Log-posterior, logits and layer inputs on ``state`` (its ``features`` if given)."""
+        x = self.discriminator.features(state) if features is None else features
         if self.input_noise:
             # drawn from the objective's generator, which checkpoints keep (exact resume)
             noise = self.rng.standard_normal(tuple(x.shape), dtype=np.float32)
@@ -256,12 +258,32 @@ class SkillObjective:
         ``still_below`` in every dim; all False when ``still_below`` is 0."""
         if not self.still_below:
             return torch.zeros(len(state), dtype=torch.bool)
-        features = self.discriminator.features
-        return (features(state) - features(prev_state)).abs_().amax(dim=1) < self.still_below
+        return self._still(prev_state, self.discriminator.features(state))
 
-    def _targets(self, z: torch.Tensor, still: torch.Tensor) -> torch.Tensor:
-        """The discriminator's soft labels: ``z``, and the uniform posterior on still rows."""
+    def _still(self, prev_state: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """:meth:`still` with the discriminator's ``features`` of s' already computed."""
+        change = features - self.discriminator.features(prev_state)
+        return change.abs_().amax(dim=1) < self.still_below
+
+    def _batch_still(self, batch: ReplayBufferSamples, features: torch.Tensor,
+                     earlier: tuple[np.ndarray, np.ndarray] | None) -> torch.Tensor | None:
+        """The still rows of a sampled batch (None when the option is off): s -> s', or over
+        ``still_steps`` transitions from ``earlier`` (a window that leaves the episode is not
+        still)."""
         if not self.still_below:
+            return None
+        if earlier is None:
+            if self.still_steps > 1:
+                raise ValueError(f"still_steps {self.still_steps} needs the earlier states of "
+                                 f"the batch's rows (SkillReplayBuffer.earlier_states)")
+            return self._still(self.split(batch.observations)[0], features)
+        states, valid = earlier
+        still = self._still(torch.from_numpy(states[:, : self.obs_dim]), features)
+        return still & torch.from_numpy(valid)
+
+    def _targets(self, z: torch.Tensor, still: torch.Tensor | None) -> torch.Tensor:
+        """The discriminator's soft labels: ``z``, and the uniform posterior on still rows."""
+        if still is None:
             return z
         return torch.where(still[:, None], 1.0 / self.n_skills, z)
 
@@ -299,26 +321,20 @@ class SkillObjective:
         state, z = self.split(batch.next_observations)
         if self.fit_normalisation and not bool(self.discriminator.normalised):
             self._fit_normalisation()
-        if earlier is None:
-            if self.still_steps > 1:
-                raise ValueError(f"still_steps {self.still_steps} needs the earlier states of "
-                                 f"the batch's rows (SkillReplayBuffer.earlier_states)")
-            still = self.still(self.split(batch.observations)[0], state)
-        else:  # over still_steps transitions; a window that leaves the episode is not still
-            states, valid = earlier
-            still = self.still(torch.from_numpy(states[:, : self.obs_dim]), state)
-            still &= torch.from_numpy(valid)
-        # one forward serves the first update and the reward: relabelling changes z, not s'
-        forward = self._forward(state)
+        # one forward serves the still test, the first update and the reward: relabelling
+        # changes z, not s'
+        features = self.discriminator.features(state)
+        still = self._batch_still(batch, features, earlier)
+        forward = self._forward(state, features)
         self.update_discriminator(state, self._targets(torch.from_numpy(collected), still),
                                   forward)
         for _ in range(self.disc_updates - 1):
             extra = self.buffer.sample_raw(len(batch.observations))
             extra_state, extra_z = self.split(extra.next_observations)
-            self.update_discriminator(extra_state, self._targets(
-                extra_z, self.still(self.split(extra.observations)[0], extra_state)))
+            self.update_discriminator(extra_state, self._targets(extra_z, self._batch_still(
+                extra, self.discriminator.features(extra_state), None)))
         log_q = forward[0]
-        if self.still_below:
+        if still is not None:
             # a still transition tells nothing of the skill: a uniform posterior's reward, less
             # the penalty (a still primitive is paid -still_penalty)
             log_q = torch.where(still[:, None], -self._log_n - self.still_penalty, log_q)
