@@ -297,8 +297,11 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
     proc.wait()
     span = 2 * float(np.median(durations))
     rng = np.random.default_rng(0)
-    interrupted = 0
-    for _ in range(20):
+    interrupted, kills = 0, 0
+    # 20 kills, and more (up to 60) until one lands while a publish is staging: on a loaded
+    # machine the staging part of a publish can be missed by 20 random kills
+    while kills < 20 or (interrupted == 0 and kills < 60):
+        kills += 1
         proc = _publisher(root, exported)
         time.sleep(float(rng.uniform(0.0, span)))
         os.kill(proc.pid, signal.SIGKILL)
@@ -310,7 +313,7 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
         for v in numbers:
             assert lib.verify("crash/skills", v)["ok"]
     assert len(lib.versions("crash/skills")) >= 3
-    assert interrupted > 0, f"no kill of 20 landed inside a publish ({interrupted}); it proved nothing"
+    assert interrupted > 0, f"no kill of {kills} landed inside a publish; it proved nothing"
     assert lib.publish(exported, "crash/skills") == max(lib.versions("crash/skills"))
     assert not (root / ".staging").exists()
 
