@@ -52,6 +52,20 @@ def test_train_starts_from_the_recipe_and_options_override_it(tmp_path, capsys):
     assert not (tmp_path / "bad").exists()
 
 
+def test_set_takes_a_tuple_field_as_comma_separated_numbers(tmp_path, capsys):
+    from skilllib.cli.train import _parse_sets
+
+    assert _parse_sets(["train_mixes=0.1,0.5,0.9", "disc_dims=0,2"]) == {
+        "train_mixes": (0.1, 0.5, 0.9), "disc_dims": (0, 2)}
+    assert _parse_sets(["train_mixes=[0.2,0.8]"]) == {"train_mixes": (0.2, 0.8)}
+    capsys.readouterr()
+    assert main(["train", "--out", str(tmp_path / "bad"), "--set", "disc_dims=0.5,1",
+                 *TINY]) == 2
+    err = capsys.readouterr().err
+    assert "disc_dims takes comma-separated integers" in err and "'0.5,1'" in err
+    assert not (tmp_path / "bad").exists()
+
+
 def test_help_says_where_recipes_live(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])

@@ -95,6 +95,8 @@ def add_train_command(sub) -> None:
 
 
 def _parse_sets(items: list[str]) -> dict:
+    tuples = {f.name: int if "int" in str(f.type) else float
+              for f in dataclasses.fields(SkillConfig) if isinstance(f.default, tuple)}
     names = {f.name for f in dataclasses.fields(SkillConfig)}
     out = {}
     for item in items:
@@ -107,6 +109,14 @@ def _parse_sets(items: list[str]) -> dict:
             value = json.loads(text)
         except json.JSONDecodeError:
             value = text  # a bare string, e.g. --set disc_norm=warmup
+        if key in tuples and not isinstance(value, list):
+            # a tuple field takes a JSON list or, like its own option, comma-separated numbers
+            try:
+                value = [tuples[key](part) for part in text.split(",") if part.strip()]
+            except ValueError:
+                kind = "integers" if tuples[key] is int else "numbers"
+                raise UsageError(f"--set {item!r}: {key} takes comma-separated {kind} or a "
+                                 f"JSON list, got {text!r}") from None
         out[key] = tuple(value) if isinstance(value, list) else value
     return out
 
