@@ -161,6 +161,8 @@ def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
     ("reward_scale", float("nan"), "reward_scale"), ("disc_still", -0.01, "disc_still"),
     ("disc_still", float("nan"), "disc_still"), ("disc_still_penalty", -1.0, "disc_still_penalty"),
     ("disc_still_steps", 0, "disc_still_steps"), ("disc_still_steps", 1.5, "disc_still_steps"),
+    ("deterministic_envs", 2, "deterministic_envs"), ("deterministic_envs", -1, "deterministic_envs"),
+    ("deterministic_envs", True, "deterministic_envs"),
 ])
 def test_bad_new_config_fields(tiny, field, value, needle):
     with pytest.raises(ValueError, match=needle):
@@ -208,6 +210,54 @@ def test_disc_still_reaches_the_objective_and_logs_the_still_share(tiny):
     trainer.train()
     share = trainer.objective.totals.means()["train/still_share"]
     assert 0.0 <= share <= 1.0
+
+
+@pytest.mark.parametrize("env", ["pendulum", "cartpole"])
+def test_deterministic_envs_act_with_the_policys_deterministic_action(tiny, env):
+    trainer = SkillTrainer(tiny(env=env, deterministic_envs=1, total_steps=200))
+    model = trainer.model
+    assert model.deterministic_envs == 1
+    trainer.train()  # past learning_starts
+    model._last_obs = np.concatenate(
+        [np.stack([trainer.env.envs[0].unwrapped.observation_space.sample() for _ in range(2)]),
+         np.eye(4, dtype=np.float32)[[1, 2]]], axis=1).astype(np.float32)
+    state = torch.get_rng_state()
+    action, buffer_action = model._sample_action(model.learning_starts, None, 2)
+    chosen, _ = model.policy.predict(model._last_obs[:1], deterministic=True)
+    np.testing.assert_array_equal(action[:1], chosen)
+    if env == "pendulum":
+        np.testing.assert_array_equal(buffer_action[:1], model.policy.scale_action(chosen))
+    else:
+        np.testing.assert_array_equal(buffer_action, action)
+    # the other env samples, drawing what it draws without the option
+    torch.set_rng_state(state)
+    model.deterministic_envs = 0
+    sampled, sampled_buffer = model._sample_action(model.learning_starts, None, 2)
+    np.testing.assert_array_equal(action[1:], sampled[1:])
+    np.testing.assert_array_equal(buffer_action[1:], sampled_buffer[1:])
+    # before learning starts every env acts at random, as SB3's
+    model.deterministic_envs = 1
+    model.action_space.seed(3)
+    warm = model._sample_action(10 ** 9, None, 2)
+    model.action_space.seed(3)
+    model.deterministic_envs = 0
+    np.testing.assert_array_equal(warm[0], model._sample_action(10 ** 9, None, 2)[0])
+
+
+def test_deterministic_envs_resume_exactly_and_change_training(tiny, tmp_path):
+    config = tiny(env="pendulum", total_steps=400, deterministic_envs=1)
+    whole = SkillTrainer(config)
+    whole.train()
+    first = SkillTrainer(config, run_dir=tmp_path / "run")
+    first.train(steps=200)
+    resumed = SkillTrainer.resume(tmp_path / "run")
+    assert resumed.model.deterministic_envs == 1
+    resumed.train()
+    for a, b in zip(_params(whole), _params(resumed)):
+        torch.testing.assert_close(a, b, atol=1e-6, rtol=1e-5)
+    plain = SkillTrainer(tiny(env="pendulum", total_steps=400))
+    plain.train()
+    assert not all(torch.equal(a, b) for a, b in zip(_params(whole), _params(plain)))
 
 
 def test_skill_vec_env_steps_exactly_as_sb3s_dummy_vec_env(tiny):

@@ -80,6 +80,12 @@ class SkillConfig:
     """with ``disc_still``: the change is measured over this many transitions of one episode
     (s' against the state this many steps back), for envs whose state changes little in a step;
     a window that leaves the episode is not still (1: s -> s')"""
+    deterministic_envs: int = 0
+    """how many of the ``n_envs`` act with the policy's deterministic action (its mean; a
+    discrete policy's most likely action) once learning starts, the others sampling: the
+    replay buffer, so the discriminator and the still test, then also holds what a skill does
+    when it is run, as evaluation runs it (a large fixed entropy's samples can hide a held pose)
+    (0: every env samples, SB3's)"""
     ent_coef: str = "auto"
     """SAC entropy coefficient α_SAC: auto (learned to a target entropy, SB3's), auto_X (learned
     from X) or a fixed number such as 0.1"""
@@ -163,6 +169,11 @@ class SkillConfig:
         if not (self.disc_still_penalty >= 0 and math.isfinite(self.disc_still_penalty)):
             raise ValueError(f"disc_still_penalty must be a finite number >= 0, got "
                              f"{self.disc_still_penalty!r}")
+        if isinstance(self.deterministic_envs, bool) or int(self.deterministic_envs) != (
+                self.deterministic_envs) or not 0 <= self.deterministic_envs < self.n_envs:
+            raise ValueError(f"deterministic_envs must be an integer in [0, n_envs - 1] (one env "
+                             f"at least samples), got {self.deterministic_envs!r} with n_envs "
+                             f"{self.n_envs}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):

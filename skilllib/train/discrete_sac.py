@@ -36,6 +36,7 @@ from skilllib.train.grads import (
 )
 from skilllib.train.metrics import LogAtDump
 from skilllib.train.sac import (
+    DeterministicRows,
     begin_train,
     bind_critic_pair,
     fused_steps,
@@ -430,7 +431,7 @@ class FastDiscreteSACPolicy(DiscreteSACPolicy):
         return self._predict(torch_from_numpy(observation), deterministic).numpy(), state
 
 
-class FastDiscreteSAC(LogAtDump, DiscreteSAC):
+class FastDiscreteSAC(DeterministicRows, LogAtDump, DiscreteSAC):
     """:class:`DiscreteSAC` with the update written as :class:`skilllib.train.sac.FastSAC`'s:
     stacked critics, hand-written gradients written into the fused Adam steps' flat buffers,
     one ``lerp_`` for the flat target pair, tensors bound once, losses deferred and logged when
@@ -451,6 +452,12 @@ class FastDiscreteSAC(LogAtDump, DiscreteSAC):
         self._steps = fused_steps(self)  # moves the parameters into flat buffers: bind after
         self._actor_layers = linears(self.actor.logits_net)
         bind_critic_pair(self)
+
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """SB3's, then the deterministic rows (:class:`DeterministicRows`)."""
+        return self._deterministic_rows(*super()._sample_action(learning_starts, action_noise,
+                                                                n_envs), learning_starts)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         begin_train(self)

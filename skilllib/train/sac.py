@@ -62,9 +62,9 @@ from skilllib.train.grads import (
 from skilllib.train.metrics import LogAtDump
 from skilllib.train.optim import FusedAdamStep, flatten_into_one
 
-__all__ = ["FastSAC", "FastSACPolicy", "StackedCritic", "actor_layers", "begin_train",
-           "bind_critic_pair", "fused_steps", "is_flat_batch", "same_start", "sample_squashed",
-           "set_training_mode_fast"]
+__all__ = ["DeterministicRows", "FastSAC", "FastSACPolicy", "StackedCritic", "actor_layers",
+           "begin_train", "bind_critic_pair", "fused_steps", "is_flat_batch", "same_start",
+           "sample_squashed", "set_training_mode_fast"]
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _SQUASH_EPS = 1e-6  # SB3's SquashedDiagGaussianDistribution epsilon
@@ -319,7 +319,37 @@ def _check_flat(model) -> None:
         raise TypeError(f"{type(model).__name__} needs SB3's FlattenExtractor")
 
 
-class FastSAC(LogAtDump, SAC):
+class DeterministicRows:
+    """Mixin for an SB3 off-policy algorithm: once learning starts, the first
+    ``deterministic_envs`` of its vector envs act with the policy's deterministic action (the
+    squashed Gaussian's mean, a discrete policy's most likely action) and the others sample.
+
+    SAC learns off-policy from both. The replay buffer (so the discriminator and the still
+    test) then also holds what a skill does when it is run, as evaluation runs it: a large
+    entropy coefficient's samples can hide that a skill's mean action holds a pose still (its
+    sampled actions keep the joints moving). No random numbers are drawn for it: every env's
+    action is sampled as without it, then the first rows are replaced. The class's
+    ``_sample_action`` passes its result through :meth:`_deterministic_rows`.
+    """
+
+    deterministic_envs: int = 0
+
+    def _deterministic_rows(self, action: np.ndarray, buffer_action: np.ndarray,
+                            learning_starts: int) -> tuple[np.ndarray, np.ndarray]:
+        rows = min(int(self.deterministic_envs), len(action))
+        if not rows or self.num_timesteps < learning_starts:
+            return action, buffer_action
+        chosen, _ = self.policy.predict(self._last_obs[:rows], deterministic=True)
+        action, buffer_action = np.array(action), np.array(buffer_action)  # copies
+        action[:rows] = chosen
+        if isinstance(self.action_space, spaces.Box):
+            buffer_action[:rows] = self.policy.scale_action(chosen)
+        else:
+            buffer_action[:rows] = chosen
+        return action, buffer_action
+
+
+class FastSAC(DeterministicRows, LogAtDump, SAC):
     """``stable_baselines3.SAC`` with the update of this module (see its docstring).
 
     Everything but ``train()`` is SB3's. The optimisers are fused Adam; the critic and its
@@ -358,12 +388,15 @@ class FastSAC(LogAtDump, SAC):
                        ) -> tuple[np.ndarray, np.ndarray]:
         """SB3's, with one conversion where SB3 makes three: the policy's squashed sample is the
         buffer's action as it is (SB3 scales it to the action space's bounds, back to [-1, 1]
-        for the buffer, and to the bounds again for the env); the same random draws."""
+        for the buffer, and to the bounds again for the env); the same random draws. Then the
+        deterministic rows (:class:`DeterministicRows`)."""
         if (self.num_timesteps < learning_starts or action_noise is not None
                 or not is_flat_batch(self._last_obs, self.observation_space)):
-            return super()._sample_action(learning_starts, action_noise, n_envs)
-        buffer_action = self.policy.sample_squashed_batch(self._last_obs)
-        return self.policy.unscale_action(buffer_action), buffer_action
+            action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
+        else:
+            buffer_action = self.policy.sample_squashed_batch(self._last_obs)
+            action = self.policy.unscale_action(buffer_action)
+        return self._deterministic_rows(action, buffer_action, learning_starts)
 
     def _critic_pass(self, layers, obs: torch.Tensor, actions: torch.Tensor):
         return stacked_forward(*layers, torch.cat([obs, actions], dim=1), self.critic.n_critics)

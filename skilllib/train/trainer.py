@@ -122,6 +122,7 @@ class SkillTrainer:
             ent_coef=config.sac_ent_coef,
             **extra,
         )
+        self.model.deterministic_envs = config.deterministic_envs
         self.discriminator = Discriminator(
             self.obs_dim,
             config.n_skills,
