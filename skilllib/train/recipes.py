@@ -93,16 +93,23 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # obs[8:17] (a prior, like DIAYN's x-y prior for its ant), normalised by warmup statistics,
     # with a fixed entropy coefficient 0.1 (haarnoja/sac's DIAYN), two of four primitives move
     # at 300-600k steps (0.75); neither more gradient steps per sample (8 per vector step:
-    # four static poses at 200k) nor a learned entropy did better (docs/results.md). 400k
-    # steps keeps a library under ten minutes on one core; it does not reach the bar
+    # four static poses at 200k) nor a learned entropy did better (docs/results.md). Under
+    # the fixed entropy a frozen pose's sampled actions keep its joints moving, so only the
+    # deterministic policy (what evaluation runs) holds still: two of the eight envs collect
+    # with it, and a transition that moves no velocity by 0.05 of its warmup std is still (no
+    # skill, a still primitive paid -log 4), which makes every primitive of seed 0 move
+    # (round 8). 400k steps keeps a library near 20 minutes on one core of this machine
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": 400_000, "ent_coef": "0.1",
-         "disc_dims": tuple(range(8, 17)), "disc_norm": "warmup"},
-        "Fixed entropy 0.1, warmup-normalised discriminator on the nine "
-        "velocities, 400k steps (two of four primitives move; it misses the bar, "
-        "docs/results.md).",
-        prior="the discriminator sees the nine velocities obs[8:17], not the whole state: "
-              "with the whole state the four primitives are static poses")
+         "disc_dims": tuple(range(8, 17)), "disc_norm": "warmup", "deterministic_envs": 2,
+         "disc_still": 0.05, "disc_still_penalty": math.log(4)},
+        "Fixed entropy 0.1, warmup-normalised discriminator on the nine velocities, two "
+        "envs acting deterministically, still transitions carry no skill and cost log 4, 400k "
+        "steps (docs/results.md).",
+        prior="the discriminator sees the nine velocities obs[8:17], not the whole state "
+              "(with the whole state the four primitives are static poses); a transition that "
+              "moves no velocity by 0.05 of its warmup std is still: the discriminator learns "
+              "the uniform posterior there and a still primitive is paid -log 4")
         for algorithm in ALGORITHMS},
 }
 
