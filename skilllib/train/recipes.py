@@ -97,8 +97,9 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # the fixed entropy a frozen pose's sampled actions keep its joints moving, so only the
     # deterministic policy (what evaluation runs) holds still: two of the eight envs collect
     # with it, and a transition that moves no velocity by 0.05 of its warmup std is still (no
-    # skill, a still primitive paid -log 4), which makes every primitive of seed 0 move
-    # (round 8). 400k steps keeps a library near 20 minutes on one core of this machine
+    # skill, a still primitive paid -log 4): no DIAYN primitive holds a pose on any seed, nor
+    # any of LTS seed 0 (seeds 1 and 2 keep one each), docs/results.md round 8. 400k steps
+    # take 21-23 minutes on one core of round 6-8's machine beside another training
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": 400_000, "ent_coef": "0.1",
          "disc_dims": tuple(range(8, 17)), "disc_norm": "warmup", "deterministic_envs": 2,
