@@ -271,6 +271,10 @@ import sys, time
 import onnx, onnxruntime  # imported before "ready": a kill should land in publish, not imports
 from skilllib import SkillLibrary
 lib = SkillLibrary(sys.argv[1])
+# a first publish (to another name) pays the first-call costs (ONNX checks, sessions) before
+# "ready", so every publish after it lasts what the calibration measured and a kill drawn in
+# that span can land inside one
+lib.publish(sys.argv[2], "warm/skills")
 print("ready", flush=True)
 while True:
     start = time.perf_counter()
