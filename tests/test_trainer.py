@@ -174,8 +174,10 @@ def test_disc_dims_outside_the_observation_are_refused(tiny):
         SkillTrainer(tiny(env="pendulum", disc_dims=(0, 5)))
 
 
-def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tmp_path):
-    config = tiny(env="pendulum", total_steps=400, disc_noise=0.3)
+def _resumes_exactly_and_changes_training(tiny, tmp_path, **option) -> SkillTrainer:
+    """Train 400 steps with ``option`` whole and as 200 + a resumed 200 (the same parameters),
+    and check the option changes training; returns the resumed trainer."""
+    config = tiny(env="pendulum", total_steps=400, **option)
     whole = SkillTrainer(config)
     whole.train()
     first = SkillTrainer(config, run_dir=tmp_path / "run")
@@ -187,6 +189,11 @@ def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tm
     plain = SkillTrainer(tiny(env="pendulum", total_steps=400))
     plain.train()
     assert not all(torch.equal(a, b) for a, b in zip(_params(whole), _params(plain)))
+    return resumed
+
+
+def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tmp_path):
+    _resumes_exactly_and_changes_training(tiny, tmp_path, disc_noise=0.3)
 
 
 def test_training_without_tensorboard_leaves_no_sb3_folder_in_tmp(tiny, tmp_path, monkeypatch):
@@ -245,19 +252,8 @@ def test_deterministic_envs_act_with_the_policys_deterministic_action(tiny, env)
 
 
 def test_deterministic_envs_resume_exactly_and_change_training(tiny, tmp_path):
-    config = tiny(env="pendulum", total_steps=400, deterministic_envs=1)
-    whole = SkillTrainer(config)
-    whole.train()
-    first = SkillTrainer(config, run_dir=tmp_path / "run")
-    first.train(steps=200)
-    resumed = SkillTrainer.resume(tmp_path / "run")
+    resumed = _resumes_exactly_and_changes_training(tiny, tmp_path, deterministic_envs=1)
     assert resumed.model.deterministic_envs == 1
-    resumed.train()
-    for a, b in zip(_params(whole), _params(resumed)):
-        torch.testing.assert_close(a, b, atol=1e-6, rtol=1e-5)
-    plain = SkillTrainer(tiny(env="pendulum", total_steps=400))
-    plain.train()
-    assert not all(torch.equal(a, b) for a, b in zip(_params(whole), _params(plain)))
 
 
 def test_skill_vec_env_steps_exactly_as_sb3s_dummy_vec_env(tiny):
