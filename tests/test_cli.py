@@ -4,7 +4,7 @@ import pytest
 
 from skilllib.cli import main
 
-TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "2",
+TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "4",
         "--buffer-size", "1000", "--tensorboard", "false", "--progress", "false"]
 
 

@@ -9,10 +9,10 @@ from skilllib.cli import main
 from skilllib.train.config import SkillConfig
 from skilllib.train.recipes import RECIPES, config_from_recipe, recipe
 
-TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "2",
+TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "4",
         "--buffer-size", "1000", "--tensorboard", "false", "--progress", "false"]
 TINY_SET = ["--set", "total_steps=300", "--set", "learning_starts=100", "--set", "batch_size=32",
-            "--set", "n_envs=2", "--set", "buffer_size=2000"]
+            "--set", "n_envs=4", "--set", "buffer_size=2000"]
 
 
 def test_every_env_and_algorithm_has_a_recipe_that_builds_a_config():
@@ -39,7 +39,7 @@ def test_train_starts_from_the_recipe_and_options_override_it(tmp_path, capsys):
     config = json.loads((out / "config.json").read_text())
     expected = config_from_recipe("pendulum", "lts")
     assert config["gradient_steps"] == expected.gradient_steps  # from the recipe
-    assert config["n_envs"] == 2 and config["total_steps"] == 200  # the options given
+    assert config["n_envs"] == 4 and config["total_steps"] == 200  # the options given
     assert config["ent_coef"] == 0.2 and config["disc_dims"] == [1, 2]  # --set
     plain = tmp_path / "plain"
     assert main(["train", "--env", "pendulum", "--recipe", "none", "--out", str(plain),
@@ -50,6 +50,19 @@ def test_train_starts_from_the_recipe_and_options_override_it(tmp_path, capsys):
     assert main(["train", "--out", str(tmp_path / "bad"), "--set", "colour=red", *TINY]) == 2
     assert "colour" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_an_option_that_conflicts_with_the_recipe_names_the_recipes_field(tmp_path, capsys):
+    out = tmp_path / "r"
+    # pendulum/lts collects two of its envs deterministically: two envs leave none sampling
+    assert main(["train", "--env", "pendulum", "--algo", "lts", "--out", str(out),
+                 "--n-envs", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "got 2 with n_envs 2" in err
+    assert "deterministic_envs=2 from recipe pendulum/lts" in err and "disc_still=" not in err
+    assert not out.exists()
+    assert main(["train", "--env", "pendulum", "--algo", "lts", "--out", str(out), *TINY,
+                 "--n-envs", "2", "--set", "deterministic_envs=1"]) == 0
 
 
 def test_set_takes_a_tuple_field_as_comma_separated_numbers(tmp_path, capsys):

@@ -14,6 +14,7 @@ records it in every manifest (docs/results.md puts the full-state result beside 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -47,16 +48,21 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # an angle (a held state is as discriminable as any motion); a transition that moves no
     # discriminator input by 0.02 of its bounds in a step is still: it carries no skill
     # (uniform target) and a still primitive is paid -log 4 (docs/results.md, round 7: paid 0,
-    # LTS seeds keep a held primitive; bounds normalisation alone removes none)
+    # LTS seeds keep a held primitive; bounds normalisation alone removes none). LTS: two of
+    # the eight envs act deterministically (what the figures run), which lowers the largest
+    # jump on every seed (0.208 / 0.414 / 0.341 -> 0.196 / 0.339 / 0.301) and lifts seed 0's
+    # held-out accuracy (0.911 -> 0.978); four of eight is worse (docs/results.md, round 9)
     "pendulum": {algorithm: Recipe(
         {**_COMMON, "total_steps": 100_000, "disc_norm": "bounds", "disc_still": 0.02,
          "disc_still_penalty": math.log(4)},
         "Full state, bounds-normalised; still transitions carry no skill and cost log 4; "
-        "SB3's automatic entropy, 100k steps.",
+        "SB3's automatic entropy, 100k steps"
+        + ("; two envs act deterministically." if algorithm == "lts" else "."),
         prior="a transition that moves no discriminator input by 0.02 of its bounds is still: "
               "the discriminator learns the uniform posterior there and a still primitive is "
               "paid -log 4 (the paper pays holding still like any state: every seed kept a "
-              "primitive that holds still)")
+              "primitive that holds still)",
+        extra={"deterministic_envs": 2} if algorithm == "lts" else {})
         for algorithm in ALGORITHMS},
     # an episode ends when the pole falls, so every primitive gets an alive bonus and a
     # 1000-step time limit; with the whole state, skills that separate lean the pole and run the
@@ -133,4 +139,13 @@ def config_from_recipe(env: str, algorithm: str, **overrides: Any) -> SkillConfi
     unknown = sorted(set(settings) - known)
     if unknown:  # a recipe that names no field is a bug here, not a user's typo
         raise AssertionError(f"recipe {env}/{algorithm} names unknown fields {unknown}")
-    return SkillConfig(**{**settings, "env": env, "algorithm": algorithm, **overrides})
+    try:
+        return SkillConfig(**{**settings, "env": env, "algorithm": algorithm, **overrides})
+    except ValueError as error:  # name the recipe's own fields the error is about
+        named = [k for k in settings
+                 if k not in overrides and re.search(rf"\b{k}\b", str(error))]
+        if not named:
+            raise
+        given = ", ".join(f"{k}={settings[k]!r}" for k in named)
+        raise ValueError(f"{error} ({given} from recipe {env}/{algorithm}: override it with "
+                         f"--set, or start from --recipe none)") from None
