@@ -68,16 +68,12 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # 1000-step time limit; with the whole state, skills that separate lean the pole and run the
     # cart off the track (docs/results.md), so the discriminator sees the cart position and the
     # pole angle only, normalised by the observation bounds; at 600k steps all four LTS
-    # primitives hold the pole upright at different places on the track (accuracy 0.92).
-    # Two of the eight envs act deterministically (what the figures run): on the two worst
-    # seeds held-out accuracy 0.662 -> 0.900 (LTS seed 0) and 0.764 -> 1.000 (DIAYN seed 1),
-    # docs/results.md round 9. 800k steps take about 24 minutes on one core of round 6-9's
-    # machine beside another training
+    # primitives hold the pole upright at different places on the track (accuracy 0.92)
     "cartpole": {algorithm: Recipe(
         {**_COMMON, "total_steps": 800_000, "horizon": 1000, "reward_shift": 1.0,
-         "disc_dims": (0, 2), "disc_norm": "bounds", "deterministic_envs": 2},
+         "disc_dims": (0, 2), "disc_norm": "bounds"},
         "Alive bonus 1, 1000-step episodes, bounds-normalised discriminator on cart position "
-        "and pole angle, two envs acting deterministically, 800k steps.",
+        "and pole angle, 800k steps.",
         prior="the discriminator sees the cart position and the pole angle (obs[0], obs[2]), "
               "not the whole state: with the whole state the separating skills fall")
         for algorithm in ALGORITHMS},
