@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from evaluation.library_quality import episode_horizon
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.quality import transition_quality
 
@@ -22,8 +23,8 @@ from skilllib.quality import transition_quality
 def pairs_of(skills) -> dict:
     """The per-pair shares and figures of one SkillSet, JSON-ready."""
     env, n = skills.manifest["env"]["key"], skills.num_skills
-    horizon = int(skills.manifest["env"]["kwargs"].get("max_episode_steps", 250))
-    found = transition_quality(skills.act, skills.discriminate, env, n, horizon=horizon)
+    found = transition_quality(skills.act, skills.discriminate, env, n,
+                               horizon=episode_horizon(skills))
     dims = list(skills.manifest["feature_dims"])
     return {
         "library": f"{skills.name}@{skills.version}",

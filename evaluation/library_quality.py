@@ -29,8 +29,8 @@ from evaluation.judge import JUDGE_PROTOCOL, SpectralJudge, TooFewReferences
 from evaluation.transition import TrialConfig, reference_segments
 from skilllib.quality import primitive_accuracy, transition_quality
 
-__all__ = ["STATIC_RULE", "STATIC_STD", "library_figures", "reference_purity",
-           "static_primitives"]
+__all__ = ["STATIC_RULE", "STATIC_STD", "episode_horizon", "library_figures",
+           "reference_purity", "static_primitives"]
 
 STATIC_STD = 1e-3  # a feature whose std over the judged window is below this does not move
 STATIC_RULE = "within-episode"  # recorded in manifests: how ``static_primitives`` was decided
@@ -58,6 +58,11 @@ def _reached_window(stds) -> np.ndarray:
     return stds[~np.isnan(stds).any(axis=1)]
 
 
+def episode_horizon(skills) -> int:
+    """The episode length a library was trained with (its env's time limit; 250, the paper's)."""
+    return int(skills.manifest["env"]["kwargs"].get("max_episode_steps", 250))
+
+
 def reference_purity(refs: dict[str, Any], n_skills: int) -> float:
     """The judge's purity on references (``reference_segments``); 0 where there are too few."""
     try:
@@ -71,7 +76,7 @@ def library_figures(skills, config: TrialConfig | None = None,
     """Every figure of the module docstring for ``skills``, JSON-ready."""
     config = config or TrialConfig(reference_episodes=20)
     env, n = skills.manifest["env"]["key"], skills.num_skills
-    horizon = int(skills.manifest["env"]["kwargs"].get("max_episode_steps", 250))
+    horizon = episode_horizon(skills)
     accuracy = primitive_accuracy(skills.act, skills.discriminate, env, n,
                                   episodes=heldout_episodes, horizon=horizon)
     shares = transition_quality(skills.act, skills.discriminate, env, n, horizon=horizon)
