@@ -3,7 +3,9 @@
     python bench/shipped_table.py [--library PATH] [--rejudge] [--curves ENV --png PNG]
 
 Skill rows: seed, env steps, wall seconds, held-out primitive accuracy, judge purity, diversity,
-transition calibration and largest jump, static primitives and the shipping bar's misses
+transition calibration and largest jump (the means over pairs), the pairs that meet both
+smoothness bars by themselves (manifests that hold ``transition_pairs``), static primitives and
+the shipping bar's misses
 (accuracy >= 0.95, purity >= 0.9, no static primitive, HalfCheetah moving, LTS calibration
 <= 0.1 and jump <= 0.2). Master rows: the held-out Table 1 success beside smooth's, final target
 posterior and training seconds. Reads manifests only (no rollouts), except with ``--rejudge``:
@@ -52,6 +54,16 @@ def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
     return misses
 
 
+def smooth_pairs(m: dict) -> str:
+    """"k of n": the pairs whose own calibration error and largest jump meet the LTS bars
+    (``transition_pairs``; "-" for a manifest without them)."""
+    pairs = m.get("transition_pairs")
+    if not pairs:
+        return "-"
+    ok = sum(p["calibration_error"] <= 0.1 and p["largest_jump"] <= 0.2 for p in pairs.values())
+    return f"{ok} of {len(pairs)}"
+
+
 def _measured_now(lib: SkillLibrary, name: str, version: int) -> tuple[float, list[int]]:
     """The reference purity and static primitives of a skill version under today's judge and
     static rule, on the references ``skilllib ship`` draws."""
@@ -83,8 +95,8 @@ def main() -> None:
                    for v in lib.versions(n) if "curve" in lib.manifest(n, v)["training"]}
         master_curves(masters, Path(args.png))
     print("| library | seed | env steps | wall s | held-out acc | judge purity (protocol) | "
-          "between / within var | calibration | largest jump | misses |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "between / within var | calibration | largest jump | smooth pairs | misses |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     masters = []
     for name in lib.names():
         if name.endswith("-master"):
@@ -96,7 +108,7 @@ def main() -> None:
             m = manifest["metrics"]
             if "judge_purity" not in m:
                 print(f"| {name}@{version} | {manifest['training']['seed']} | "
-                      f"{manifest['training']['steps']} | | | | | | | not shipped by "
+                      f"{manifest['training']['steps']} | | | | | | | | not shipped by "
                       f"`skilllib ship` (no figures) |")
                 continue
             protocol = m.get("judge_protocol", 1)
@@ -115,7 +127,8 @@ def main() -> None:
                   f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "
                   f"{shown} | {m['between_skill_variance']:.3g} / "
                   f"{m['within_skill_variance']:.3g} | {m['transition_calibration_error']:.3f} "
-                  f"| {m['transition_largest_jump']:.3f} | {', '.join(misses) or '-'} |")
+                  f"| {m['transition_largest_jump']:.3f} | {smooth_pairs(m)} | "
+                  f"{', '.join(misses) or '-'} |")
     print()
     print("| masters pooled over seeds | trials | master % | smooth % | master - smooth | "
           "libraries below the purity bar |")

@@ -8,7 +8,9 @@ Measured on a loaded :class:`skilllib.SkillSet` (the ONNX runtime users run), fr
   features (the same references and settings as ``table1``);
 - diversity: between- and within-skill variance of the judge features (paper Fig. 4);
 - transitions: calibration error and largest jump of the posterior shares along every pair's
-  path (``skilllib.quality.transition_quality``), for LTS and DIAYN alike;
+  path (``skilllib.quality.transition_quality``), for LTS and DIAYN alike: their means over the
+  pairs, and each pair's own with its shares s_0..s_K (``transition_pairs``; manifests before it
+  hold the means only);
 - movement: per primitive, the mean and std of each judge feature over the judged window
   (steps 200-700 of a Table 1 episode) of all its episodes pooled, the std within an episode
   (the mean over episodes), and how many of the 700 steps its episodes live (a falling
@@ -104,6 +106,10 @@ def library_figures(skills, config: TrialConfig | None = None,
         "within_skill_variance": div["within_skill_variance"],
         "transition_calibration_error": shares["calibration_error"],
         "transition_largest_jump": shares["largest_jump"],
+        "transition_pairs": {pair: {"shares": [round(x, 4) for x in v["shares"]],
+                                    "calibration_error": v["calibration_error"],
+                                    "largest_jump": v["largest_jump"]}
+                             for pair, v in shares["pairs"].items()},
         "primitive_features": movement,
         "feature_dims": config.dims(skills),
         "static_primitives": static,

@@ -104,6 +104,13 @@ def test_ship_trains_measures_and_publishes_one_version_per_seed(tmp_path, capsy
         # Pendulum never ends early: 20 reference episodes x 10 windows of 50 steps x 4 skills
         assert metrics["judge_references"] == 800 and len(metrics["primitive_features"]) == 4
         assert metrics["static_rule"] == "within-episode"
+        # each pair's own figures, whose means over the six pairs are the library's
+        pairs = metrics["transition_pairs"]
+        assert sorted(pairs) == ["0-1", "0-2", "0-3", "1-2", "1-3", "2-3"]
+        assert all(len(p["shares"]) == 11 for p in pairs.values())
+        for key in ("calibration_error", "largest_jump"):
+            mean = sum(p[key] for p in pairs.values()) / len(pairs)
+            assert abs(mean - metrics[f"transition_{key}"]) < 1e-12
         for primitive in metrics["primitive_features"]:
             assert len(primitive["episode_std"]) == len(primitive["std"])
             # the pooled std of a feature is never below its mean within-episode std
@@ -122,5 +129,5 @@ def test_ship_trains_measures_and_publishes_one_version_per_seed(tmp_path, capsy
 
 SHIPPED_FIGURES = ("heldout_primitive_accuracy", "judge_purity", "between_skill_variance",
                    "within_skill_variance", "transition_calibration_error",
-                   "transition_largest_jump", "primitive_features", "static_primitives",
-                   "env_steps", "wall_seconds")
+                   "transition_largest_jump", "transition_pairs", "primitive_features",
+                   "static_primitives", "env_steps", "wall_seconds")
