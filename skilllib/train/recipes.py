@@ -40,6 +40,9 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
+_HC_SEES = {"lts": "the nine velocities obs[8:17]",
+            "diayn": "the root's forward, vertical and pitch velocities obs[8:11]"}
+
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
     # five seeds, docs/results.md); twice that budget for the judge's purity (DIAYN's round-1
@@ -104,19 +107,27 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # deterministic policy (what evaluation runs) holds still: two of the eight envs collect
     # with it, and a transition that moves no velocity by 0.05 of its warmup std is still (no
     # skill, a still primitive paid -log 4): no DIAYN primitive holds a pose on any seed, nor
-    # any of LTS seed 0 (seeds 1 and 2 keep one each), docs/results.md round 8. 400k steps
-    # take 21-23 minutes on one core of round 6-8's machine beside another training
+    # any of LTS seed 0 (seeds 1 and 2 keep one each), docs/results.md round 8. Yet on every
+    # seed one DIAYN primitive wiggles in place (x-velocity std 0.02-0.07: its joints move, the
+    # body does not); DIAYN's discriminator sees the root's velocities only (forward, vertical,
+    # pitch: obs[8:11]), which a wiggle does not move: all four primitives move and spread over
+    # 1 m/s on two seeds of three, purity 0.99-1.00, at a lower held-out accuracy (0.77 / 0.92 /
+    # 0.94 against 0.94 / 0.99 / 0.97; seed 1 holds a pose), docs/results.md round 10; LTS's
+    # seed 0 was worse with it (0.93, a held pose). 400k steps take 21-23 minutes on one core
+    # of round 6-10's machine beside another training
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": 400_000, "ent_coef": "0.1",
          "disc_dims": tuple(range(8, 17)), "disc_norm": "warmup", "deterministic_envs": 2,
          "disc_still": 0.05, "disc_still_penalty": math.log(4)},
-        "Fixed entropy 0.1, warmup-normalised discriminator on the nine velocities, two "
-        "envs acting deterministically, still transitions carry no skill and cost log 4, 400k "
-        "steps (docs/results.md).",
-        prior="the discriminator sees the nine velocities obs[8:17], not the whole state "
-              "(with the whole state the four primitives are static poses); a transition that "
-              "moves no velocity by 0.05 of its warmup std is still: the discriminator learns "
-              "the uniform posterior there and a still primitive is paid -log 4")
+        f"Fixed entropy 0.1, warmup-normalised discriminator on the "
+        f"{'root' if algorithm == 'diayn' else 'nine'} velocities, two envs acting "
+        "deterministically, still transitions carry no skill and cost log 4, 400k steps "
+        "(docs/results.md).",
+        prior=f"the discriminator sees {_HC_SEES[algorithm]}, not the whole state (with the "
+              "whole state the four primitives are static poses); a transition that moves no "
+              "velocity by 0.05 of its warmup std is still: the discriminator learns the "
+              "uniform posterior there and a still primitive is paid -log 4",
+        extra={"disc_dims": (8, 9, 10)} if algorithm == "diayn" else {})
         for algorithm in ALGORITHMS},
 }
 
