@@ -26,6 +26,8 @@ from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.library_quality import STATIC_RULE
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 
+CALIBRATION_BAR, JUMP_BAR = 0.1, 0.2  # LTS's smoothness bars (issue 12), per library or pair
+
 
 def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
                  static: list[int] | None = None) -> list[str]:
@@ -47,9 +49,9 @@ def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
         if max(velocity) - min(velocity) < 1.0:
             misses.append("x-velocities spread < 1 m/s")
     if algorithm == "lts":
-        if m["transition_calibration_error"] > 0.1:
+        if m["transition_calibration_error"] > CALIBRATION_BAR:
             misses.append("calibration")
-        if m["transition_largest_jump"] > 0.2:
+        if m["transition_largest_jump"] > JUMP_BAR:
             misses.append("jump")
     return misses
 
@@ -60,7 +62,8 @@ def smooth_pairs(m: dict) -> str:
     pairs = m.get("transition_pairs")
     if not pairs:
         return "-"
-    ok = sum(p["calibration_error"] <= 0.1 and p["largest_jump"] <= 0.2 for p in pairs.values())
+    ok = sum(p["calibration_error"] <= CALIBRATION_BAR and p["largest_jump"] <= JUMP_BAR
+             for p in pairs.values())
     return f"{ok} of {len(pairs)}"
 
 

@@ -40,8 +40,11 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-_HC_SEES = {"lts": "the nine velocities obs[8:17]",
-            "diayn": "the root's forward, vertical and pitch velocities obs[8:11]"}
+# what HalfCheetah's discriminator sees, by algorithm: its input dims, their name in the
+# recipe's summary and their description in its prior
+_HC_DISC = {"lts": (tuple(range(8, 17)), "nine", "the nine velocities obs[8:17]"),
+            "diayn": ((8, 9, 10), "root",
+                      "the root's forward, vertical and pitch velocities obs[8:11]")}
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
@@ -117,17 +120,15 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # of round 6-10's machine beside another training
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": 400_000, "ent_coef": "0.1",
-         "disc_dims": tuple(range(8, 17)), "disc_norm": "warmup", "deterministic_envs": 2,
+         "disc_dims": _HC_DISC[algorithm][0], "disc_norm": "warmup", "deterministic_envs": 2,
          "disc_still": 0.05, "disc_still_penalty": math.log(4)},
-        f"Fixed entropy 0.1, warmup-normalised discriminator on the "
-        f"{'root' if algorithm == 'diayn' else 'nine'} velocities, two envs acting "
-        "deterministically, still transitions carry no skill and cost log 4, 400k steps "
-        "(docs/results.md).",
-        prior=f"the discriminator sees {_HC_SEES[algorithm]}, not the whole state (with the "
-              "whole state the four primitives are static poses); a transition that moves no "
-              "velocity by 0.05 of its warmup std is still: the discriminator learns the "
-              "uniform posterior there and a still primitive is paid -log 4",
-        extra={"disc_dims": (8, 9, 10)} if algorithm == "diayn" else {})
+        f"Fixed entropy 0.1, warmup-normalised discriminator on the {_HC_DISC[algorithm][1]} "
+        "velocities, two envs acting deterministically, still transitions carry no skill and "
+        "cost log 4, 400k steps (docs/results.md).",
+        prior=f"the discriminator sees {_HC_DISC[algorithm][2]}, not the whole state (with "
+              "the whole state the four primitives are static poses); a transition that moves "
+              "no velocity by 0.05 of its warmup std is still: the discriminator learns the "
+              "uniform posterior there and a still primitive is paid -log 4")
         for algorithm in ALGORITHMS},
 }
 
