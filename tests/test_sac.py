@@ -5,6 +5,7 @@ import copy
 import numpy as np
 import pytest
 import torch
+from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
@@ -20,7 +21,13 @@ from skilllib.train.grads import (
     stacked_forward,
 )
 from skilllib.train.optim import FusedAdamStep
-from skilllib.train.sac import FastSAC, same_start, sample_squashed
+from skilllib.train.sac import (
+    FastSAC,
+    same_start,
+    sample_squashed,
+    uniform_box,
+    warmup_actions,
+)
 from skilllib.train.trainer import make_skill_vec_env
 
 B = 256  # a multiple of 16: SB3's two noise draws and FastSAC's one give the same numbers
@@ -272,3 +279,39 @@ def test_stacked_critic_forward_equals_sb3s_critics_with_the_same_weights():
     with torch.no_grad():
         for got, want in zip(fast.critic(obs, actions), reference.critic(obs, actions)):
             torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("space", [spaces.Box(-2.0, 2.0, (1,), np.float32),
+                                   spaces.Box(np.array([-1.0, 0.0, -3.0]),
+                                              np.array([1.0, 5.0, -2.0]), dtype=np.float32),
+                                   spaces.Box(-1.0, 1.0, (2, 3), np.float64)])
+def test_warmup_actions_are_the_samples_gymnasium_draws(space):
+    one_by_one = copy.deepcopy(space)
+    space.seed(5)
+    one_by_one.seed(5)
+    for n in (4, 1, 3):
+        expected = np.array([one_by_one.sample() for _ in range(n)])
+        drawn = warmup_actions(space, n)
+        assert drawn.dtype == expected.dtype and drawn.shape == expected.shape
+        np.testing.assert_array_equal(drawn, expected)
+    # the generator is left where gymnasium leaves it
+    assert space.np_random.random() == one_by_one.np_random.random()
+
+
+def test_warmup_actions_refuse_a_space_that_is_not_one_uniform_draw():
+    half_open = spaces.Box(np.array([0.0, -np.inf]), np.array([1.0, 1.0]), dtype=np.float32)
+    assert not uniform_box(half_open) and not uniform_box(spaces.Discrete(3))
+    with pytest.raises(TypeError, match="bounded in every dim"):
+        warmup_actions(half_open, 2)
+
+
+def test_fast_sac_warmup_actions_equal_sb3s():
+    config = SkillConfig(env="pendulum", n_envs=3, tensorboard=False)  # actions in [-2, 2]
+    kw = dict(learning_starts=100, policy_kwargs={"net_arch": [32] * 3}, device="cpu", seed=0)
+    reference = SAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    fast = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
+    for _ in range(3):
+        expected_action, expected_buffer = reference._sample_action(100, n_envs=3)
+        action, buffer_action = fast._sample_action(100, n_envs=3)
+        np.testing.assert_array_equal(action, expected_action)
+        np.testing.assert_array_equal(buffer_action, expected_buffer)

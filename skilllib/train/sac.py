@@ -22,9 +22,11 @@ calls:
   one ``lerp_`` on the flat target pair for the target update, and the losses computed later
   from each step's tensors, many steps at once (:meth:`skilllib.train.metrics.MetricSums.defer`),
   and recorded as means when SB3 dumps its logs (:class:`skilllib.train.metrics.LogAtDump`);
-- collection: the policy's ``predict`` takes the vector env's float32 batch without copies and
-  samples with the same fused sampler under ``torch.inference_mode``; the mode switches SB3
-  makes around every collection step only set flags (no batch norm or dropout here).
+- collection: the warmup's uniform actions in one draw from the action space's generator
+  (gymnasium's ``Box.sample`` costs ~0.1 ms a call, SB3 calls it once per env); the policy's
+  ``predict`` takes the vector env's float32 batch without copies and samples with the same
+  fused sampler under ``torch.inference_mode``; the mode switches SB3 makes around every
+  collection step only set flags (no batch norm or dropout here).
 
 The update is SB3's SAC, step for step: tests/test_sac.py starts both from the same weights,
 batch and seeds and compares every parameter after gradient steps.
@@ -64,7 +66,8 @@ from skilllib.train.optim import FusedAdamStep, flatten_into_one
 
 __all__ = ["DeterministicRows", "FastSAC", "FastSACPolicy", "StackedCritic", "actor_layers",
            "begin_train", "bind_critic_pair", "fused_steps", "is_flat_batch", "same_start",
-           "sample_squashed", "set_training_mode_fast"]
+           "sample_squashed", "set_training_mode_fast", "uniform_box",
+           "warmup_actions"]
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _SQUASH_EPS = 1e-6  # SB3's SquashedDiagGaussianDistribution epsilon
@@ -134,6 +137,25 @@ def is_flat_batch(observation, space: spaces.Space) -> bool:
     """Whether ``observation`` is a float32 batch (B, *space.shape), what collection passes."""
     return (isinstance(observation, np.ndarray) and observation.dtype == np.float32
             and observation.ndim == 2 and observation.shape[1:] == space.shape)
+
+
+def uniform_box(space: spaces.Space) -> bool:
+    """Whether ``space`` is a float Box bounded on both sides in every dim, so that gymnasium's
+    ``Box.sample`` is one uniform draw per dim (what :func:`warmup_actions` vectorises)."""
+    return (isinstance(space, spaces.Box) and space.dtype.kind == "f"
+            and bool(space.bounded_below.all()) and bool(space.bounded_above.all()))
+
+
+def warmup_actions(space: spaces.Box, n: int) -> np.ndarray:
+    """``np.array([space.sample() for _ in range(n)])`` as one draw: the same numbers from the
+    space's generator, in the same order, leaving it in the same state (for a
+    :func:`uniform_box`, ``Box.sample`` draws ``uniform(low, high)`` in C order, and its
+    normal and exponential draws for unbounded dims are empty); about 100 µs a row less."""
+    if not uniform_box(space):
+        raise TypeError(f"warmup_actions needs a float Box bounded in every dim, got {space}")
+    rows = space.np_random.uniform(low=space.low.reshape(-1), high=space.high.reshape(-1),
+                                   size=(int(n), space.low.size))
+    return rows.astype(space.dtype).reshape(int(n), *space.shape)
 
 
 def _mean_log_std(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -388,9 +410,14 @@ class FastSAC(DeterministicRows, LogAtDump, SAC):
                        ) -> tuple[np.ndarray, np.ndarray]:
         """SB3's, with one conversion where SB3 makes three: the policy's squashed sample is the
         buffer's action as it is (SB3 scales it to the action space's bounds, back to [-1, 1]
-        for the buffer, and to the bounds again for the env); the same random draws. Then the
-        deterministic rows (:class:`DeterministicRows`)."""
-        if (self.num_timesteps < learning_starts or action_noise is not None
+        for the buffer, and to the bounds again for the env); the warmup's uniform actions in
+        one draw (:func:`warmup_actions`); the same random draws. Then the deterministic rows
+        (:class:`DeterministicRows`)."""
+        if action_noise is None and self.num_timesteps < learning_starts and uniform_box(
+                self.action_space):
+            buffer_action = self.policy.scale_action(warmup_actions(self.action_space, n_envs))
+            action = self.policy.unscale_action(buffer_action)  # SB3's round trip, as SB3 does
+        elif (self.num_timesteps < learning_starts or action_noise is not None
                 or not is_flat_batch(self._last_obs, self.observation_space)):
             action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
         else:
