@@ -150,7 +150,7 @@ def warmup_actions(space: spaces.Box, n: int) -> np.ndarray:
     """``np.array([space.sample() for _ in range(n)])`` as one draw: the same numbers from the
     space's generator, in the same order, leaving it in the same state (for a
     :func:`uniform_box`, ``Box.sample`` draws ``uniform(low, high)`` in C order, and its
-    normal and exponential draws for unbounded dims are empty); about 100 µs a row less."""
+    normal and exponential draws for unbounded dims are empty); about 80 µs a row less here."""
     if not uniform_box(space):
         raise TypeError(f"warmup_actions needs a float Box bounded in every dim, got {space}")
     rows = space.np_random.uniform(low=space.low.reshape(-1), high=space.high.reshape(-1),
