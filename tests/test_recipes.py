@@ -40,7 +40,10 @@ def test_train_starts_from_the_recipe_and_options_override_it(tmp_path, capsys):
     expected = config_from_recipe("pendulum", "lts")
     assert config["gradient_steps"] == expected.gradient_steps  # from the recipe
     assert config["n_envs"] == 4 and config["total_steps"] == 200  # the options given
-    assert config["ent_coef"] == 0.2 and config["disc_dims"] == [1, 2]  # --set
+    # --set; a number for ent_coef is written as a recipe writes it, so the run's config
+    # equals the recipe's that names it
+    assert config["ent_coef"] == "0.2" and config["disc_dims"] == [1, 2]
+    assert SkillConfig(ent_coef=0.2) == SkillConfig(ent_coef=" 0.2")
     plain = tmp_path / "plain"
     assert main(["train", "--env", "pendulum", "--recipe", "none", "--out", str(plain),
                  *TINY]) == 0

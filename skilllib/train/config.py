@@ -139,6 +139,8 @@ class SkillConfig:
             raise ValueError(f"unknown disc_norm {self.disc_norm!r}; known: "
                              f"{', '.join(DISC_NORMS)}")
         self.sac_ent_coef  # validates ent_coef  # noqa: B018
+        # one spelling: --set ent_coef=0.05 parses as a number, a recipe writes "0.05"
+        object.__setattr__(self, "ent_coef", str(self.ent_coef).strip())
         _positive = ("n_envs", "batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "disc_layers", "layers", "horizon", "disc_updates")
         if int(self.n_skills) != self.n_skills or self.n_skills < 2:

@@ -40,11 +40,11 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-# what HalfCheetah's discriminator sees, by algorithm: its input dims, their name in the
-# recipe's summary and their description in its prior
-_HC_DISC = {"lts": (tuple(range(8, 17)), "nine", "the nine velocities obs[8:17]"),
-            "diayn": ((8, 9, 10), "root",
-                      "the root's forward, vertical and pitch velocities obs[8:11]")}
+# HalfCheetah by algorithm: the fixed entropy coefficient, the discriminator's input dims,
+# their name in the recipe's summary and their description in its prior
+_HC = {"lts": ("0.05", tuple(range(8, 17)), "nine", "the nine velocities obs[8:17]"),
+       "diayn": ("0.1", (8, 9, 10), "root",
+                 "the root's forward, vertical and pitch velocities obs[8:11]")}
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
@@ -116,16 +116,20 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # pitch: obs[8:11]), which a wiggle does not move: all four primitives move and spread over
     # 1 m/s on two seeds of three, purity 0.99-1.00, at a lower held-out accuracy (0.77 / 0.92 /
     # 0.94 against 0.94 / 0.99 / 0.97; seed 1 holds a pose), docs/results.md round 10; LTS's
-    # seed 0 was worse with it (0.93, a held pose). 400k steps take 21-23 minutes on one core
-    # of round 6-10's machine beside another training
+    # seed 0 was worse with it (0.93, a held pose). LTS's fixed entropy is 0.05: no held pose
+    # on any seed, held-out accuracy 1.00 / 0.88 / 0.98 against 0.1's 1.00 / 0.74 / 0.75 and
+    # calibration 0.08 / 0.08 / 0.12 against 0.10 / 0.18 / 0.19; DIAYN seed 0 held a pose
+    # with it (0.74) and keeps 0.1; four deterministic envs instead of two were worse (0.50 /
+    # 0.78), docs/results.md round 11. 400k steps take 18-23 minutes on one core of round
+    # 6-11's machine beside another training
     "halfcheetah": {algorithm: Recipe(
-        {**_COMMON, "total_steps": 400_000, "ent_coef": "0.1",
-         "disc_dims": _HC_DISC[algorithm][0], "disc_norm": "warmup", "deterministic_envs": 2,
+        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC[algorithm][0],
+         "disc_dims": _HC[algorithm][1], "disc_norm": "warmup", "deterministic_envs": 2,
          "disc_still": 0.05, "disc_still_penalty": math.log(4)},
-        f"Fixed entropy 0.1, warmup-normalised discriminator on the {_HC_DISC[algorithm][1]} "
-        "velocities, two envs acting deterministically, still transitions carry no skill and "
-        "cost log 4, 400k steps (docs/results.md).",
-        prior=f"the discriminator sees {_HC_DISC[algorithm][2]}, not the whole state (with "
+        f"Fixed entropy {_HC[algorithm][0]}, warmup-normalised discriminator on the "
+        f"{_HC[algorithm][2]} velocities, two envs acting deterministically, still transitions "
+        "carry no skill and cost log 4, 400k steps (docs/results.md).",
+        prior=f"the discriminator sees {_HC[algorithm][3]}, not the whole state (with "
               "the whole state the four primitives are static poses); a transition that moves "
               "no velocity by 0.05 of its warmup std is still: the discriminator learns the "
               "uniform posterior there and a still primitive is paid -log 4")
