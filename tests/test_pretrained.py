@@ -38,6 +38,21 @@ def test_skill_manifest_holds_every_shipping_figure(name, version):
     assert manifest["recipe"]["name"] == name and "settings" in manifest["recipe"]
 
 
+@pytest.mark.parametrize("name, version", SKILLS)
+def test_every_shipped_skill_version_was_trained_by_its_recipe_as_it_stands(name, version):
+    # a recipe changed without reshipping (or a version left from an older recipe) fails here
+    from skilllib.train.config import SkillConfig
+    from skilllib.train.recipes import config_from_recipe, recipe
+
+    manifest = LIB.manifest(name, version)
+    env, algorithm = name.split("/")
+    trained = SkillConfig.from_dict(manifest["training"]["config"])
+    assert trained == config_from_recipe(env, algorithm, seed=trained.seed,
+                                         tensorboard=trained.tensorboard)
+    found = recipe(env, algorithm)
+    assert (manifest["recipe"]["why"], manifest["recipe"]["prior"]) == (found.why, found.prior)
+
+
 @pytest.mark.parametrize("name, version", MASTERS)
 def test_master_manifest_holds_its_evaluation(name, version):
     manifest = LIB.manifest(name, version)

@@ -116,8 +116,9 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # pitch: obs[8:11]), which a wiggle does not move: all four primitives move and spread over
     # 1 m/s on two seeds of three, purity 0.99-1.00, at a lower held-out accuracy (0.77 / 0.92 /
     # 0.94 against 0.94 / 0.99 / 0.97; seed 1 holds a pose), docs/results.md round 10; LTS's
-    # seed 0 was worse with it (0.93, a held pose). LTS's fixed entropy is 0.05: no held pose
-    # on any seed, held-out accuracy 1.00 / 0.88 / 0.98 against 0.1's 1.00 / 0.74 / 0.75 and
+    # seed 0 was worse with it (0.93, a held pose). LTS's fixed entropy is 0.05: no static
+    # primitive on any seed (seed 1's fourth all but held, stds just over the rule's 0.001),
+    # held-out accuracy 1.00 / 0.88 / 0.98 against 0.1's 1.00 / 0.74 / 0.75 and
     # calibration 0.08 / 0.08 / 0.12 against 0.10 / 0.18 / 0.19; DIAYN seed 0 held a pose
     # with it (0.74) and keeps 0.1; four deterministic envs instead of two were worse (0.50 /
     # 0.78), docs/results.md round 11. 400k steps take 18-23 minutes on one core of round
