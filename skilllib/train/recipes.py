@@ -119,9 +119,9 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # seed 0 was worse with it (0.93, a held pose). LTS's fixed entropy is 0.05: no static
     # primitive on any seed (seed 1's fourth all but held, stds just over the rule's 0.001),
     # held-out accuracy 1.00 / 0.88 / 0.98 against 0.1's 1.00 / 0.74 / 0.75 and
-    # calibration 0.08 / 0.08 / 0.12 against 0.10 / 0.18 / 0.19; DIAYN seed 0 held a pose
-    # with it (0.74) and keeps 0.1; four deterministic envs instead of two were worse (0.50 /
-    # 0.78), docs/results.md round 11. 400k steps take 18-23 minutes on one core of round
+    # calibration 0.08 / 0.08 / 0.12 against 0.10 / 0.18 / 0.19; DIAYN was less accurate with
+    # it (0.74 / 0.90 on seeds 0 / 1, a held pose on seed 0) and keeps 0.1; four deterministic
+    # envs instead of two were worse (0.50 / 0.78), docs/results.md round 11. 400k steps take 18-23 minutes on one core of round
     # 6-11's machine beside another training
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": 400_000, "ent_coef": _HC[algorithm][0],
