@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 from skilllib.train.config import ALGORITHMS, SkillConfig
 
@@ -40,11 +40,20 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-# HalfCheetah by algorithm: the fixed entropy coefficient, the discriminator's input dims,
-# their name in the recipe's summary and their description in its prior
-_HC = {"lts": ("0.05", tuple(range(8, 17)), "nine", "the nine velocities obs[8:17]"),
-       "diayn": ("0.1", (8, 9, 10), "root",
-                 "the root's forward, vertical and pitch velocities obs[8:11]")}
+class _HalfCheetah(NamedTuple):
+    """What HalfCheetah's recipe sets per algorithm."""
+
+    ent_coef: str
+    disc_dims: tuple[int, ...]
+    dims_name: str
+    """the discriminator's input as the recipe's summary names it"""
+    dims_description: str
+    """the same as its prior describes it"""
+
+
+_HC = {"lts": _HalfCheetah("0.05", tuple(range(8, 17)), "nine", "the nine velocities obs[8:17]"),
+       "diayn": _HalfCheetah("0.1", (8, 9, 10), "root",
+                             "the root's forward, vertical and pitch velocities obs[8:11]")}
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
@@ -121,19 +130,19 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # held-out accuracy 1.00 / 0.88 / 0.98 against 0.1's 1.00 / 0.74 / 0.75 and
     # calibration 0.08 / 0.08 / 0.12 against 0.10 / 0.18 / 0.19; DIAYN was less accurate with
     # it (0.74 / 0.90 on seeds 0 / 1, a held pose on seed 0) and keeps 0.1; four deterministic
-    # envs instead of two were worse (0.50 / 0.78), docs/results.md round 11. 400k steps take 18-23 minutes on one core of round
-    # 6-11's machine beside another training
+    # envs instead of two were worse (0.50 / 0.78), docs/results.md round 11. 400k steps
+    # take 18-23 minutes on one core of round 6-11's machine beside another training
     "halfcheetah": {algorithm: Recipe(
-        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC[algorithm][0],
-         "disc_dims": _HC[algorithm][1], "disc_norm": "warmup", "deterministic_envs": 2,
+        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC[algorithm].ent_coef,
+         "disc_dims": _HC[algorithm].disc_dims, "disc_norm": "warmup", "deterministic_envs": 2,
          "disc_still": 0.05, "disc_still_penalty": math.log(4)},
-        f"Fixed entropy {_HC[algorithm][0]}, warmup-normalised discriminator on the "
-        f"{_HC[algorithm][2]} velocities, two envs acting deterministically, still transitions "
-        "carry no skill and cost log 4, 400k steps (docs/results.md).",
-        prior=f"the discriminator sees {_HC[algorithm][3]}, not the whole state (with "
-              "the whole state the four primitives are static poses); a transition that moves "
-              "no velocity by 0.05 of its warmup std is still: the discriminator learns the "
-              "uniform posterior there and a still primitive is paid -log 4")
+        f"Fixed entropy {_HC[algorithm].ent_coef}, warmup-normalised discriminator on the "
+        f"{_HC[algorithm].dims_name} velocities, two envs acting deterministically, still "
+        "transitions carry no skill and cost log 4, 400k steps (docs/results.md).",
+        prior=f"the discriminator sees {_HC[algorithm].dims_description}, not the whole state "
+              "(with the whole state the four primitives are static poses); a transition that "
+              "moves no velocity by 0.05 of its warmup std is still: the discriminator learns "
+              "the uniform posterior there and a still primitive is paid -log 4")
         for algorithm in ALGORITHMS},
 }
 
