@@ -51,8 +51,8 @@ class _HalfCheetah(NamedTuple):
     """the same as its prior describes it"""
 
 
-_HC = {"lts": _HalfCheetah("0.05", tuple(range(8, 17)), "nine", "the nine velocities obs[8:17]"),
-       "diayn": _HalfCheetah("0.1", (8, 9, 10), "root",
+_HC = {"lts": _HalfCheetah("0.05", (8,), "forward velocity", "the root's forward velocity obs[8]"),
+       "diayn": _HalfCheetah("0.1", (8, 9, 10), "root velocities",
                              "the root's forward, vertical and pitch velocities obs[8:11]")}
 
 RECIPES: dict[str, dict[str, Recipe]] = {
@@ -130,14 +130,20 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # held-out accuracy 1.00 / 0.88 / 0.98 against 0.1's 1.00 / 0.74 / 0.75 and
     # calibration 0.08 / 0.08 / 0.12 against 0.10 / 0.18 / 0.19; DIAYN was less accurate with
     # it (0.74 / 0.90 on seeds 0 / 1, a held pose on seed 0) and keeps 0.1; four deterministic
-    # envs instead of two were worse (0.50 / 0.78), docs/results.md round 11. 400k steps
-    # take 18-23 minutes on one core of round 6-11's machine beside another training
+    # envs instead of two were worse (0.50 / 0.78), docs/results.md round 11. Yet every LTS
+    # seed kept a primitive that hardly travels (x-velocity std 0.002-0.06), and the root's
+    # three velocities did not change that (seeds 0 / 1: 0.09 / 0.05); LTS's discriminator
+    # sees the forward velocity alone (obs[8], the cheetah's "x-y prior"): all four primitives
+    # move and spread over 2.5 m/s on two seeds of three (seed 2: one at std 0.09, spread
+    # 0.997 m/s), held-out accuracy 0.85 / 0.98 / 0.98, at worse calibration (0.14 / 0.13 / 0.16
+    # against 0.08 / 0.08 / 0.12), docs/results.md round 12. 400k steps take 18-23 minutes
+    # on one core of round 6-12's machine beside another training
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": 400_000, "ent_coef": _HC[algorithm].ent_coef,
          "disc_dims": _HC[algorithm].disc_dims, "disc_norm": "warmup", "deterministic_envs": 2,
          "disc_still": 0.05, "disc_still_penalty": math.log(4)},
         f"Fixed entropy {_HC[algorithm].ent_coef}, warmup-normalised discriminator on the "
-        f"{_HC[algorithm].dims_name} velocities, two envs acting deterministically, still "
+        f"{_HC[algorithm].dims_name}, two envs acting deterministically, still "
         "transitions carry no skill and cost log 4, 400k steps (docs/results.md).",
         prior=f"the discriminator sees {_HC[algorithm].dims_description}, not the whole state "
               "(with the whole state the four primitives are static poses); a transition that "
