@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field, fields
-from typing import Any, NamedTuple
+from typing import Any
 
 from skilllib.train.config import ALGORITHMS, SkillConfig
 
@@ -40,20 +40,8 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-class _HalfCheetah(NamedTuple):
-    """What HalfCheetah's recipe sets per algorithm."""
-
-    ent_coef: str
-    disc_dims: tuple[int, ...]
-    dims_name: str
-    """the discriminator's input as the recipe's summary names it"""
-    dims_description: str
-    """the same as its prior describes it"""
-
-
-_HC = {"lts": _HalfCheetah("0.05", (8,), "forward velocity", "the root's forward velocity obs[8]"),
-       "diayn": _HalfCheetah("0.1", (8, 9, 10), "root velocities",
-                             "the root's forward, vertical and pitch velocities obs[8:11]")}
+# HalfCheetah's fixed entropy coefficient per algorithm (its recipe's comment says why)
+_HC_ENT_COEF = {"lts": "0.05", "diayn": "0.1"}
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
@@ -136,16 +124,19 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # sees the forward velocity alone (obs[8], the cheetah's "x-y prior"): all four primitives
     # move and spread over 2.5 m/s on two seeds of three (seed 2: one at std 0.09, spread
     # 0.997 m/s), held-out accuracy 0.85 / 0.98 / 0.98, at worse calibration (0.14 / 0.13 / 0.16
-    # against 0.08 / 0.08 / 0.12), docs/results.md round 12. 400k steps take 18-23 minutes
-    # on one core of round 6-12's machine beside another training
+    # against 0.08 / 0.08 / 0.12), docs/results.md round 12. DIAYN's discriminator sees the
+    # forward velocity alone too: held-out accuracy 0.97 / 0.99 / 0.87 against the root
+    # velocities' 0.77 / 0.92 / 0.94, seed 1 meeting the whole bar, one primitive that hardly
+    # travels on seeds 0 and 2 (x-velocity std 0.097, 0.043), docs/results.md round 13.
+    # 400k steps take 18-23 minutes on one core of round 6-13's machine beside another training
     "halfcheetah": {algorithm: Recipe(
-        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC[algorithm].ent_coef,
-         "disc_dims": _HC[algorithm].disc_dims, "disc_norm": "warmup", "deterministic_envs": 2,
+        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC_ENT_COEF[algorithm],
+         "disc_dims": (8,), "disc_norm": "warmup", "deterministic_envs": 2,
          "disc_still": 0.05, "disc_still_penalty": math.log(4)},
-        f"Fixed entropy {_HC[algorithm].ent_coef}, warmup-normalised discriminator on the "
-        f"{_HC[algorithm].dims_name}, two envs acting deterministically, still "
+        f"Fixed entropy {_HC_ENT_COEF[algorithm]}, warmup-normalised discriminator on the "
+        "forward velocity, two envs acting deterministically, still "
         "transitions carry no skill and cost log 4, 400k steps (docs/results.md).",
-        prior=f"the discriminator sees {_HC[algorithm].dims_description}, not the whole state "
+        prior="the discriminator sees the root's forward velocity obs[8], not the whole state "
               "(with the whole state the four primitives are static poses); a transition that "
               "moves no velocity by 0.05 of its warmup std is still: the discriminator learns "
               "the uniform posterior there and a still primitive is paid -log 4")
