@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field, fields
-from typing import Any, NamedTuple
+from typing import Any
 
 from skilllib.train.config import ALGORITHMS, SkillConfig
 
@@ -40,17 +40,11 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-class _HalfCheetah(NamedTuple):
-    """What HalfCheetah's recipe sets per algorithm (its comment says why)."""
-
-    ent_coef: str
-    """the fixed entropy coefficient"""
-    still: float
-    """``disc_still``: a step that moves the forward velocity by less than this share of its
-    warmup std is still"""
-
-
-_HC = {"lts": _HalfCheetah("0.05", 0.1), "diayn": _HalfCheetah("0.1", 0.05)}
+# HalfCheetah's fixed entropy coefficient per algorithm (its recipe's comment says why)
+_HC_ENT_COEF = {"lts": "0.05", "diayn": "0.1"}
+# HalfCheetah's ``disc_still``: a step that moves the forward velocity by less than this share of
+# its warmup std is still (both algorithms)
+_HC_STILL = 0.1
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
@@ -137,22 +131,25 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # forward velocity alone too: held-out accuracy 0.97 / 0.99 / 0.87 against the root
     # velocities' 0.77 / 0.92 / 0.94, seed 1 meeting the whole bar, one primitive that hardly
     # travels on seeds 0 and 2 (x-velocity std 0.097, 0.043), docs/results.md round 13.
-    # LTS's still threshold is 0.1 of the warmup std (DIAYN's 0.05): every LTS primitive of
+    # LTS's still threshold is 0.1 of the warmup std (round 8's 0.05): every LTS primitive of
     # every seed moves (x-velocity std 0.19-1.35, spread 1.4-3.3 m/s) and calibration is
     # better on every seed (0.12 / 0.09 / 0.11 against 0.14 / 0.13 / 0.16), at held-out
     # accuracy 1.00 / 0.90 / 0.93 against 0.85 / 0.98 / 0.98; on seed 0 neither a fixed
     # entropy of 0.1 (two held poses) nor 0.03 (0.89) did better, docs/results.md round 13.
+    # DIAYN takes the same still threshold: held-out accuracy 1.00 / 1.00 / 1.00 against 0.97 /
+    # 0.99 / 0.87, every primitive moves (x-velocity std 0.19 and up, spread 1.3-2.3 m/s): all
+    # three seeds meet the whole DIAYN bar, docs/results.md round 14.
     # 400k steps take 17-23 minutes on one core of round 6-13's machine beside another training
     "halfcheetah": {algorithm: Recipe(
-        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC[algorithm].ent_coef,
+        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC_ENT_COEF[algorithm],
          "disc_dims": (8,), "disc_norm": "warmup", "deterministic_envs": 2,
-         "disc_still": _HC[algorithm].still, "disc_still_penalty": math.log(4)},
-        f"Fixed entropy {_HC[algorithm].ent_coef}, warmup-normalised discriminator on the "
+         "disc_still": _HC_STILL, "disc_still_penalty": math.log(4)},
+        f"Fixed entropy {_HC_ENT_COEF[algorithm]}, warmup-normalised discriminator on the "
         "forward velocity, two envs acting deterministically, still "
         "transitions carry no skill and cost log 4, 400k steps (docs/results.md).",
         prior="the discriminator sees the root's forward velocity obs[8], not the whole state "
               "(with the whole state the four primitives are static poses); a transition that "
-              f"moves no velocity by {_HC[algorithm].still:g} of its warmup std is still: the "
+              f"moves no velocity by {_HC_STILL:g} of its warmup std is still: the "
               "discriminator learns the uniform posterior there and a still primitive is paid "
               "-log 4")
         for algorithm in ALGORITHMS},
