@@ -139,7 +139,7 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # DIAYN takes the same still threshold: held-out accuracy 1.00 / 1.00 / 1.00 against 0.97 /
     # 0.99 / 0.87, every primitive moves (x-velocity std 0.19 and up, spread 1.3-2.3 m/s): all
     # three seeds meet the whole DIAYN bar, docs/results.md round 14.
-    # 400k steps take 17-23 minutes on one core of round 6-13's machine beside another training
+    # 400k steps take 17-23 minutes on one core of round 6-14's machine beside another training
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": 400_000, "ent_coef": _HC_ENT_COEF[algorithm],
          "disc_dims": (8,), "disc_norm": "warmup", "deterministic_envs": 2,
