@@ -21,7 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from evaluation import transition
-from evaluation.evaluate import judge_records
+from evaluation.evaluate import _master_version, judge_records
 from evaluation.master_quality import HELDOUT_SEED
 from evaluation.transition import TrialConfig, make_chunks, reference_segments, run_trial_chunk
 from meta.tasks import TransitionTask
@@ -41,11 +41,10 @@ def endings(root: str, skills_ref: str, trials: int, lead: int) -> dict:
     skills = lib.load(*parse_reference(skills_ref))
     algorithm = skills.manifest["algorithm"]
     name = f"{skills.name}-master"
-    trained = [v for v in lib.versions(name)
-               if lib.manifest(name, v).get("skills", {}).get("version") == skills.version]
-    if not trained:
+    version = _master_version(lib, name, None, skills)  # the latest trained on this version
+    if version is None:
         raise ValueError(f"no version of {name} was trained on {skills.label}")
-    master = (name, trained[-1])
+    master = (name, version)
     config = replace(TrialConfig(), n_trials=trials, seed=HELDOUT_SEED)
     chunks = make_chunks(root, (skills.name, skills.version), algorithm, master,
                          skills.num_skills, config, controllers=("smooth", "master"))
