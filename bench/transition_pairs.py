@@ -1,13 +1,16 @@
 """Where a library's transitions jump: the posterior shares along every pair's path.
 
     python bench/transition_pairs.py pendulum/lts              # every version, shipped library
-    python bench/transition_pairs.py pendulum/lts@8 --library libs
+    python bench/transition_pairs.py pendulum/lts@8 halfcheetah/lts --library libs
 
 One JSON line per version: for each unordered pair i-j the shares s_0..s_K of
 ``skilllib.quality.transition_quality`` (the same rollouts as the manifest's calibration error
 and largest jump, which are their means over pairs), each pair's calibration error and largest
-jump, and each primitive's mean judge features over the manifest's references (which primitive
-spins, parks or runs). Reads the ONNX library only.
+jump, the posterior mass on neither primitive of the pair at each step (``other``) and whether
+the largest jump is where the path runs through a third primitive's states (``crossing``), and
+each primitive's mean judge features over the manifest's references (which primitive spins,
+parks or runs). ``jumps_over_bar`` counts the pairs whose largest jump is over LTS's bar
+(0.2) and how many of those are crossings. Reads the ONNX library only.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from evaluation.library_quality import episode_horizon
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.quality import transition_quality
 
+JUMP_BAR = 0.2  # LTS's largest-jump bar (issue 12), per pair
+
 
 def pairs_of(skills) -> dict:
     """The per-pair shares and figures of one SkillSet, JSON-ready."""
@@ -26,6 +31,7 @@ def pairs_of(skills) -> dict:
     found = transition_quality(skills.act, skills.discriminate, env, n,
                                horizon=episode_horizon(skills))
     dims = list(skills.manifest["feature_dims"])
+    pairs = list(found["pairs"].values())
     return {
         "library": f"{skills.name}@{skills.version}",
         "calibration_error": round(found["calibration_error"], 4),
@@ -33,24 +39,34 @@ def pairs_of(skills) -> dict:
         "feature_names": skills.manifest.get("feature_names", [f"obs[{d}]" for d in dims]),
         "primitive_feature_means": [p["mean"] for p in
                                     skills.manifest["metrics"].get("primitive_features", [])],
+        "jumps_over_bar": {"pairs": sum(v["largest_jump"] > JUMP_BAR for v in pairs),
+                           "at_crossing": sum(v["largest_jump"] > JUMP_BAR and v["crossing"]
+                                              for v in pairs)},
         "pairs": {pair: {"shares": [round(x, 3) for x in v["shares"]],
+                         "other": [round(x, 3) for x in v["other_mass"]],
                          "calibration_error": round(v["calibration_error"], 4),
-                         "largest_jump": round(v["largest_jump"], 4)}
+                         "largest_jump": round(v["largest_jump"], 4),
+                         "largest_jump_step": v["largest_jump_step"],
+                         "crossing": v["crossing"]}
                   for pair, v in found["pairs"].items()},
     }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("entry", help="NAME (every version) or NAME@VERSION")
+    parser.add_argument("entries", nargs="+", metavar="entry",
+                        help="NAME (every version) or NAME@VERSION")
     parser.add_argument("--library", default=str(PRETRAINED_ROOT))
     args = parser.parse_args()
     lib = SkillLibrary(args.library, read_only=True)
-    name, _, version = args.entry.partition("@")
-    versions = [lib.resolve(name, version)] if version else lib.versions(name)
-    if not versions:
-        parser.error(f"library {args.library} has no versions of {name!r}")
-    for number in versions:
+    chosen = []
+    for entry in args.entries:
+        name, _, version = entry.partition("@")
+        versions = [lib.resolve(name, version)] if version else lib.versions(name)
+        if not versions:
+            parser.error(f"library {args.library} has no versions of {name!r}")
+        chosen += [(name, number) for number in versions]
+    for name, number in chosen:
         print(json.dumps(pairs_of(lib.load(name, number))), flush=True)
 
 

@@ -10,7 +10,9 @@ Measured on a loaded :class:`skilllib.SkillSet` (the ONNX runtime users run), fr
 - transitions: calibration error and largest jump of the posterior shares along every pair's
   path (``skilllib.quality.transition_quality``), for LTS and DIAYN alike: their means over the
   pairs, and each pair's own with its shares s_0..s_K (``transition_pairs``; manifests before it
-  hold the means only);
+  hold the means only), the posterior mass on neither primitive of the pair at each step and
+  whether the largest jump crosses a third primitive's states (``other_mass``, ``crossing``;
+  manifests before them lack both);
 - movement: per primitive, the mean and std of each judge feature over the judged window
   (steps 200-700 of a Table 1 episode) of all its episodes pooled, the std within an episode
   (the mean over episodes), and how many of the 700 steps its episodes live (a falling
@@ -108,7 +110,9 @@ def library_figures(skills, config: TrialConfig | None = None,
         "transition_largest_jump": shares["largest_jump"],
         "transition_pairs": {pair: {"shares": [round(x, 4) for x in v["shares"]],
                                     "calibration_error": v["calibration_error"],
-                                    "largest_jump": v["largest_jump"]}
+                                    "largest_jump": v["largest_jump"],
+                                    "other_mass": [round(x, 4) for x in v["other_mass"]],
+                                    "crossing": v["crossing"]}
                              for pair, v in shares["pairs"].items()},
         "primitive_features": movement,
         "feature_dims": config.dims(skills),

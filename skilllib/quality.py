@@ -5,7 +5,11 @@
 - posterior share along a path: for the pair (i, j) and latents z_{i,j,k}, k = 0..K, the mean
   over visited states of ``s_k = q(ω_j|s) / (q(ω_i|s) + q(ω_j|s))``. A calibrated transition has
   ``s_k ≈ k/K``; a rigid one is flat, rises sharply once, and is flat again, so its largest jump
-  ``max_k |s_{k+1} - s_k|`` is large even when it is monotone.
+  ``max_k |s_{k+1} - s_k|`` is large even when it is monotone. Beside each share, the
+  posterior mass on neither primitive of the pair, ``o_k = mean(1 - q(ω_i|s) - q(ω_j|s))``: a
+  path that runs through a third primitive's states has ``o_k`` near 1 there, where the share
+  is a ratio of two small posteriors and may jump (``crossing``: the largest jump is one of
+  such a step, ``o`` > ``CROSSING_MASS`` on either side of it).
 
 numpy only: ``act`` and ``discriminate`` are callables (a trainer's or an ONNX SkillSet's).
 """
@@ -20,7 +24,10 @@ import numpy as np
 from skilllib.latents import path
 from skilllib.rollout import rollout_latents
 
-__all__ = ["primitive_accuracy", "share_metrics", "transition_quality"]
+__all__ = ["CROSSING_MASS", "pair_figures", "primitive_accuracy", "share_metrics",
+           "transition_quality"]
+
+CROSSING_MASS = 0.5  # a path step where more posterior than this is on a third primitive
 
 Discriminate = Callable[[np.ndarray], np.ndarray]
 
@@ -60,6 +67,22 @@ def share_metrics(shares) -> dict:
     }
 
 
+def pair_figures(posteriors, i: int, j: int) -> dict:
+    """The figures of one path ω_i -> ω_j from the posteriors q(·|s) (n_k, N) of the states
+    visited at each step k = 0..K: shares s_k, :func:`share_metrics`, the mass on neither
+    primitive o_k, the step of the largest jump (s_step -> s_step+1) and whether it is a
+    crossing of a third primitive's states (module docstring)."""
+    shares, other = [], []
+    for q in posteriors:
+        q = np.asarray(q, np.float64)
+        shares.append(float(np.mean(q[:, j] / np.maximum(q[:, i] + q[:, j], 1e-12))))
+        other.append(float(np.mean(np.clip(1.0 - q[:, i] - q[:, j], 0.0, 1.0))))
+    metrics = share_metrics(shares)
+    step = int(np.argmax(np.abs(np.diff(shares))))
+    return {"shares": shares, **metrics, "other_mass": other, "largest_jump_step": step,
+            "crossing": bool(max(other[step], other[step + 1]) > CROSSING_MASS)}
+
+
 def transition_quality(
     act,
     discriminate: Discriminate,
@@ -71,7 +94,8 @@ def transition_quality(
     horizon: int = 250,
     burn_in: int = 50,
 ) -> dict:
-    """Posterior shares s_k along every pair's path, their calibration error and largest jump.
+    """Posterior shares s_k along every pair's path, their calibration error and largest jump,
+    and the mass o_k on neither primitive of the pair (module docstring).
 
     Pairs are unordered (i < j): the path j -> i is the same latents in reverse order.
     """
@@ -80,11 +104,9 @@ def transition_quality(
     rollouts = rollout_latents(act, env_key, latents, episodes, seed, horizon)
     out = {}
     for p, (i, j) in enumerate(pairs):
-        shares = []
-        for k in range(K + 1):
-            q = np.exp(discriminate(rollouts.states(p * (K + 1) + k, burn_in)))
-            shares.append(float(np.mean(q[:, j] / np.maximum(q[:, i] + q[:, j], 1e-12))))
-        out[f"{i}-{j}"] = {"shares": shares, **share_metrics(shares)}
+        posteriors = [np.exp(discriminate(rollouts.states(p * (K + 1) + k, burn_in)))
+                      for k in range(K + 1)]
+        out[f"{i}-{j}"] = pair_figures(posteriors, i, j)
     return {
         "pairs": out,
         "calibration_error": float(np.mean([v["calibration_error"] for v in out.values()])),

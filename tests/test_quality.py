@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from skilllib.quality import primitive_accuracy, share_metrics, transition_quality
+from skilllib.quality import (
+    CROSSING_MASS,
+    pair_figures,
+    primitive_accuracy,
+    share_metrics,
+    transition_quality,
+)
 
 
 def _still(obs, z):
@@ -46,3 +52,22 @@ def test_transition_quality_of_an_undecided_discriminator():
     # |0.5 - k/10| summed over k = 0..10 is 3.0
     assert out["calibration_error"] == pytest.approx(3.0 / 11, abs=1e-6)
     assert out["largest_jump"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_pair_figures_find_a_jump_through_a_third_primitive():
+    # path 0 -> 1 over K = 4: steps 0, 1 on primitive 0's states, step 2 on primitive 2's (the
+    # shares' ratio there is of two small posteriors), steps 3, 4 on primitive 1's
+    def q(p0, p1):
+        return np.array([[p0, p1, 1 - p0 - p1]] * 5)
+
+    found = pair_figures([q(0.9, 0.1), q(0.8, 0.2), q(0.02, 0.08), q(0.2, 0.8), q(0.1, 0.9)],
+                         0, 1)
+    np.testing.assert_allclose(found["shares"], [0.1, 0.2, 0.8, 0.8, 0.9])
+    np.testing.assert_allclose(found["other_mass"], [0, 0, 0.9, 0, 0], atol=1e-12)
+    assert found["largest_jump"] == pytest.approx(0.6)
+    assert found["largest_jump_step"] == 1 and found["crossing"]
+    # the same jump between the pair's own posteriors is no crossing
+    direct = pair_figures([q(0.9, 0.1), q(0.8, 0.2), q(0.2, 0.8), q(0.2, 0.8), q(0.1, 0.9)],
+                          0, 1)
+    assert direct["largest_jump_step"] == 1 and not direct["crossing"]
+    assert max(direct["other_mass"]) < CROSSING_MASS

@@ -111,6 +111,8 @@ def test_ship_trains_measures_and_publishes_one_version_per_seed(tmp_path, capsy
         pairs = metrics["transition_pairs"]
         assert sorted(pairs) == ["0-1", "0-2", "0-3", "1-2", "1-3", "2-3"]
         assert all(len(p["shares"]) == 11 for p in pairs.values())
+        assert all(len(p["other_mass"]) == 11 and isinstance(p["crossing"], bool)
+                   for p in pairs.values())
         for key in ("calibration_error", "largest_jump"):
             mean = sum(p[key] for p in pairs.values()) / len(pairs)
             assert abs(mean - metrics[f"transition_{key}"]) < 1e-12
