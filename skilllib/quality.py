@@ -74,7 +74,7 @@ def pair_figures(posteriors, i: int, j: int) -> dict:
     crossing of a third primitive's states (module docstring)."""
     shares, other = [], []
     for q in posteriors:
-        q = np.asarray(q, np.float64)
+        q = np.asarray(q)
         shares.append(float(np.mean(q[:, j] / np.maximum(q[:, i] + q[:, j], 1e-12))))
         other.append(float(np.mean(np.clip(1.0 - q[:, i] - q[:, j], 0.0, 1.0))))
     metrics = share_metrics(shares)
