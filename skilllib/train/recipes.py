@@ -40,8 +40,10 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-# HalfCheetah's fixed entropy coefficient per algorithm (its recipe's comment says why)
+# HalfCheetah's fixed entropy coefficient and budget per algorithm (its recipe's comment says
+# why)
 _HC_ENT_COEF = {"lts": "0.05", "diayn": "0.1"}
+_HC_STEPS = {"lts": 600_000, "diayn": 400_000}
 # HalfCheetah's ``disc_still``: a step that moves the forward velocity by less than this share of
 # its warmup std is still (both algorithms)
 _HC_STILL = 0.1
@@ -139,14 +141,22 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # DIAYN takes the same still threshold: held-out accuracy 1.00 / 1.00 / 1.00 against 0.97 /
     # 0.99 / 0.87, every primitive moves (x-velocity std 0.19 and up, spread 1.3-2.3 m/s): all
     # three seeds meet the whole DIAYN bar, docs/results.md round 14.
-    # 400k steps take 17-23 minutes on one core of round 6-14's machine beside another training
+    # LTS trains 600k steps, DIAYN 400k: at 600k LTS's held-out accuracy is 0.96 / 0.98 / 0.96
+    # against 400k's 1.00 / 0.90 / 0.93 (seeds 0 / 1 / 2), every seed at that bar, every
+    # primitive moving (x-velocity std 0.38 and up, spread 2.7-4.7 m/s), calibration 0.10 /
+    # 0.10 / 0.14 against 0.12 / 0.09 / 0.11, largest jumps 0.34 / 0.38 / 0.52 against 0.47 /
+    # 0.28 / 0.27 (over the bar either way): four misses of the bar over the seeds against
+    # seven, docs/results.md round 15.
+    # 400k steps take 15-23 minutes on one core of round 6-15's machine beside another
+    # training, 600k 16-17 minutes
     "halfcheetah": {algorithm: Recipe(
-        {**_COMMON, "total_steps": 400_000, "ent_coef": _HC_ENT_COEF[algorithm],
+        {**_COMMON, "total_steps": _HC_STEPS[algorithm], "ent_coef": _HC_ENT_COEF[algorithm],
          "disc_dims": (8,), "disc_norm": "warmup", "deterministic_envs": 2,
          "disc_still": _HC_STILL, "disc_still_penalty": math.log(4)},
         f"Fixed entropy {_HC_ENT_COEF[algorithm]}, warmup-normalised discriminator on the "
         "forward velocity, two envs acting deterministically, still "
-        "transitions carry no skill and cost log 4, 400k steps (docs/results.md).",
+        f"transitions carry no skill and cost log 4, {_HC_STEPS[algorithm] // 1000}k steps "
+        "(docs/results.md).",
         prior="the discriminator sees the root's forward velocity obs[8], not the whole state "
               "(with the whole state the four primitives are static poses); a transition that "
               f"moves no velocity by {_HC_STILL:g} of its warmup std is still: the "
