@@ -147,8 +147,8 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # 0.10 / 0.14 against 0.12 / 0.09 / 0.11, largest jumps 0.34 / 0.38 / 0.52 against 0.47 /
     # 0.28 / 0.27 (over the bar either way): four misses of the bar over the seeds against
     # seven, docs/results.md round 15.
-    # 400k steps take 15-23 minutes on one core of round 6-15's machine beside another
-    # training, 600k 16-17 minutes
+    # on one core of round 6-15's machine beside another training, 400k steps took 15-22
+    # minutes (by what else ran), 600k 16-17 minutes (round 15): over the ten-minute budget
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": _HC_STEPS[algorithm], "ent_coef": _HC_ENT_COEF[algorithm],
          "disc_dims": (8,), "disc_norm": "warmup", "deterministic_envs": 2,
