@@ -18,11 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 
+from shipped_table import JUMP_BAR  # LTS's largest-jump bar (issue 12), defined once
+
 from evaluation.library_quality import episode_horizon
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.quality import transition_quality
-
-JUMP_BAR = 0.2  # LTS's largest-jump bar (issue 12), per pair
 
 
 def pairs_of(skills) -> dict:

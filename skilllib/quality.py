@@ -55,31 +55,34 @@ def primitive_accuracy(
 
 def share_metrics(shares) -> dict:
     """Calibration error ``mean_k |s_k - k/K|``, largest jump ``max_k |s_{k+1} - s_k|`` and
-    whether the shares ``s_0..s_K`` along one path rise (allowing dips of 0.05)."""
+    the step k where it is (``largest_jump_step``), and whether the shares ``s_0..s_K`` along
+    one path rise (allowing dips of 0.05)."""
     s = np.asarray(shares, dtype=np.float64)
     if s.ndim != 1 or len(s) < 2:
         raise ValueError(f"shares must be a sequence of K + 1 >= 2 values, got shape {s.shape}")
     target = np.arange(len(s)) / (len(s) - 1)
+    steps = np.diff(s)
     return {
         "calibration_error": float(np.mean(np.abs(s - target))),
-        "largest_jump": float(np.max(np.abs(np.diff(s)))),
-        "monotone": bool(np.all(np.diff(s) >= -0.05)),
+        "largest_jump": float(np.max(np.abs(steps))),
+        "largest_jump_step": int(np.argmax(np.abs(steps))),
+        "monotone": bool(np.all(steps >= -0.05)),
     }
 
 
 def pair_figures(posteriors, i: int, j: int) -> dict:
     """The figures of one path ω_i -> ω_j from the posteriors q(·|s) (n_k, N) of the states
     visited at each step k = 0..K: shares s_k, :func:`share_metrics`, the mass on neither
-    primitive o_k, the step of the largest jump (s_step -> s_step+1) and whether it is a
-    crossing of a third primitive's states (module docstring)."""
+    primitive o_k, and whether the largest jump (s_step -> s_step+1) is a crossing of a third
+    primitive's states (module docstring)."""
     shares, other = [], []
     for q in posteriors:
         q = np.asarray(q)
         shares.append(float(np.mean(q[:, j] / np.maximum(q[:, i] + q[:, j], 1e-12))))
         other.append(float(np.mean(np.clip(1.0 - q[:, i] - q[:, j], 0.0, 1.0))))
     metrics = share_metrics(shares)
-    step = int(np.argmax(np.abs(np.diff(shares))))
-    return {"shares": shares, **metrics, "other_mass": other, "largest_jump_step": step,
+    step = metrics["largest_jump_step"]
+    return {"shares": shares, **metrics, "other_mass": other,
             "crossing": bool(max(other[step], other[step + 1]) > CROSSING_MASS)}
 
 
