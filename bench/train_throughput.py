@@ -4,8 +4,11 @@
 
 Every side runs on the same skill-conditioned vector env (obs + z) with the same networks,
 batch size, n_envs, learning_starts and gradient steps, one torch thread, best of
-``--repeats`` rounds (each round runs every side once, in turn, so that a slow spell of a shared
-machine does not fall on one side only), all in this one process:
+``--repeats`` rounds, all in this one process. Each round trains every side afresh, by turns
+of ``--chunk`` env steps (500: about a second each), so that a slow spell of the shared machine,
+which lasts seconds to minutes, falls on every side alike; ``--chunk 0`` gives each side its
+whole run as one turn (the protocol before round 17, whose ratios spread 1.8–2.7 between runs
+of the same code):
 
 - Box envs: the LTS and the DIAYN trainer (FastSAC with the skill objective: discriminator
   update, relabelling and reward on every sampled batch) against plain
@@ -34,17 +37,33 @@ from skilllib.train.discrete_sac import DiscreteSAC, FastDiscreteSAC
 from skilllib.train.trainer import SkillTrainer, make_skill_vec_env
 
 
-def _rates(builds: dict, steps: int, repeats: int) -> dict[str, float]:
-    """Best env-steps/s of each build over ``repeats`` rounds; every round runs each build once,
-    in turn, so a slow spell of the machine falls on all of them alike."""
-    best = dict.fromkeys(builds, 0.0)
+def _rates(builds: dict, steps: int, repeats: int, chunk: int) -> tuple[dict, list[dict]]:
+    """Best env-steps/s of each build over ``repeats`` rounds, and every round's rates.
+
+    Every round builds each model afresh and trains them all by turns, ``chunk`` env steps at a
+    time (``learn(chunk, reset_num_timesteps=False)`` continues where the last call stopped),
+    so that a slow spell of the shared machine, which lasts seconds to minutes here, falls on
+    every side alike; ``chunk`` 0 runs each model's whole ``learn(steps)`` in one call, by
+    turns (the protocol of rounds 2–16).
+    """
+    chunk = steps if chunk <= 0 else min(int(chunk), steps)
+    rounds = []
     for _ in range(repeats):
-        for name, build in builds.items():
-            model = build()
-            start = time.perf_counter()
-            model.learn(steps)
-            best[name] = max(best[name], steps / (time.perf_counter() - start))
-    return {name: round(rate, 1) for name, rate in best.items()}
+        models = {name: build() for name, build in builds.items()}
+        seconds = dict.fromkeys(builds, 0.0)
+        done = 0
+        while done < steps:
+            part = min(chunk, steps - done)
+            for name, model in models.items():
+                start = time.perf_counter()
+                model.learn(part, reset_num_timesteps=done == 0)
+                seconds[name] += time.perf_counter() - start
+            done += part
+        # the steps each really took (a vector env steps n_envs at a time)
+        rounds.append({name: models[name].num_timesteps / seconds[name] for name in builds})
+        del models
+    best = {name: round(max(r[name] for r in rounds), 1) for name in builds}
+    return best, rounds
 
 
 def _plain(cls, config: SkillConfig):
@@ -85,6 +104,9 @@ def main() -> None:
     parser.add_argument("--learning-starts", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3, help="best of this many rounds")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--chunk", type=int, default=500,
+                        help="env steps each model trains before the next takes its turn "
+                             "(0: each model's whole run in one turn)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -104,7 +126,7 @@ def main() -> None:
                            "discrete_sac_steps_per_s": _plain(DiscreteSAC, lts)})
         else:
             builds["sb3_sac_steps_per_s"] = _plain(SAC, lts)
-        row = _rates(builds, args.steps, args.repeats)
+        row, rounds = _rates(builds, args.steps, args.repeats, args.chunk)
         if discrete:
             row["lts_ratio_vs_previous"] = round(row["lts_steps_per_s"]
                                                  / row["previous_lts_steps_per_s"], 3)
@@ -113,6 +135,9 @@ def main() -> None:
         else:
             row["lts_ratio"] = round(row["lts_steps_per_s"] / row["sb3_sac_steps_per_s"], 3)
             row["diayn_ratio"] = round(row["diayn_steps_per_s"] / row["sb3_sac_steps_per_s"], 3)
+            # each round's own ratio, both sides of it measured over the same minutes
+            row["lts_ratio_per_round"] = [round(r["lts_steps_per_s"] / r["sb3_sac_steps_per_s"],
+                                                3) for r in rounds]
         results[env] = row
     print(json.dumps({"bench": "train_throughput", **vars(args), "results": results}))
 

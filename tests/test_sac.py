@@ -151,16 +151,30 @@ def test_hand_written_gradients_equal_autograd():
         torch.testing.assert_close(b, layer.bias.grad)
     torch.testing.assert_close(grad_x, xr.grad)
 
-    weights = [torch.randn(2, 5, 8, requires_grad=True), torch.randn(2, 8, 1, requires_grad=True)]
-    biases = [torch.randn(2, 1, 8, requires_grad=True), torch.randn(2, 1, 1, requires_grad=True)]
+
+# widths 1-3 run as the transposed products (grads.NARROW), 5 as the plain ones; with ``out``
+# the gradients are written into given tensors (an optimiser's flat buffer)
+@pytest.mark.parametrize("width", [1, 2, 3, 5])
+@pytest.mark.parametrize("into_out", [False, True])
+def test_stacked_gradients_equal_autograd(width, into_out):
+    torch.manual_seed(width)
+    x = torch.randn(40, 5)
+    weights = [torch.randn(2, 5, 8, requires_grad=True),
+               torch.randn(2, 8, width, requires_grad=True)]
+    biases = [torch.randn(2, 1, 8, requires_grad=True),
+              torch.randn(2, 1, width, requires_grad=True)]
     q, inputs = stacked_forward(weights, biases, x, 2)
-    upstream = torch.randn(2, 40, 1)
-    mine, grad_x = stacked_backward(weights, biases, inputs, upstream, input_grad=True)
+    upstream = torch.randn(2, 40, width)
+    out = [torch.full(t.shape, float("nan")) for t in weights + biases] if into_out else None
+    mine, grad_x = stacked_backward(weights, biases, inputs, upstream, input_grad=True, out=out)
+    if into_out:
+        assert mine is out
     for t in weights + biases:
         t.grad = None
     xr = x.clone().requires_grad_(True)
     h = torch.baddbmm(biases[1], torch.relu(torch.baddbmm(biases[0], xr.expand(2, -1, -1),
                                                           weights[0])), weights[1])
+    torch.testing.assert_close(q, h)
     (h * upstream).sum().backward()
     for got, t in zip(mine, weights + biases):
         torch.testing.assert_close(got, t.grad)

@@ -23,6 +23,9 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
+# a stacked layer with at most this many outputs runs as the transposed product (stacked_forward)
+NARROW = 3
+
 # dL/dx of ReLU given dL/dy and y: the aten kernel autograd itself uses, several times faster
 # here than multiplying by a boolean mask (a comparison and a type promotion)
 _relu_backward = torch.ops.aten.threshold_backward.default
@@ -179,7 +182,13 @@ def stacked_forward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tens
     last = len(weights) - 1
     for index, (w, b) in enumerate(zip(weights, biases)):
         inputs.append(h)
-        h = torch.baddbmm(b, h, w)
+        if w.shape[2] <= NARROW:
+            # (W^T h^T)^T: the batched product with a narrow output is several times slower
+            # than its transpose here (MKL's small-N path); a view of the same values
+            h = torch.baddbmm(b.transpose(1, 2), w.transpose(1, 2), h.transpose(1, 2))
+            h = h.transpose(1, 2)
+        else:
+            h = torch.baddbmm(b, h, w)
         if index < last:
             h = h.relu_()
     return h, inputs
@@ -211,13 +220,23 @@ def stacked_backward(weights: Sequence[torch.Tensor], biases: Sequence[torch.Ten
     for index in range(layers - 1, -1, -1):
         h = inputs[index]
         if weight_grads:
-            grads[index] = torch.bmm(h.transpose(1, 2), grad,
-                                     out=grads[index] if out else None)
+            if grad.shape[2] <= NARROW:  # as the forward: (grad^T h)^T
+                if out and grad.shape[2] == 1:  # (n, 1, in) is (n, in, 1)'s memory
+                    torch.bmm(grad.transpose(1, 2), h, out=grads[index].view(len(h), 1, -1))
+                else:  # bmm into a transposed view of ``out`` would copy at several times the cost
+                    dw = torch.bmm(grad.transpose(1, 2), h).transpose(1, 2)
+                    grads[index] = grads[index].copy_(dw) if out else dw
+            else:
+                grads[index] = torch.bmm(h.transpose(1, 2), grad,
+                                         out=grads[index] if out else None)
             grads[layers + index] = torch.sum(grad, dim=1, keepdim=True,
                                               out=grads[layers + index] if out else None)
         if index == 0 and not input_grad:
             return grads, None
-        grad = torch.bmm(grad, weights_t[index])
+        if grad.shape[2] == 1:
+            grad = torch.mul(grad, weights_t[index])  # an outer product: one multiply each
+        else:
+            grad = torch.bmm(grad, weights_t[index])
         if index > 0:
             grad = _relu_backward(grad, h, 0.0)
     return grads, grad.sum(dim=0)
