@@ -13,6 +13,8 @@ import argparse
 import json
 import time
 
+import torch
+
 from skilllib.quality import primitive_accuracy, transition_quality
 from skilllib.train.config import SkillConfig
 from skilllib.train.trainer import SkillTrainer
@@ -27,11 +29,18 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--gradient-steps", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads (1, as the shipping command trains: two runs side "
+                             "by side with torch's default of one per core each took over six "
+                             "times as long here)")
     parser.add_argument("--run", help="measure this run folder instead of training")
     parser.add_argument("--out", help="run folder to train into")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="further SkillConfig fields, e.g. relabel_fraction=0.8")
     args = parser.parse_args()
+    if args.threads < 1:
+        parser.error(f"--threads must be >= 1, got {args.threads}")
+    torch.set_num_threads(args.threads)
 
     start = time.perf_counter()
     if args.run:
