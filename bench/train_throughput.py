@@ -7,8 +7,8 @@ batch size, n_envs, learning_starts and gradient steps, one torch thread, best o
 ``--repeats`` rounds, all in this one process. Each round trains every side afresh, by turns
 of ``--chunk`` env steps (500: about a second each), so that a slow spell of the shared machine,
 which lasts seconds to minutes, falls on every side alike; ``--chunk 0`` gives each side its
-whole run as one turn (the protocol before round 17, whose rounds spread 1.8–3.1 on one commit
-of the same code):
+whole run as one turn (the protocol before round 17, whose rounds spread 1.8–3.1 here
+on one commit):
 
 - Box envs: the LTS and the DIAYN trainer (FastSAC with the skill objective: discriminator
   update, relabelling and reward on every sampled batch) against plain
