@@ -46,7 +46,7 @@ def _rates(builds: dict, steps: int, repeats: int, chunk: int) -> tuple[dict, li
     every side alike; ``chunk`` 0 runs each model's whole ``learn(steps)`` in one call, by
     turns (the protocol of rounds 2–16).
     """
-    chunk = steps if chunk <= 0 else min(int(chunk), steps)
+    chunk = steps if chunk == 0 else min(int(chunk), steps)
     rounds = []
     for _ in range(repeats):
         models = {name: build() for name, build in builds.items()}
@@ -108,6 +108,11 @@ def main() -> None:
                         help="env steps each model trains before the next takes its turn "
                              "(0: each model's whole run in one turn)")
     args = parser.parse_args()
+    for name in ("steps", "repeats", "threads"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.chunk < 0:
+        parser.error(f"--chunk must be >= 0 (0: whole runs), got {args.chunk}")
     torch.set_num_threads(args.threads)
 
     results = {}
