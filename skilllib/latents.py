@@ -12,8 +12,8 @@ from collections.abc import Sequence
 import numpy as np
 
 __all__ = [
+    "LatentTable",
     "check_latent",
-    "draw_latents",
     "is_latent",
     "path",
     "primitive",
@@ -156,29 +156,52 @@ def sample_latents(
 ) -> np.ndarray:
     """Draw ``size`` latents from ``p_z`` at once, a (size, n) float32 array.
 
-    The same distribution as :func:`sample_latent`, vectorised for hindsight relabelling.
+    The same distribution as :func:`sample_latent`; a caller drawing often builds the
+    :class:`LatentTable` once.
     """
-    _check_n(n)
-    if not 0.0 <= p_transition <= 1.0:
-        raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
-    return draw_latents(rng, size, n, p_transition,
-                        np.asarray(validate_mixes(mixes), dtype=np.float32))
+    return LatentTable(n, p_transition, mixes).draw(rng, size)
 
 
-def draw_latents(rng: np.random.Generator, size: int, n: int, p_transition: float,
-                 mix_values: np.ndarray) -> np.ndarray:
-    """:func:`sample_latents` without its argument checks, for a caller that made them once
-    (hindsight relabelling draws a batch of latents on every gradient step)."""
-    i = rng.integers(n, size=size)
-    j = rng.integers(n - 1, size=size)
-    j += j >= i
-    m = np.where(
-        rng.random(size) < p_transition,
-        mix_values[rng.integers(len(mix_values), size=size)],
-        np.float32(0.0),
-    ).astype(np.float32)
-    z = np.zeros((size, n), dtype=np.float32)
-    rows = np.arange(size)
-    z[rows, i] = np.float32(1.0) - m
-    z[rows, j] += m
-    return z
+class LatentTable:
+    """``p_z`` as the table of its distinct latents, for drawing many at once.
+
+    The rows are the ``n`` primitives, then ``(1 - m)·ω_i + m·ω_j`` for every ordered pair
+    ``i != j`` and every mix ``m`` (``i`` major, then ``j``, then ``m``). ``p_z`` draws a primitive
+    uniformly with probability ``1 - p_transition`` and otherwise ``(i, j, m)`` each uniformly
+    (:func:`sample_latent`): a transitional row uniformly. So one uniform number per latent picks
+    its row, and a draw is one generator call and one gather (hindsight relabelling draws a
+    batch of latents on every gradient step). Arguments are checked once, here.
+    """
+
+    def __init__(self, n: int, p_transition: float,
+                 mixes: Sequence[float] = (0.25, 0.5, 0.75)):
+        _check_n(n)
+        if not 0.0 <= p_transition <= 1.0:
+            raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
+        self.n = int(n)
+        self.p_transition = float(p_transition)
+        mix = np.asarray(validate_mixes(mixes), dtype=np.float32)
+        eye = np.eye(self.n, dtype=np.float32)
+        i, j = np.array([(a, b) for a in range(self.n) for b in range(self.n) if a != b]).T
+        # the same float32 values sample_latent writes: 1 - m at i, m at j, zeros elsewhere
+        pairs = ((np.float32(1.0) - mix)[None, :, None] * eye[i][:, None, :]
+                 + mix[None, :, None] * eye[j][:, None, :])
+        self.latents = np.concatenate([eye, pairs.reshape(-1, self.n)])
+        self.n_transitional = len(self.latents) - self.n
+        # each row's upper cumulative probability, in float64; the last is infinite, so every
+        # u < 1 picks a row however the sums round (a zero-probability row is never picked:
+        # its upper bound equals the row's before it)
+        p, t = self.p_transition, self.n_transitional
+        self._upper = np.concatenate([(1.0 - p) * np.arange(1, self.n + 1) / self.n,
+                                      (1.0 - p) + p * np.arange(1, t + 1) / t])
+        self._upper[-1] = np.inf
+
+    def rows(self, u: np.ndarray) -> np.ndarray:
+        """The table rows that uniforms ``u`` in [0, 1) pick (by the cumulative probabilities
+        of the rows: ``(1 - p_transition) / n`` each primitive, ``p_transition / (rows - n)``
+        each transitional one)."""
+        return np.searchsorted(self._upper, u, side="right")
+
+    def draw(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        """``size`` latents from ``p_z``, a (size, n) float32 array (a fresh copy)."""
+        return self.latents[self.rows(rng.random(size))]

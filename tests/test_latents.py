@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from skilllib.latents import (
+    LatentTable,
     check_latent,
     is_latent,
     path,
@@ -77,6 +78,42 @@ def test_sample_latents_batched():
     assert 0.45 < len(mixed) / len(zs) < 0.55
     assert set(np.round(np.sort(mixed, axis=1)[:, -2:].ravel(), 4)) == {0.25, 0.75}
     assert np.all(sample_latents(rng, 100, 4, 0.0).max(axis=1) == 1)
+
+
+def test_latent_table_holds_what_sample_latent_draws():
+    rng = np.random.default_rng(3)
+    mixes = (0.25, 0.5, 0.75)
+    table = LatentTable(4, 0.5, mixes)
+    assert table.latents.shape == (4 + 4 * 3 * 3, 4) and table.latents.dtype == np.float32
+    check_latent(table.latents, 4)
+    rows = {tuple(z) for z in table.latents}
+    # (i, j, m) is (j, i, 1 - m): each of the 6 unordered pairs has 3 distinct latents
+    assert len(rows) == 4 + 6 * 3
+    # every latent sample_latent draws is a row of the table, to the bit
+    assert all(tuple(sample_latent(rng, 4, 0.5, mixes)) in rows for _ in range(300))
+
+
+@pytest.mark.parametrize("p", [0.0, 0.3, 1.0])
+def test_latent_table_row_frequencies(p):
+    table = LatentTable(3, p, (0.2, 0.6))
+    counts = np.bincount(table.rows(np.random.default_rng(0).random(200_000)),
+                         minlength=len(table.latents)) / 200_000
+    expected = np.r_[np.full(3, (1 - p) / 3), np.full(table.n_transitional,
+                                                      p / table.n_transitional)]
+    np.testing.assert_allclose(counts, expected, atol=0.005)
+    assert np.all(counts[expected == 0] == 0)  # a row of probability 0 is never picked
+    # the edges of [0, 1): the first row with any probability, and the last row
+    assert table.rows(np.array([0.0]))[0] == (0 if p < 1 else 3)
+    assert table.rows(np.array([np.nextafter(1.0, 0.0)]))[0] == (len(table.latents) - 1
+                                                                   if p > 0 else 2)
+
+
+def test_latent_table_bad_arguments():
+    for args in [(1, 0.5), (4, 1.5), (4, -0.1)]:
+        with pytest.raises(ValueError, match="n|p_transition"):
+            LatentTable(*args)
+    with pytest.raises(ValueError, match="mix"):
+        LatentTable(4, 0.5, (0.5, 1.0))
 
 
 @pytest.mark.parametrize("mixes", [(0.0,), (1.0,), (0.5, 1.2), ()])

@@ -190,6 +190,34 @@ def test_buffer_relabels_a_copy_and_samples_the_rows_sb3_would():
     torch.testing.assert_close(raw.observations, plain.observations)
 
 
+@pytest.mark.parametrize("contiguous", [True, False])
+def test_hooked_sampling_gathers_sb3s_rows_over_several_envs(contiguous):
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    space = spaces.Box(-np.inf, np.inf, (OBS + N,), np.float32)
+    buffer = SkillReplayBuffer(500, space, spaces.Box(-1, 1, (2,), np.float32), device="cpu",
+                               n_envs=3)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        z = np.eye(N, dtype=np.float32)[rng.integers(N, size=3)]
+        obs = np.concatenate([rng.normal(size=(3, OBS)).astype(np.float32), z], axis=1)
+        nxt = np.concatenate([rng.normal(size=(3, OBS)).astype(np.float32), z], axis=1)
+        dones = rng.random(3) < 0.2
+        infos = [{"TimeLimit.truncated": bool(rng.random() < 0.5)} for _ in range(3)]
+        buffer.add(obs, nxt, rng.uniform(-1, 1, (3, 2)), rng.normal(size=3), dones, infos)
+    if not contiguous:  # e.g. a buffer whose arrays were replaced by strided ones
+        buffer.actions = np.asfortranarray(buffer.actions)
+        buffer.dones = buffer.dones.T.copy().T
+    np.random.seed(6)
+    plain = ReplayBuffer.sample(buffer, 128)
+    buffer.batch_hook = _objective(buffer=buffer, relabel_fraction=0.0)
+    np.random.seed(6)
+    hooked = buffer.sample(128)
+    for field in ("observations", "actions", "next_observations", "dones"):
+        torch.testing.assert_close(getattr(hooked, field), getattr(plain, field), msg=field)
+    assert plain.dones.sum() > 0  # some terminal rows: dones * (1 - timeouts) was compared
+
+
 def test_reward_shift_is_added_to_every_reward():
     plain = _objective(relabel_fraction=0.0)
     shifted = _objective(relabel_fraction=0.0, reward_shift=1.5)

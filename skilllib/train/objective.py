@@ -27,7 +27,7 @@ import torch
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-from skilllib.latents import draw_latents, validate_mixes
+from skilllib.latents import LatentTable, validate_mixes
 from skilllib.train.discriminator import Discriminator
 from skilllib.train.grads import (
     graph_free,
@@ -103,6 +103,15 @@ class SkillReplayBuffer(ReplayBuffer):
         earlier = self.observations[(batch_inds - back) % self.buffer_size, env_indices, :]
         return self._normalize_obs(earlier, env), valid
 
+    def _rows(self, name: str, rows: np.ndarray) -> np.ndarray:
+        """Rows ``rows`` of the (buffer_size * n_envs, ...) view of the array ``name``: the same
+        values as indexing it by (batch index, env index), a fresh copy, and several times
+        faster (one ``take`` of whole rows instead of fancy indexing over two axes)."""
+        array = getattr(self, name)
+        if not array.flags.c_contiguous:  # a reshape would copy the whole buffer
+            return array[rows // self.n_envs, rows % self.n_envs]
+        return array.reshape(-1, *array.shape[2:]).take(rows, axis=0)
+
     def _get_samples(self, batch_inds: np.ndarray, env=None) -> ReplayBufferSamples:
         if self.batch_hook is None:
             return super()._get_samples(batch_inds, env=env)
@@ -111,16 +120,17 @@ class SkillReplayBuffer(ReplayBuffer):
         if self.batch_hook.still_steps > 1:
             earlier = self.earlier_states(batch_inds, env_indices, self.batch_hook.still_steps,
                                           env)
-        # fancy indexing copies: relabelling these rows leaves the buffer as it is
-        obs = self._normalize_obs(self.observations[batch_inds, env_indices, :], env)
-        next_obs = self._normalize_obs(self.next_observations[batch_inds, env_indices, :], env)
+        rows = batch_inds * self.n_envs + env_indices
+        # copies (take): relabelling these rows leaves the buffer as it is
+        obs = self._normalize_obs(self._rows("observations", rows), env)
+        next_obs = self._normalize_obs(self._rows("next_observations", rows), env)
         collected = self.batch_hook.relabel(obs, next_obs)
-        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
-        # every array here is a fresh copy (fancy indexing): shared with torch, not copied again
+        dones = self._rows("dones", rows) * (1 - self._rows("timeouts", rows))
+        # every array here is a fresh copy: shared with torch, not copied again
         batch = ReplayBufferSamples(
             *(torch.from_numpy(a) for a in (
-                obs, self.actions[batch_inds, env_indices, :], next_obs, dones.reshape(-1, 1),
-                self.rewards[batch_inds, env_indices].reshape(-1, 1))), None)
+                obs, self._rows("actions", rows), next_obs, dones.reshape(-1, 1),
+                self._rows("rewards", rows).reshape(-1, 1))), None)
         return self.batch_hook(batch, collected, earlier)
 
 
@@ -189,10 +199,10 @@ class SkillObjective:
         self.obs_dim = discriminator.obs_dim
         self.p_transition = float(p_transition)
         self.mixes = validate_mixes(mixes)
-        self._mix_values = np.asarray(self.mixes, dtype=np.float32)
         if self.n_skills < 2 or not 0.0 <= self.p_transition <= 1.0:
             raise ValueError(f"n_skills={n_skills!r} must be >= 2 and p_transition="
                              f"{p_transition!r} lie in [0, 1]")
+        self._latents = LatentTable(self.n_skills, self.p_transition, self.mixes)
         self.alpha = float(alpha)
         self.reward_fn = REWARDS[reward]
         self._log_n = math.log(self.n_skills)
@@ -227,8 +237,7 @@ class SkillObjective:
         collected = next_obs[:, self.obs_dim :].copy()
         rows = np.flatnonzero(self.rng.random(len(obs)) < self.relabel_fraction)
         if rows.size:
-            z = draw_latents(self.rng, rows.size, self.n_skills, self.p_transition,
-                             self._mix_values)
+            z = self._latents.draw(self.rng, rows.size)
             obs[rows, self.obs_dim :] = z
             next_obs[rows, self.obs_dim :] = z
         return collected
