@@ -171,7 +171,12 @@ class LatentTable:
     (:func:`sample_latent`): a transitional row uniformly. So one uniform number per latent picks
     its row, and a draw is one generator call and one gather (hindsight relabelling draws a
     batch of latents on every gradient step). Arguments are checked once, here.
+
+    The table holds ``n²(n - 1)·len(mixes)`` floats: above :attr:`MAX_FLOATS` (many skills) it
+    is not built, and each drawn row is decoded into its latent instead (:meth:`decode`).
     """
+
+    MAX_FLOATS = 1 << 20  # 4 MiB of float32: 4 skills and 3 mixes take 160 floats, 50 take 367,500
 
     def __init__(self, n: int, p_transition: float,
                  mixes: Sequence[float] = (0.25, 0.5, 0.75)):
@@ -180,14 +185,9 @@ class LatentTable:
             raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
         self.n = int(n)
         self.p_transition = float(p_transition)
-        mix = np.asarray(validate_mixes(mixes), dtype=np.float32)
-        eye = np.eye(self.n, dtype=np.float32)
-        i, j = np.array([(a, b) for a in range(self.n) for b in range(self.n) if a != b]).T
-        # the same float32 values sample_latent writes: 1 - m at i, m at j, zeros elsewhere
-        pairs = ((np.float32(1.0) - mix)[None, :, None] * eye[i][:, None, :]
-                 + mix[None, :, None] * eye[j][:, None, :])
-        self.latents = np.concatenate([eye, pairs.reshape(-1, self.n)])
-        self.n_transitional = len(self.latents) - self.n
+        self.mixes = np.asarray(validate_mixes(mixes), dtype=np.float32)
+        self.n_transitional = self.n * (self.n - 1) * len(self.mixes)
+        self.n_rows = self.n + self.n_transitional
         # each row's upper cumulative probability, in float64; the last is infinite, so every
         # u < 1 picks a row however the sums round (a zero-probability row is never picked:
         # its upper bound equals the row's before it)
@@ -195,13 +195,33 @@ class LatentTable:
         self._upper = np.concatenate([(1.0 - p) * np.arange(1, self.n + 1) / self.n,
                                       (1.0 - p) + p * np.arange(1, t + 1) / t])
         self._upper[-1] = np.inf
+        self.latents = (self.decode(np.arange(self.n_rows))
+                        if self.n_rows * self.n <= self.MAX_FLOATS else None)
 
     def rows(self, u: np.ndarray) -> np.ndarray:
         """The table rows that uniforms ``u`` in [0, 1) pick (by the cumulative probabilities
-        of the rows: ``(1 - p_transition) / n`` each primitive, ``p_transition / (rows - n)``
-        each transitional one)."""
+        of the rows: ``(1 - p_transition) / n`` each primitive, ``p_transition /
+        n_transitional`` each transitional one)."""
         return np.searchsorted(self._upper, u, side="right")
+
+    def decode(self, rows: np.ndarray) -> np.ndarray:
+        """The latents of table rows, computed (the values :func:`sample_latent` writes: ``1 -
+        m`` at ``i``, ``m`` at ``j``, zeros elsewhere, in float32)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        n, n_mixes = self.n, len(self.mixes)
+        primitive = rows < n
+        t = np.maximum(rows - n, 0)
+        i = np.where(primitive, rows, t // ((n - 1) * n_mixes))
+        j = (t // n_mixes) % (n - 1)
+        j += j >= i
+        m = np.where(primitive, np.float32(0.0), self.mixes[t % n_mixes])
+        z = np.zeros((len(rows), n), dtype=np.float32)
+        at = np.arange(len(rows))
+        z[at, i] = np.float32(1.0) - m
+        z[at, j] += m  # a primitive's j is another skill, and its m is 0
+        return z
 
     def draw(self, rng: np.random.Generator, size: int) -> np.ndarray:
         """``size`` latents from ``p_z``, a (size, n) float32 array (a fresh copy)."""
-        return self.latents[self.rows(rng.random(size))]
+        rows = self.rows(rng.random(size))
+        return self.decode(rows) if self.latents is None else self.latents[rows]

@@ -108,6 +108,20 @@ def test_latent_table_row_frequencies(p):
                                                                    if p > 0 else 2)
 
 
+def test_latent_table_decodes_rows_when_too_large_to_build(monkeypatch):
+    table = LatentTable(5, 0.6, (0.1, 0.5))
+    np.testing.assert_array_equal(table.decode(np.arange(table.n_rows)), table.latents)
+    monkeypatch.setattr(LatentTable, "MAX_FLOATS", 0)
+    large = LatentTable(5, 0.6, (0.1, 0.5))
+    assert large.latents is None  # not built: every draw decodes its rows
+    np.testing.assert_array_equal(large.draw(np.random.default_rng(2), 1000),
+                                  table.draw(np.random.default_rng(2), 1000))
+    many = LatentTable(300, 0.5)  # 80 M floats as a table
+    z = many.draw(np.random.default_rng(0), 4000)
+    check_latent(z, 300)
+    assert 0.45 < np.mean(z.max(axis=1) < 1) < 0.55
+
+
 def test_latent_table_bad_arguments():
     for args in [(1, 0.5), (4, 1.5), (4, -0.1)]:
         with pytest.raises(ValueError, match="n|p_transition"):
