@@ -43,7 +43,7 @@ class Recipe:
 # HalfCheetah's fixed entropy coefficient and budget per algorithm (its recipe's comment says
 # why)
 _HC_ENT_COEF = {"lts": "0.05", "diayn": "0.1"}
-_HC_STEPS = {"lts": 600_000, "diayn": 400_000}
+_HC_STEPS = {"lts": 600_000, "diayn": 300_000}
 # HalfCheetah's ``disc_still``: a step that moves the forward velocity by less than this share of
 # its warmup std is still (both algorithms)
 _HC_STILL = 0.1
@@ -148,7 +148,12 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # 0.28 / 0.27 (over the bar either way): four misses of the bar over the seeds against
     # seven, docs/results.md round 15.
     # on one core of round 6-15's machine beside another training, 400k steps took 15-22
-    # minutes (by what else ran), 600k 16-17 minutes (round 15): over the ten-minute budget
+    # minutes (by what else ran), 600k 16-17 minutes (round 15): over the ten-minute budget.
+    # DIAYN trains 300k steps (round 18): every seed meets the whole DIAYN bar as at 400k
+    # (held-out accuracy 1.00 / 0.98 / 1.00, purity 1.00, every primitive moving, x-velocity
+    # std 0.17 and up, spread 1.8 / 2.1 / 1.3 m/s) in 516 / 516 / 502 s on round 17-18's
+    # machine (seeds 0 and 1 two at a time, seed 2 alone): inside the ten-minute budget, where
+    # 400k took 12 minutes there beside another training
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": _HC_STEPS[algorithm], "ent_coef": _HC_ENT_COEF[algorithm],
          "disc_dims": (8,), "disc_norm": "warmup", "deterministic_envs": 2,
