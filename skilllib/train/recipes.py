@@ -141,8 +141,8 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # DIAYN takes the same still threshold: held-out accuracy 1.00 / 1.00 / 1.00 against 0.97 /
     # 0.99 / 0.87, every primitive moves (x-velocity std 0.19 and up, spread 1.3-2.3 m/s): all
     # three seeds meet the whole DIAYN bar, docs/results.md round 14.
-    # LTS trains 600k steps, DIAYN 400k: at 600k LTS's held-out accuracy is 0.96 / 0.98 / 0.96
-    # against 400k's 1.00 / 0.90 / 0.93 (seeds 0 / 1 / 2), every seed at that bar, every
+    # LTS trains 600k steps (DIAYN then 400k): at 600k LTS's held-out accuracy is 0.96 / 0.98 /
+    # 0.96 against 400k's 1.00 / 0.90 / 0.93 (seeds 0 / 1 / 2), every seed at that bar, every
     # primitive moving (x-velocity std 0.38 and up, spread 2.7-4.7 m/s), calibration 0.10 /
     # 0.10 / 0.14 against 0.12 / 0.09 / 0.11, largest jumps 0.34 / 0.38 / 0.52 against 0.47 /
     # 0.28 / 0.27 (over the bar either way): four misses of the bar over the seeds against
