@@ -103,13 +103,12 @@ class SkillReplayBuffer(ReplayBuffer):
         earlier = self.observations[(batch_inds - back) % self.buffer_size, env_indices, :]
         return self._normalize_obs(earlier, env), valid
 
-    def _rows(self, name: str, rows: np.ndarray) -> np.ndarray:
-        """Rows ``rows`` of the (buffer_size * n_envs, ...) view of the array ``name``: the same
+    def _rows(self, array: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Rows ``rows`` of the (buffer_size * n_envs, ...) view of a buffer ``array``: the same
         values as indexing it by (batch index, env index), a fresh copy, and several times
         faster (one ``take`` of whole rows instead of fancy indexing over two axes)."""
-        array = getattr(self, name)
         if not array.flags.c_contiguous:  # a reshape would copy the whole buffer
-            return array[rows // self.n_envs, rows % self.n_envs]
+            return array[np.divmod(rows, self.n_envs)]
         return array.reshape(-1, *array.shape[2:]).take(rows, axis=0)
 
     def _get_samples(self, batch_inds: np.ndarray, env=None) -> ReplayBufferSamples:
@@ -122,15 +121,15 @@ class SkillReplayBuffer(ReplayBuffer):
                                           env)
         rows = batch_inds * self.n_envs + env_indices
         # copies (take): relabelling these rows leaves the buffer as it is
-        obs = self._normalize_obs(self._rows("observations", rows), env)
-        next_obs = self._normalize_obs(self._rows("next_observations", rows), env)
+        obs = self._normalize_obs(self._rows(self.observations, rows), env)
+        next_obs = self._normalize_obs(self._rows(self.next_observations, rows), env)
         collected = self.batch_hook.relabel(obs, next_obs)
-        dones = self._rows("dones", rows) * (1 - self._rows("timeouts", rows))
+        dones = self._rows(self.dones, rows) * (1 - self._rows(self.timeouts, rows))
         # every array here is a fresh copy: shared with torch, not copied again
         batch = ReplayBufferSamples(
             *(torch.from_numpy(a) for a in (
-                obs, self._rows("actions", rows), next_obs, dones.reshape(-1, 1),
-                self._rows("rewards", rows).reshape(-1, 1))), None)
+                obs, self._rows(self.actions, rows), next_obs, dones.reshape(-1, 1),
+                self._rows(self.rewards, rows).reshape(-1, 1))), None)
         return self.batch_hook(batch, collected, earlier)
 
 
