@@ -262,6 +262,43 @@ def test_input_noise_must_be_a_finite_non_negative_number():
             _objective(input_noise=bad)
 
 
+def test_mixup_steps_on_mixed_rows_and_leaves_reward_and_metrics_on_the_sampled_ones():
+    batch = _batch(256, _one_hot(256))
+    plain = _objective(relabel_fraction=0.0)
+    mixed = _objective(relabel_fraction=0.0, mixup=0.4)
+    state, z = plain.split(batch.next_observations)
+    # the mixed rows by hand, from the objective's own generator (what checkpoints keep)
+    rng = np.random.default_rng([3, 0x0B1])
+    rng.random(256)  # relabel's draw of which rows to relabel comes first
+    lam = torch.from_numpy(rng.beta(0.4, 0.4, size=(256, 1)).astype(np.float32))
+    other = torch.from_numpy(rng.permutation(256))
+    mixed_state = lam * state + (1 - lam) * state[other]
+    mixed_z = lam * z + (1 - lam) * z[other]
+    np.testing.assert_allclose(mixed_z.sum(dim=1).numpy(), 1.0, rtol=1e-6)  # on the simplex
+    assert 0 < float(((mixed_z > 0) & (mixed_z < 1)).any(dim=1).float().mean()) < 1
+    expected = _expected_step(plain.discriminator, 5e-4, mixed_state, mixed_z)
+    # the reward is the discriminator's before the step, on the rows as sampled
+    expected_reward = REWARDS["kl"](plain.discriminator(state).detach(), z, 1.0).reshape(-1, 1)
+    out = mixed.apply(batch)
+    torch.testing.assert_close(out.rewards, expected_reward)
+    for key, value in mixed.discriminator.state_dict().items():
+        torch.testing.assert_close(value, expected[key], atol=1e-6, rtol=1e-5)
+    plain.apply(batch)
+    # the accuracy is of the sampled one-hot rows (the same before the step either way)
+    assert (mixed.flush_metrics()["train/discriminator_accuracy"]
+            == plain.flush_metrics()["train/discriminator_accuracy"])
+    assert not all(torch.equal(a, b) for a, b in zip(mixed.discriminator.parameters(),
+                                                     plain.discriminator.parameters()))
+
+
+def test_mixup_must_be_a_finite_non_negative_number_without_primitive_only():
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="mixup"):
+            _objective(mixup=bad)
+    with pytest.raises(ValueError, match="primitive_only"):
+        _objective(mixup=0.4, primitive_only=True)
+
+
 def test_still_transitions_teach_the_uniform_posterior_and_pay_a_uniform_posteriors_reward():
     rows = 256
     z = _one_hot(rows)

@@ -162,7 +162,8 @@ def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
     ("disc_still", float("nan"), "disc_still"), ("disc_still_penalty", -1.0, "disc_still_penalty"),
     ("disc_still_steps", 0, "disc_still_steps"), ("disc_still_steps", 1.5, "disc_still_steps"),
     ("deterministic_envs", 2, "deterministic_envs"), ("deterministic_envs", -1, "deterministic_envs"),
-    ("deterministic_envs", True, "deterministic_envs"),
+    ("deterministic_envs", True, "deterministic_envs"), ("disc_mixup", -0.2, "disc_mixup"),
+    ("disc_mixup", float("inf"), "disc_mixup"),
 ])
 def test_bad_new_config_fields(tiny, field, value, needle):
     with pytest.raises(ValueError, match=needle):
@@ -194,6 +195,16 @@ def _resumes_exactly_and_changes_training(tiny, tmp_path, **option) -> SkillTrai
 
 def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tmp_path):
     _resumes_exactly_and_changes_training(tiny, tmp_path, disc_noise=0.3)
+
+
+def test_discriminator_mixup_resumes_exactly_and_changes_training(tiny, tmp_path):
+    resumed = _resumes_exactly_and_changes_training(tiny, tmp_path, disc_mixup=0.4)
+    assert resumed.objective.mixup == 0.4
+
+
+def test_disc_mixup_with_primitive_only_is_refused(tiny):
+    with pytest.raises(ValueError, match="disc_primitive_only"):
+        tiny(disc_mixup=0.4, disc_primitive_only=True)
 
 
 def test_training_without_tensorboard_leaves_no_sb3_folder_in_tmp(tiny, tmp_path, monkeypatch):

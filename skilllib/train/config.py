@@ -67,6 +67,12 @@ class SkillConfig:
     """std of Gaussian noise added to the discriminator's (normalised) input in training, in its
     update and in the reward, never in an exported graph: states closer than about this far
     cannot be told apart, so the skills must spread further (0: none, the paper)"""
+    disc_mixup: float = 0.0
+    """mixup on the discriminator's update: it learns from convex combinations
+    ``λ s'_a + (1 - λ) s'_b`` of two rows of the batch, labelled ``λ z_a + (1 - λ) z_b``, with
+    ``λ ~ Beta(c, c)`` for this concentration c (Zhang et al. 2018): the posterior between two
+    skills' states is their mix, what a transitional latent is paid for (a stated deviation from
+    the paper; 0: off, the paper)"""
     disc_still: float = 0.0
     """a transition whose discriminator input (normalised, the dims it sees) changes by less than
     this in every dim carries no skill: the discriminator learns the uniform posterior there and
@@ -159,6 +165,12 @@ class SkillConfig:
             raise ValueError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
         if not (self.disc_noise >= 0 and math.isfinite(self.disc_noise)):
             raise ValueError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
+        if not (self.disc_mixup >= 0 and math.isfinite(self.disc_mixup)):
+            raise ValueError(f"disc_mixup must be a finite number >= 0 (a Beta concentration; "
+                             f"0: off), got {self.disc_mixup!r}")
+        if self.disc_mixup and self.disc_primitive_only:
+            raise ValueError(f"disc_mixup {self.disc_mixup!r} needs disc_primitive_only false "
+                             f"(mixed rows are not primitive ones)")
         if not (self.disc_still >= 0 and math.isfinite(self.disc_still)):
             raise ValueError(f"disc_still must be a finite number >= 0, got {self.disc_still!r}")
         if isinstance(self.disc_still_steps, bool) or int(self.disc_still_steps) != (

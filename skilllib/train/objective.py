@@ -9,7 +9,11 @@ recomputes the intrinsic reward from the discriminator as it stands when the bat
 discriminator's forward on the batch's next states serves both its update and the reward
 (relabelling changes z, not s'); its gradient is written out (:mod:`skilllib.train.grads`).
 With ``input_noise`` that forward sees the normalised states plus Gaussian noise (training
-only: the module itself, what export traces, never adds it). With ``still_below`` a transition
+only: the module itself, what export traces, never adds it). With ``mixup`` c the discriminator
+learns from convex combinations ``λ s'_a + (1 - λ) s'_b`` of the batch's rows labelled
+``λ z_a + (1 - λ) z_b``, ``λ ~ Beta(c, c)`` (mixup, Zhang et al. 2018; its metrics stay those
+of the rows as sampled): the posterior between two skills' states is their mix, what a
+transitional latent is paid for (a stated deviation from the paper). With ``still_below`` a transition
 whose discriminator input changes by less than that in every dim (s -> s', normalised) carries
 no skill: the discriminator's target there is the uniform posterior and the reward is that of a
 uniform posterior, so holding still pays what an uninformative state pays, less
@@ -160,6 +164,7 @@ class SkillObjective:
         reward_shift: float = 0.0,
         input_noise: float = 0.0,
         reward_scale: float = 1.0,
+        mixup: float = 0.0,
         still_below: float = 0.0,
         still_penalty: float = 0.0,
         still_steps: int = 1,
@@ -173,6 +178,13 @@ class SkillObjective:
         self.input_noise = float(input_noise)
         if not (self.input_noise >= 0 and np.isfinite(self.input_noise)):
             raise ValueError(f"input_noise must be a finite number >= 0, got {input_noise!r}")
+        # mixup's Beta concentration (0: off)
+        self.mixup = float(mixup)
+        if not (self.mixup >= 0 and np.isfinite(self.mixup)):
+            raise ValueError(f"mixup must be a finite number >= 0, got {mixup!r}")
+        if self.mixup and primitive_only:
+            raise ValueError(f"mixup {mixup!r} needs primitive_only False (mixed rows are not "
+                             f"primitive ones)")
         # a transition that moves the discriminator's input less than this in every dim is still
         self.still_below = float(still_below)
         if not (self.still_below >= 0 and np.isfinite(self.still_below)):
@@ -295,9 +307,21 @@ class SkillObjective:
             return z
         return torch.where(still[:, None], 1.0 / self.n_skills, z)
 
+    def mix(self, state: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mixup's rows: ``λ s_a + (1 - λ) s_b`` and ``λ z_a + (1 - λ) z_b`` for every row a, b a
+        random other row of the batch (a permutation), ``λ ~ Beta(mixup, mixup)`` per row. The
+        discriminator's input map is affine (chosen dims, shift, scale), so mixing raw states
+        mixes what it sees."""
+        rows = len(z)
+        lam = torch.from_numpy(self.rng.beta(self.mixup, self.mixup, size=(rows, 1))
+                               .astype(np.float32))
+        other = torch.from_numpy(self.rng.permutation(rows))
+        return torch.lerp(state[other], state, lam), torch.lerp(z[other], z, lam)
+
     @graph_free
     def update_discriminator(self, state: torch.Tensor, z: torch.Tensor, forward=None) -> None:
-        """One Adam step of the soft-label cross-entropy ``-E[Σ z log q(ω|s')]`` on ``(s', z)``.
+        """One Adam step of the soft-label cross-entropy ``-E[Σ z log q(ω|s')]`` on ``(s', z)``
+        (with ``mixup``, on :meth:`mix`'s rows of them; the metrics are of ``(s', z)``).
 
         ``forward`` may pass :meth:`_forward`'s output on ``state``, already computed.
         """
@@ -314,6 +338,9 @@ class SkillObjective:
                 self._add(key, value[0])
         else:
             self._defer(_discriminator_metrics, log_q, logits, z)
+        if self.mixup:
+            state, z = self.mix(state, z)
+            log_q, logits, inputs = self._forward(state)
         rows = len(z)
         # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z, and Σz = 1 (latents
         # lie on the simplex), per row / rows

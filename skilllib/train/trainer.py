@@ -150,6 +150,7 @@ class SkillTrainer:
             reward_shift=config.reward_shift,
             reward_scale=config.reward_scale,
             input_noise=config.disc_noise,
+            mixup=config.disc_mixup,
             still_below=config.disc_still,
             still_penalty=config.disc_still_penalty,
             still_steps=config.disc_still_steps,
