@@ -13,11 +13,11 @@ only: the module itself, what export traces, never adds it). With ``mixup`` c th
 learns from convex combinations ``λ s'_a + (1 - λ) s'_b`` of the batch's rows labelled
 ``λ z_a + (1 - λ) z_b``, ``λ ~ Beta(c, c)`` (mixup, Zhang et al. 2018; its metrics stay those
 of the rows as sampled): the posterior between two skills' states is their mix, what a
-transitional latent is paid for (a stated deviation from the paper). With ``still_below`` a transition
-whose discriminator input changes by less than that in every dim (s -> s', normalised) carries
-no skill: the discriminator's target there is the uniform posterior and the reward is that of a
-uniform posterior, so holding still pays what an uninformative state pays, less
-``still_penalty`` (a stated deviation from the paper, against static skills); with
+transitional latent is paid for (a stated deviation from the paper). With ``still_below`` a
+transition whose discriminator input changes by less than that in every dim (s -> s',
+normalised) carries no skill: the discriminator's target there is the uniform posterior and the
+reward is that of a uniform posterior, so holding still pays what an uninformative state pays,
+less ``still_penalty`` (a stated deviation from the paper, against static skills); with
 ``still_steps`` k the change is measured over k transitions of the same episode (s_{t-k+1} ->
 s'), for envs whose states change little in one step.
 """
@@ -308,8 +308,8 @@ class SkillObjective:
         return torch.where(still[:, None], 1.0 / self.n_skills, z)
 
     def mix(self, state: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mixup's rows: ``λ s_a + (1 - λ) s_b`` and ``λ z_a + (1 - λ) z_b`` for every row a, b a
-        random other row of the batch (a permutation), ``λ ~ Beta(mixup, mixup)`` per row. The
+        """Mixup's rows: ``λ s_a + (1 - λ) s_b`` and ``λ z_a + (1 - λ) z_b`` for every row a and
+        b = π(a), π a random permutation of the batch, ``λ ~ Beta(mixup, mixup)`` per row. The
         discriminator's input map is affine (chosen dims, shift, scale), so mixing raw states
         mixes what it sees."""
         rows = len(z)
