@@ -10,7 +10,10 @@ jump, the posterior mass on neither primitive of the pair at each step (``other`
 the largest jump is where the path runs through a third primitive's states (``crossing``), and
 each primitive's mean judge features over the manifest's references (which primitive spins,
 parks or runs). ``jumps_over_bar`` counts the pairs whose largest jump is over LTS's bar
-(0.2) and how many of those are crossings. Reads the ONNX library only.
+(0.2) and how many of those are crossings; ``non_crossing`` is the mean calibration error and
+largest jump over the pairs whose largest jump is no crossing (``skilllib.quality.non_crossing``:
+how smooth the transitions are where a path need not run through another primitive). Reads the
+ONNX library only.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from shipped_table import JUMP_BAR  # LTS's largest-jump bar (issue 12), defined
 
 from evaluation.library_quality import episode_horizon
 from skilllib import PRETRAINED_ROOT, SkillLibrary
-from skilllib.quality import transition_quality
+from skilllib.quality import non_crossing, transition_quality
 
 
 def pairs_of(skills) -> dict:
@@ -42,6 +45,8 @@ def pairs_of(skills) -> dict:
         "jumps_over_bar": {"pairs": sum(v["largest_jump"] > JUMP_BAR for v in pairs),
                            "at_crossing": sum(v["largest_jump"] > JUMP_BAR and v["crossing"]
                                               for v in pairs)},
+        "non_crossing": {key: round(value, 4) if isinstance(value, float) else value
+                         for key, value in non_crossing(found["pairs"]).items()},
         "pairs": {pair: {"shares": [round(x, 3) for x in v["shares"]],
                          "other": [round(x, 3) for x in v["other_mass"]],
                          "calibration_error": round(v["calibration_error"], 4),

@@ -24,8 +24,8 @@ import numpy as np
 from skilllib.latents import path
 from skilllib.rollout import rollout_latents
 
-__all__ = ["CROSSING_MASS", "pair_figures", "primitive_accuracy", "share_metrics",
-           "transition_quality"]
+__all__ = ["CROSSING_MASS", "non_crossing", "pair_figures", "primitive_accuracy",
+           "share_metrics", "transition_quality"]
 
 CROSSING_MASS = 0.5  # a path step where more posterior than this is on a third primitive
 
@@ -84,6 +84,20 @@ def pair_figures(posteriors, i: int, j: int) -> dict:
     step = metrics["largest_jump_step"]
     return {"shares": shares, **metrics, "other_mass": other,
             "crossing": bool(max(other[step], other[step + 1]) > CROSSING_MASS)}
+
+
+def non_crossing(pairs: dict) -> dict:
+    """The mean calibration error and largest jump over the pairs of ``pairs`` (a
+    :func:`transition_quality` ``"pairs"`` dict) whose largest jump is no crossing of a third
+    primitive's states, and how many there are: how smooth the transitions are where the path
+    does not have to run through another primitive (both figures ``None`` when every pair's
+    jump is a crossing). A diagnostic beside the figures of every pair, not a replacement."""
+    kept = [v for v in pairs.values() if not v["crossing"]]
+    if not kept:
+        return {"pairs": 0, "calibration_error": None, "largest_jump": None}
+    return {"pairs": len(kept),
+            "calibration_error": float(np.mean([v["calibration_error"] for v in kept])),
+            "largest_jump": float(np.mean([v["largest_jump"] for v in kept]))}
 
 
 def transition_quality(

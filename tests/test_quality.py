@@ -5,6 +5,7 @@ import pytest
 
 from skilllib.quality import (
     CROSSING_MASS,
+    non_crossing,
     pair_figures,
     primitive_accuracy,
     share_metrics,
@@ -71,3 +72,16 @@ def test_pair_figures_find_a_jump_through_a_third_primitive():
                           0, 1)
     assert direct["largest_jump_step"] == 1 and not direct["crossing"]
     assert max(direct["other_mass"]) < CROSSING_MASS
+
+
+def test_non_crossing_averages_only_the_pairs_that_cross_no_third_primitive():
+    pairs = {"0-1": {"calibration_error": 0.1, "largest_jump": 0.2, "crossing": False},
+             "0-2": {"calibration_error": 0.5, "largest_jump": 0.9, "crossing": True},
+             "1-2": {"calibration_error": 0.3, "largest_jump": 0.4, "crossing": False}}
+    found = non_crossing(pairs)
+    assert found["pairs"] == 2
+    assert found["calibration_error"] == pytest.approx(0.2)
+    assert found["largest_jump"] == pytest.approx(0.3)
+    every_one_crosses = {k: {**v, "crossing": True} for k, v in pairs.items()}
+    assert non_crossing(every_one_crosses) == {"pairs": 0, "calibration_error": None,
+                                               "largest_jump": None}
