@@ -95,9 +95,13 @@ def non_crossing(pairs: dict) -> dict:
     kept = [v for v in pairs.values() if not v["crossing"]]
     if not kept:
         return {"pairs": 0, "calibration_error": None, "largest_jump": None}
-    return {"pairs": len(kept),
-            "calibration_error": float(np.mean([v["calibration_error"] for v in kept])),
-            "largest_jump": float(np.mean([v["largest_jump"] for v in kept]))}
+    return {"pairs": len(kept), **_means(kept)}
+
+
+def _means(pairs: list[dict]) -> dict:
+    """The mean calibration error and mean largest jump of these pairs' figures."""
+    return {key: float(np.mean([v[key] for v in pairs]))
+            for key in ("calibration_error", "largest_jump")}
 
 
 def transition_quality(
@@ -124,8 +128,4 @@ def transition_quality(
         posteriors = [np.exp(discriminate(rollouts.states(p * (K + 1) + k, burn_in)))
                       for k in range(K + 1)]
         out[f"{i}-{j}"] = pair_figures(posteriors, i, j)
-    return {
-        "pairs": out,
-        "calibration_error": float(np.mean([v["calibration_error"] for v in out.values()])),
-        "largest_jump": float(np.mean([v["largest_jump"] for v in out.values()])),
-    }
+    return {"pairs": out, **_means(list(out.values()))}
