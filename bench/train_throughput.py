@@ -33,7 +33,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from skilllib.seeding import seed_everything
 from skilllib.train.config import SkillConfig
-from skilllib.train.discrete_sac import DiscreteSAC, FastDiscreteSAC
+from skilllib.train.discrete_sac import DiscreteSAC
+from skilllib.train.fast.discrete_sac import FastDiscreteSAC
 from skilllib.train.trainer import SkillTrainer, make_skill_vec_env
 
 

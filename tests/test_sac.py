@@ -12,22 +12,19 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 
 from skilllib.train.config import SkillConfig
-from skilllib.train.discrete_sac import DiscreteSAC, FastDiscreteSAC
-from skilllib.train.grads import (
+from skilllib.train.discrete_sac import DiscreteSAC
+from skilllib.train.fast.actor import sample_squashed
+from skilllib.train.fast.adam import FusedAdamStep
+from skilllib.train.fast.discrete_sac import FastDiscreteSAC
+from skilllib.train.fast.glue import uniform_box, warmup_actions
+from skilllib.train.fast.passes import (
     bind,
     linear_stack_backward,
     linear_stack_forward,
     stacked_backward,
     stacked_forward,
 )
-from skilllib.train.optim import FusedAdamStep
-from skilllib.train.sac import (
-    FastSAC,
-    same_start,
-    sample_squashed,
-    uniform_box,
-    warmup_actions,
-)
+from skilllib.train.fast.sac import FastSAC, same_start
 from skilllib.train.trainer import make_skill_vec_env
 
 B = 256  # a multiple of 16: SB3's two noise draws and FastSAC's one give the same numbers
@@ -75,8 +72,8 @@ def test_fast_sac_equals_sb3_sac_step_for_step(env, hidden, ent_coef):
         model.train(3, B)
     assert _max_diff(reference.actor.parameters(), fast.actor.parameters()) < 1e-5
     expected = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
-    expected.critic.load_from_sb3(reference.critic)
-    expected.critic_target.load_from_sb3(reference.critic_target)
+    expected.critic.load_from(reference.critic)
+    expected.critic_target.load_from(reference.critic_target)
     assert _max_diff(expected.critic.parameters(), fast.critic.parameters()) < 1e-5
     assert _max_diff(expected.critic_target.parameters(), fast.critic_target.parameters()) < 1e-5
     if ent_coef == "auto":

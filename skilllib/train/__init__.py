@@ -1,5 +1,6 @@
 """The torch training stack: config and recipes, rewards, discriminator, skill objective, SAC
-(FastSAC, DiscreteSAC, FastDiscreteSAC), checkpoints, the trainer and parallel seeds.
+(the reference ``ReferenceSAC`` and ``DiscreteSAC``; their fast twins ``FastSAC`` and
+``FastDiscreteSAC`` in :mod:`skilllib.train.fast`), checkpoints, the trainer and parallel seeds.
 
 ``import skilllib`` never loads this package. Its names are imported on first use, so
 ``skilllib.train.config`` (the command line's ``--help``) does not pull in torch:
@@ -17,6 +18,7 @@ __all__ = [
     "Discriminator",
     "FastDiscreteSAC",
     "FastSAC",
+    "ReferenceSAC",
     "SkillConfig",
     "SkillObjective",
     "SkillReplayBuffer",
@@ -27,9 +29,10 @@ __all__ = [
 
 _WHERE = {
     "DiscreteSAC": "discrete_sac",
-    "FastDiscreteSAC": "discrete_sac",
+    "FastDiscreteSAC": "fast.discrete_sac",
     "Discriminator": "discriminator",
-    "FastSAC": "sac",
+    "FastSAC": "fast.sac",
+    "ReferenceSAC": "sac",
     "SkillConfig": "config",
     "SkillObjective": "objective",
     "SkillReplayBuffer": "objective",

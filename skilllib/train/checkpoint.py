@@ -34,6 +34,7 @@ class Checkpointable(Protocol):
 
     model: OffPolicyAlgorithm
     env: DummyVecEnv
+    sac_impl: str
     discriminator: torch.nn.Module
     objective: Any
     timing: dict[str, float]
@@ -155,6 +156,7 @@ def save_checkpoint(trainer: Checkpointable, folder: Path) -> None:
         "envs": [_env_state(env) for env in trainer.env.envs],
         "metric_totals": trainer.objective.totals.state(),
         "timing": trainer.timing,
+        "sac_impl": trainer.sac_impl,
     }
     (tmp / "state.json").write_text(json.dumps(state))
     old = folder.with_name(folder.name + ".old")
@@ -172,6 +174,12 @@ def load_checkpoint(trainer: Checkpointable, folder: Path) -> None:
         if not (folder / name).is_file():
             raise FileNotFoundError(f"checkpoint {folder} has no {name}")
     model = trainer.model
+    state = json.loads((folder / "state.json").read_text())
+    saved_impl = state.get("sac_impl", "fast")  # checkpoints before sac_impl were all fast
+    if saved_impl != trainer.sac_impl:
+        raise ValueError(f"checkpoint {folder} was written by the {saved_impl} SAC, this trainer "
+                         f"runs the {trainer.sac_impl} one (their critics' weights differ); "
+                         f"resume with sac_impl={saved_impl!r}")
     tensors = torch.load(folder / "model.pt", weights_only=True)
     model.policy.load_state_dict(tensors["policy"])
     model.actor.optimizer.load_state_dict(tensors["actor_optimizer"])
@@ -183,7 +191,6 @@ def load_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     trainer.discriminator.load_state_dict(tensors["discriminator"])
     trainer.objective.optimizer.load_state_dict(tensors["discriminator_optimizer"])
 
-    state = json.loads((folder / "state.json").read_text())
     buffer = model.replay_buffer
     with np.load(folder / "buffer.npz", allow_pickle=False) as arrays:
         for name in _BUFFER_FIELDS:

@@ -17,6 +17,7 @@ from skilllib.train.rewards import REWARDS
 __all__ = ["ALGORITHMS", "CONFIG_FILE", "SkillConfig", "field_docs"]
 
 ALGORITHMS = ("lts", "diayn")
+SAC_IMPLS = ("auto", "fast", "reference")  # SkillConfig.sac_impl
 DISC_NORMS = ("none", "bounds", "warmup")
 CONFIG_FILE = "config.json"  # a run folder's config
 
@@ -129,6 +130,9 @@ class SkillConfig:
     """save a resumable checkpoint every this many env steps (0: only at the end)"""
     tensorboard: bool = True
     """write TensorBoard logs under the run folder"""
+    sac_impl: str = "auto"
+    """SAC update: fast (hand-written gradients, fused Adam), reference (SB3's own SAC, the plain
+    discrete SAC) or auto (fast when its torch kernels exist and agree, else reference)"""
 
     def __post_init__(self) -> None:
         if self.env not in ENVS:
@@ -141,6 +145,8 @@ class SkillConfig:
         object.__setattr__(self, "disc_dims", tuple(int(d) for d in self.disc_dims))
         if any(d < 0 for d in self.disc_dims) or len(set(self.disc_dims)) != len(self.disc_dims):
             raise ValueError(f"disc_dims must be distinct dims >= 0, got {list(self.disc_dims)}")
+        if self.sac_impl not in SAC_IMPLS:
+            raise ValueError(f"unknown sac_impl {self.sac_impl!r}; known: {', '.join(SAC_IMPLS)}")
         if self.disc_norm not in DISC_NORMS:
             raise ValueError(f"unknown disc_norm {self.disc_norm!r}; known: "
                              f"{', '.join(DISC_NORMS)}")

@@ -7,7 +7,8 @@ discriminator on the latents the batch was collected with (never relabelled ones
 recomputes the intrinsic reward from the discriminator as it stands when the batch is sampled
 (stored rewards would go stale as q_φ learns), with the relabelled latents. The
 discriminator's forward on the batch's next states serves both its update and the reward
-(relabelling changes z, not s'); its gradient is written out (:mod:`skilllib.train.grads`).
+(relabelling changes z, not s'); its gradient is written out (:mod:`skilllib.train.fast.passes`)
+unless ``fast`` is False (autograd and ``torch.optim.Adam``, the reference path).
 With ``input_noise`` that forward sees the normalised states plus Gaussian noise (training
 only: the module itself, what export traces, never adds it). With ``mixup`` c the discriminator
 learns from convex combinations ``λ s'_a + (1 - λ) s'_b`` of the batch's rows labelled
@@ -33,14 +34,14 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from skilllib.latents import LatentTable, validate_mixes
 from skilllib.train.discriminator import Discriminator
-from skilllib.train.grads import (
+from skilllib.train.fast.adam import FusedAdamStep
+from skilllib.train.fast.passes import (
     graph_free,
     linear_stack_backward,
     linear_stack_forward,
     linears,
 )
 from skilllib.train.metrics import MetricSums
-from skilllib.train.optim import FusedAdamStep
 from skilllib.train.rewards import REWARDS, lts_reward
 
 __all__ = ["SkillObjective", "SkillReplayBuffer"]
@@ -168,8 +169,11 @@ class SkillObjective:
         still_below: float = 0.0,
         still_penalty: float = 0.0,
         still_steps: int = 1,
+        fast: bool = True,
     ):
         self.discriminator = discriminator
+        # hand-written gradient and fused Adam step, or autograd and torch.optim (the reference)
+        self.fast = bool(fast)
         # normalise the discriminator's input by the states collected before learning starts
         self.fit_normalisation = bool(fit_normalisation)
         self.reward_shift = float(reward_shift)
@@ -202,8 +206,9 @@ class SkillObjective:
         if not (self.still_penalty >= 0 and np.isfinite(self.still_penalty)):
             raise ValueError(f"still_penalty must be a finite number >= 0, got "
                              f"{still_penalty!r}")
-        self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr, fused=True)
-        self._step = FusedAdamStep(self.optimizer)
+        self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr,
+                                          fused=self.fast)
+        self._step = FusedAdamStep(self.optimizer) if self.fast else None
         self._layers = linears(discriminator.net)
         self.buffer = buffer
         self.n_skills = int(n_skills)
@@ -341,6 +346,14 @@ class SkillObjective:
         if self.mixup:
             state, z = self.mix(state, z)
             log_q, logits, inputs = self._forward(state)
+        if not self.fast:
+            with torch.enable_grad():
+                loss = -(z * torch.log_softmax(self.discriminator.net(inputs[0]), dim=-1)).sum(
+                    dim=1).mean()
+                self.optimizer.zero_grad()
+                loss.backward()
+            self.optimizer.step()
+            return
         rows = len(z)
         # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z, and Σz = 1 (latents
         # lie on the simplex), per row / rows

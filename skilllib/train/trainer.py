@@ -24,13 +24,21 @@ from skilllib.envs import SkillObservationWrapper, env_info, make_env
 from skilllib.seeding import seed_everything
 from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
 from skilllib.train.config import CONFIG_FILE, SkillConfig
-from skilllib.train.discrete_sac import FastDiscreteSAC
+from skilllib.train.discrete_sac import DiscreteSAC
 from skilllib.train.discriminator import Discriminator
+from skilllib.train.fast import resolve_sac_impl
+from skilllib.train.fast.discrete_sac import FastDiscreteSAC
+from skilllib.train.fast.sac import FastSAC
 from skilllib.train.metrics import folderless_logger
 from skilllib.train.objective import SkillObjective, SkillReplayBuffer
-from skilllib.train.sac import FastSAC
+from skilllib.train.sac import ReferenceSAC
 
-__all__ = ["SkillTrainer", "SkillVecEnv", "bounds_normalisation", "make_skill_vec_env"]
+__all__ = ["SAC_CLASSES", "SkillTrainer", "SkillVecEnv", "bounds_normalisation",
+           "make_skill_vec_env"]
+
+#: (implementation, discrete action space) -> the SAC class the trainer runs
+SAC_CLASSES = {("fast", False): FastSAC, ("fast", True): FastDiscreteSAC,
+               ("reference", False): ReferenceSAC, ("reference", True): DiscreteSAC}
 
 CHECKPOINT_DIR = "checkpoint"
 METRICS_FILE = "metrics.json"
@@ -97,7 +105,9 @@ class SkillTrainer:
         self.env = make_skill_vec_env(config)
         self.obs_dim = int(self.env.observation_space.shape[0]) - config.n_skills
         discrete = isinstance(self.env.action_space, spaces.Discrete)
-        algo_cls = FastDiscreteSAC if discrete else FastSAC
+        #: the SAC implementation this trainer runs: "fast" or "reference" (``sac_impl`` resolved)
+        self.sac_impl = resolve_sac_impl(config.sac_impl)
+        algo_cls = SAC_CLASSES[self.sac_impl, discrete]
         extra = {"target_entropy_ratio": config.target_entropy_ratio} if discrete else {}
         tb = None
         if self.run_dir is not None and config.tensorboard:
@@ -154,6 +164,7 @@ class SkillTrainer:
             still_below=config.disc_still,
             still_penalty=config.disc_still_penalty,
             still_steps=config.disc_still_steps,
+            fast=self.sac_impl == "fast",
         )
         self.model.replay_buffer.batch_hook = self.objective
         if tb is None:

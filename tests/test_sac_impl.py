@@ -1,0 +1,175 @@
+"""The two SAC implementations: the fast path checked independently, the reference trainable,
+and ``sac_impl="auto"`` falling back when the fast kernels are missing."""
+
+import warnings
+
+import pytest
+import torch
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from torch import nn
+
+import skilllib.train.fast as fast_path
+from skilllib.train.config import SkillConfig
+from skilllib.train.discrete_sac import DiscreteSAC
+from skilllib.train.fast.discrete_sac import FastDiscreteSAC
+from skilllib.train.fast.sac import FastSAC
+from skilllib.train.sac import ReferenceSAC
+from skilllib.train.trainer import SkillTrainer, make_skill_vec_env
+
+B = 64
+
+
+class _Fixed:
+    def __init__(self, batch):
+        self.batch = batch
+
+    def sample(self, *args, **kwargs):
+        return self.batch
+
+
+def _critic_nets(stacked) -> list[nn.Sequential]:
+    """Separate Q-networks (Linear-ReLU) with a stacked critic's weights."""
+    nets = []
+    for c in range(stacked.n_critics):
+        layers = []
+        for index, (w, b) in enumerate(zip(stacked.weights, stacked.biases)):
+            linear = nn.Linear(w.shape[1], w.shape[2])
+            with torch.no_grad():
+                linear.weight.copy_(w[c].T)
+                linear.bias.copy_(b[c, 0])
+            layers.append(linear)
+            if index < len(stacked.weights) - 1:
+                layers.append(nn.ReLU())
+        nets.append(nn.Sequential(*layers))
+    return nets
+
+
+def test_fast_discrete_sac_step_equals_one_written_here_with_autograd():
+    """Christodoulou's discrete SAC, one gradient step of each loss, from its equations."""
+    config = SkillConfig(env="cartpole", n_envs=1, tensorboard=False)
+    model = FastDiscreteSAC("MlpPolicy", make_skill_vec_env(config), batch_size=B,
+                            learning_starts=0, policy_kwargs={"net_arch": [32] * 3},
+                            device="cpu", seed=0)
+    actor = nn.Sequential(*[nn.Linear(m.in_features, m.out_features) if isinstance(m, nn.Linear)
+                            else nn.ReLU() for m in model.actor.logits_net])
+    actor.load_state_dict(model.actor.logits_net.state_dict())
+    critics, targets = _critic_nets(model.critic), _critic_nets(model.critic_target)
+    log_alpha = model.log_ent_coef.detach().clone().requires_grad_(True)
+    lr, gamma, tau, target_entropy = 3e-4, model.gamma, model.tau, model.target_entropy
+
+    g = torch.Generator().manual_seed(5)
+    obs_dim = model.observation_space.shape[0]
+    obs, next_obs = torch.randn(B, obs_dim, generator=g), torch.randn(B, obs_dim, generator=g)
+    actions = torch.randint(0, 2, (B, 1), generator=g)
+    dones = (torch.rand(B, 1, generator=g) < 0.1).float()
+    rewards = torch.randn(B, 1, generator=g)
+    model.replay_buffer = _Fixed(ReplayBufferSamples(obs, actions.float(), next_obs, dones,
+                                                     rewards, None))
+    model.set_logger(configure(None, []))
+    model.train(1, B)
+
+    # the entropy coefficient: raise α when H(π(·|s)) falls below the target
+    log_p = torch.log_softmax(actor(obs), dim=1)
+    entropy = -(log_p.exp() * log_p).sum(dim=1)
+    alpha = log_alpha.detach().exp()
+    alpha_opt = torch.optim.Adam([log_alpha], lr=lr)
+    (log_alpha * (entropy - target_entropy).detach()).mean().backward()
+    alpha_opt.step()
+    # the critics: soft Bellman target with the exact expectation over actions
+    with torch.no_grad():
+        next_log_p = torch.log_softmax(actor(next_obs), dim=1)
+        next_q = torch.min(torch.stack([t(next_obs) for t in targets]), dim=0).values
+        next_v = (next_log_p.exp() * (next_q - alpha * next_log_p)).sum(dim=1, keepdim=True)
+        y = rewards + (1 - dones) * gamma * next_v
+    critic_params = [p for net in critics for p in net.parameters()]
+    critic_opt = torch.optim.Adam(critic_params, lr=lr)
+    loss = 0.5 * sum(((q(obs).gather(1, actions) - y) ** 2).mean() for q in critics)
+    loss.backward()
+    critic_opt.step()
+    # the actor, against the critics as updated
+    with torch.no_grad():
+        min_q = torch.min(torch.stack([q(obs) for q in critics]), dim=0).values
+    actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
+    log_p = torch.log_softmax(actor(obs), dim=1)
+    (log_p.exp() * (alpha * log_p - min_q)).sum(dim=1).mean().backward()
+    actor_opt.step()
+    with torch.no_grad():
+        for t, q in zip(targets, critics):
+            for pt, pq in zip(t.parameters(), q.parameters()):
+                pt.lerp_(pq, tau)
+
+    def diff(a, b):
+        return max(float((x - y).detach().abs().max()) for x, y in zip(a, b))
+
+    assert diff(actor.parameters(), model.actor.logits_net.parameters()) < 1e-5
+    for mine, theirs in ((critics, model.critic), (targets, model.critic_target)):
+        rebuilt = _critic_nets(theirs)
+        for a, b in zip(mine, rebuilt):
+            assert diff(a.parameters(), b.parameters()) < 1e-5
+    assert abs(float(log_alpha) - float(model.log_ent_coef)) < 1e-6
+
+
+def test_the_fast_kernels_exist_and_agree_on_this_torch():
+    assert fast_path.kernels_ok() == (True, "")
+
+
+@pytest.mark.parametrize("env, fast_cls, reference_cls", [
+    ("pendulum", FastSAC, ReferenceSAC), ("cartpole", FastDiscreteSAC, DiscreteSAC)])
+@pytest.mark.parametrize("impl", ["fast", "reference"])
+def test_each_implementation_trains_a_skill_library(tiny, env, fast_cls, reference_cls, impl):
+    trainer = SkillTrainer(tiny(env=env, sac_impl=impl, deterministic_envs=1))
+    assert trainer.sac_impl == impl
+    assert type(trainer.model) is (fast_cls if impl == "fast" else reference_cls)
+    assert trainer.objective.fast is (impl == "fast")
+    before = [p.detach().clone() for p in trainer.model.policy.parameters()]
+    disc_before = [p.detach().clone() for p in trainer.discriminator.parameters()]
+    metrics = trainer.train()
+    assert trainer.num_timesteps == 300
+    # (300 - 100) / 2 envs gradient steps, each updating the discriminator once
+    assert trainer.objective.totals.counts["train/discriminator_loss"] == 100
+    assert 0.0 <= metrics["train/discriminator_accuracy"] <= 1.0
+    after = list(trainer.model.policy.parameters())
+    assert all(not torch.equal(a, b) for a, b in zip(before, after))
+    assert all(not torch.equal(a, b) for a, b in zip(disc_before,
+                                                     trainer.discriminator.parameters()))
+
+
+def test_reference_resumes_exactly(tiny, tmp_path):
+    config = tiny(sac_impl="reference", total_steps=200)
+    whole = SkillTrainer(config)
+    whole.train()
+    part = SkillTrainer(tiny(sac_impl="reference", total_steps=150), run_dir=tmp_path / "r")
+    part.train()
+    resumed = SkillTrainer.resume(tmp_path / "r", total_steps=200)
+    resumed.train()
+    for a, b in zip(whole.model.policy.parameters(), resumed.model.policy.parameters()):
+        assert torch.equal(a, b)
+
+
+def test_a_checkpoint_of_one_implementation_is_refused_by_the_other(tiny, tmp_path):
+    SkillTrainer(tiny(sac_impl="fast", total_steps=150), run_dir=tmp_path / "r").train()
+    config = (tmp_path / "r" / "config.json")
+    config.write_text(config.read_text().replace('"sac_impl": "fast"',
+                                                 '"sac_impl": "reference"'))
+    with pytest.raises(ValueError, match="written by the fast SAC"):
+        SkillTrainer.resume(tmp_path / "r")
+
+
+def test_auto_falls_back_to_the_reference_with_one_warning(tiny, monkeypatch):
+    monkeypatch.setattr(fast_path, "kernels_ok", lambda: (False, "no torch._fused_adam_"))
+    fast_path._warn_fallback.cache_clear()
+    with pytest.warns(RuntimeWarning, match="no torch._fused_adam_"):
+        trainer = SkillTrainer(tiny(sac_impl="auto"))
+    assert trainer.sac_impl == "reference" and type(trainer.model) is ReferenceSAC
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once: the second trainer warns no more
+        SkillTrainer(tiny(sac_impl="auto"))
+    with pytest.raises(RuntimeError, match="sac_impl 'fast' needs torch kernels"):
+        SkillTrainer(tiny(sac_impl="fast"))
+    fast_path._warn_fallback.cache_clear()
+
+
+def test_an_unknown_implementation_is_refused(tiny):
+    with pytest.raises(ValueError, match="unknown sac_impl 'jax'"):
+        tiny(sac_impl="jax")
