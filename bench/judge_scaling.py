@@ -17,6 +17,8 @@ import json
 import subprocess
 import sys
 
+from skilllib.cli.usage import report_errors
+
 CHILD = r"""
 import json, resource, sys, time
 import numpy as np
@@ -58,4 +60,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

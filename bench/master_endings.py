@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -26,6 +27,7 @@ from evaluation.master_quality import HELDOUT_SEED
 from evaluation.transition import TrialConfig, make_chunks, reference_segments, run_trial_chunk
 from meta.tasks import TransitionTask
 from skilllib import PRETRAINED_ROOT, SkillLibrary
+from skilllib.cli.usage import report_errors
 from skilllib.library_checks import parse_reference
 
 
@@ -88,4 +90,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -26,6 +27,7 @@ from evaluation.plots import master_curves
 from meta import TransitionTask
 from meta.train import train_meta
 from skilllib import PRETRAINED_ROOT, SkillLibrary
+from skilllib.cli.usage import report_errors
 from skilllib.store import parse_reference
 
 ALL = "ending:arrive,ending:free,episode:arrive,episode:free"
@@ -71,4 +73,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

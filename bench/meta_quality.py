@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
 from meta import TransitionTask
 from meta.train import train_meta
 from skilllib import SkillLibrary, pretrained
+from skilllib.cli.usage import report_errors
 
 
 def main() -> None:
@@ -66,4 +68,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

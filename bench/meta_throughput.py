@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import gymnasium as gym
@@ -25,6 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from meta import TransitionTask
 from meta.train import MetaConfig, build_pool, make_meta_vec_env
 from skilllib import pretrained
+from skilllib.cli.usage import report_errors
 from skilllib.envs import make_env
 
 
@@ -97,4 +99,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

@@ -19,6 +19,8 @@ import sys
 import tempfile
 import time
 
+from skilllib.cli.usage import report_errors
+
 
 def _wall(args: list[str]) -> float:
     start = time.perf_counter()
@@ -57,4 +59,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

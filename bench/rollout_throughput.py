@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 
@@ -22,6 +23,7 @@ import numpy as np
 
 from export import export_trainer
 from skilllib import SkillLibrary
+from skilllib.cli.usage import report_errors
 from skilllib.envs import make_env
 from skilllib.train.config import SkillConfig
 from skilllib.train.trainer import SkillTrainer
@@ -108,4 +110,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

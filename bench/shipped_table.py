@@ -21,10 +21,12 @@ With ``--curves ENV`` also draws the learning curves of that env's masters to ``
 from __future__ import annotations
 
 import argparse
+import sys
 
 from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.library_quality import STATIC_RULE
 from skilllib import PRETRAINED_ROOT, SkillLibrary
+from skilllib.cli.usage import report_errors
 
 CALIBRATION_BAR, JUMP_BAR = 0.1, 0.2  # LTS's smoothness bars (issue 12), per library or pair
 
@@ -169,4 +171,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

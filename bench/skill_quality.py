@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import torch
 
+from skilllib.cli.usage import report_errors
 from skilllib.quality import primitive_accuracy, transition_quality
 from skilllib.train.config import SkillConfig
 from skilllib.train.trainer import SkillTrainer
@@ -79,4 +81,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

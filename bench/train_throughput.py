@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import torch
@@ -31,6 +32,7 @@ from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from skilllib.cli.usage import report_errors
 from skilllib.seeding import seed_everything
 from skilllib.train.config import SkillConfig
 from skilllib.train.discrete_sac import DiscreteSAC
@@ -149,4 +151,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

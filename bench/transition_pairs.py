@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from shipped_table import JUMP_BAR  # LTS's largest-jump bar (issue 12), defined once
 
 from evaluation.library_quality import episode_horizon
 from skilllib import PRETRAINED_ROOT, SkillLibrary
+from skilllib.cli.usage import report_errors
 from skilllib.quality import non_crossing, transition_quality
 
 
@@ -76,4 +78,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(report_errors(main))

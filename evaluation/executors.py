@@ -7,6 +7,7 @@ tqdm bar (on stderr) that advances as chunks finish; None shows none.
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
@@ -15,9 +16,10 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from skilllib.errors import MissingDependencyError
 from skilllib.processes import die_with_parent
 
-__all__ = ["EXECUTORS", "run_chunks"]
+__all__ = ["EXECUTORS", "check_executor", "run_chunks"]
 
 EXECUTORS = ("serial", "process", "ray")
 
@@ -48,11 +50,7 @@ def _process(fn: Callable, chunks: Sequence[Any], workers: int | None, address: 
 
 def _ray(fn: Callable, chunks: Sequence[Any], workers: int | None, address: str | None,
          bar: tqdm) -> list[Any]:
-    try:
-        import ray
-    except ImportError:
-        raise RuntimeError("the ray executor needs the optional extra: pip install 'skilllib[ray]'"
-                           ) from None
+    import ray
     started_here = not ray.is_initialized()
     if started_here:
         options = {"address": address} if address else {"num_cpus": workers or os.cpu_count()}
@@ -74,12 +72,21 @@ def _ray(fn: Callable, chunks: Sequence[Any], workers: int | None, address: str 
 _RUNNERS = {"serial": _serial, "process": _process, "ray": _ray}
 
 
+def check_executor(executor: str) -> None:
+    """Refuse an unknown executor (ValueError) or one whose package is missing
+    (:class:`~skilllib.errors.MissingDependencyError`), before any work starts."""
+    if executor not in _RUNNERS:
+        raise ValueError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    if executor == "ray" and importlib.util.find_spec("ray") is None:
+        raise MissingDependencyError("--executor ray needs Ray, which is not installed: "
+                                     "pip install 'skilllib[ray]'")
+
+
 def run_chunks(fn: Callable, chunks: Sequence[Any], executor: str = "process",
                workers: int | None = None, address: str | None = None,
                progress: str | None = None) -> list[Any]:
     """``[fn(chunk) for chunk in chunks]`` on the chosen executor, in chunk order."""
-    if executor not in _RUNNERS:
-        raise ValueError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    check_executor(executor)
     if not chunks:
         return []
     with tqdm(total=len(chunks), desc=progress, unit="chunk", disable=progress is None,

@@ -20,6 +20,7 @@ from evaluation.evaluate import evaluate
 from evaluation.report import write_report
 from evaluation.transition import TrialConfig
 from skilllib.envs import ENVS
+from skilllib.errors import VersionNotFoundError
 from skilllib.store import SkillLibrary
 
 __all__ = ["FULL_BUDGET", "QUICK_BUDGET", "TABLE1_ENVS", "table1"]
@@ -52,7 +53,7 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
         if env not in ENVS:
             raise ValueError(f"unknown env {env!r}; known: {', '.join(ENVS)}")
     budget = QUICK_BUDGET if quick else FULL_BUDGET
-    n_trials = trials or budget["trials"]
+    n_trials = budget["trials"] if trials is None else trials
     if n_trials <= 0:
         raise ValueError(f"trials must be > 0, got {n_trials}")
     out = Path(out_dir)
@@ -62,6 +63,8 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
         source = pretrained()
     else:
         source = SkillLibrary(library_root, read_only=True)
+        if train_missing is None or Path(library_root).exists():
+            source.require_root()
     work = SkillLibrary(out / "library")
     config = TrialConfig(n_trials=n_trials, reference_episodes=budget["reference_episodes"],
                          seed=seed)
@@ -71,8 +74,10 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
         lib = source
         if not _present(source, env):
             if train_missing is None:
-                raise ValueError(f"{env}: the library {source.root} has no entries "
-                                 f"{', '.join(p.format(env=env) for p in ENTRIES.values())}")
+                raise VersionNotFoundError(
+                    f"{env}: the library {str(source.root)!r} has no entries "
+                    f"{', '.join(p.format(env=env) for p in ENTRIES.values())} (train them "
+                    f"with --train-missing)")
             train_missing(work, env, budget, seed, out / "runs")
             lib = work
             notes.append(

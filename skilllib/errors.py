@@ -6,8 +6,10 @@ __all__ = [
     "IntegrityError",
     "InvalidInputError",
     "InvalidNameError",
+    "LibraryNotFoundError",
     "LockTimeoutError",
     "ManifestError",
+    "MissingDependencyError",
     "ModelFormatError",
     "ReadOnlyLibraryError",
     "SkillLibraryError",
@@ -49,3 +51,11 @@ class LockTimeoutError(SkillLibraryError, TimeoutError):
 
 class ReadOnlyLibraryError(SkillLibraryError, PermissionError):
     """A write to a library opened read-only (the shipped pretrained library)."""
+
+
+class LibraryNotFoundError(SkillLibraryError, FileNotFoundError):
+    """A library root (or a run folder to export) that does not exist."""
+
+
+class MissingDependencyError(SkillLibraryError, ImportError):
+    """An optional package a chosen feature needs (e.g. Ray for the ray executor) is missing."""

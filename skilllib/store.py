@@ -32,6 +32,7 @@ from typing import Any
 from skilllib.errors import (
     IntegrityError,
     InvalidNameError,
+    LibraryNotFoundError,
     LockTimeoutError,
     ManifestError,
     ModelFormatError,
@@ -103,6 +104,27 @@ def _warn_on_other_simulator(label: str, manifest: dict[str, Any]) -> None:
                       RuntimeWarning, stacklevel=3)
 
 
+def _read_json(path: Path, kind: type) -> Any:
+    """The JSON value in ``path``, which must be a ``kind``; :class:`ManifestError` otherwise."""
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ManifestError(f"{path}: cannot read it as JSON ({err})") from None
+    if not isinstance(value, kind):
+        raise ManifestError(f"{path}: expected a JSON {kind.__name__}, got "
+                            f"{type(value).__name__}")
+    return value
+
+
+def _split_reference(name: str, version: int | str | None) -> tuple[str, int | str | None]:
+    """``("pendulum/lts@3", None)`` -> ``("pendulum/lts", 3)``; a name without ``@`` as given."""
+    if isinstance(name, str) and "@" in name:
+        if version is not None:
+            raise InvalidNameError(f"{name!r} names a version and version={version!r} another")
+        return parse_reference(name)
+    return name, version
+
+
 class SkillLibrary:
     """A folder of named, versioned skill sets. ``read_only=True`` refuses every write."""
 
@@ -116,11 +138,16 @@ class SkillLibrary:
 
     # -- reading ------------------------------------------------------------------------------
 
-    def names(self) -> list[str]:
-        """Every library name that has at least one version."""
-        found = []
+    def require_root(self) -> None:
+        """Raise :class:`LibraryNotFoundError` unless the library's root folder exists."""
         if not self.root.is_dir():
-            return found
+            raise LibraryNotFoundError(f"no skill library at {str(self.root)!r}: "
+                                       f"{'not a folder' if self.root.exists() else 'no such folder'}")
+
+    def names(self) -> list[str]:
+        """Every library name that has at least one version (the root must exist)."""
+        self.require_root()
+        found = []
         for dirpath, dirnames, _ in os.walk(self.root):
             dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
             here = Path(dirpath)
@@ -141,16 +168,22 @@ class SkillLibrary:
     def aliases(self, name: str) -> dict[str, int]:
         """The alias map of ``name``; ``latest`` is the highest version present."""
         path = self.root / validate_name(name) / ALIASES
-        aliases = json.loads(path.read_text()) if path.is_file() else {}
+        aliases = _read_json(path, dict) if path.is_file() else {}
+        bad = {k: v for k, v in aliases.items() if not (isinstance(v, int) and v > 0)}
+        if bad:
+            raise ManifestError(f"{path}: aliases must name version numbers, got {bad}")
         versions = self.versions(name)
         if versions:
             aliases["latest"] = versions[-1]
         return aliases
 
     def resolve(self, name: str, version: int | str | None = None) -> int:
-        """The version number that ``version`` (None = latest, an int, or an alias) names."""
+        """The version number that ``version`` (None = latest, an int, or an alias) names;
+        ``name`` may carry it as ``NAME@VERSION`` (then ``version`` must be None)."""
+        name, version = _split_reference(name, version)
         versions = self.versions(name)
         if not versions:
+            self.require_root()
             known = ", ".join(self.names()) or "none"
             raise VersionNotFoundError(f"no library named {name!r} in {self.root} (known: {known})")
         if version is None:
@@ -172,6 +205,7 @@ class SkillLibrary:
 
     def manifest(self, name: str, version: int | str | None = None) -> dict[str, Any]:
         """The checked manifest of one version."""
+        name, version = _split_reference(name, version)
         number = self.resolve(name, version)
         path = self.root / name / str(number) / MANIFEST
         label = f"{name}@{number}"
@@ -208,6 +242,7 @@ class SkillLibrary:
 
     def read_files(self, name: str, version: int | str | None = None) -> tuple[dict, dict]:
         """``(manifest, {filename: bytes})`` of one version, every file's sha256 verified."""
+        name, version = _split_reference(name, version)
         number = self.resolve(name, version)
         manifest = self.manifest(name, number)
         return manifest, self._read_verified(name, number, manifest)
@@ -247,6 +282,7 @@ class SkillLibrary:
         seed: int | None = None,
     ) -> SkillSet:
         """Open one version as a :class:`SkillSet`, verifying the sha256 of every file read."""
+        name, version = _split_reference(name, version)
         number = self.resolve(name, version)
         manifest = self.manifest(name, number)
         if manifest["kind"] != "skills":
@@ -271,6 +307,7 @@ class SkillLibrary:
 
     def verify(self, name: str, version: int | str | None = None) -> dict[str, Any]:
         """Check manifest, hashes, ONNX validity and I/O shapes; returns a summary or raises."""
+        name, version = _split_reference(name, version)
         number = self.resolve(name, version)
         manifest = self.manifest(name, number)
         blobs = self._read_verified(name, number, manifest, check_format=True)
@@ -317,7 +354,13 @@ class SkillLibrary:
 
     def _next_version(self, name: str) -> int:
         last = self.root / name / LAST_VERSION
-        recorded = int(last.read_text()) if last.is_file() else 0
+        recorded = 0
+        if last.is_file():
+            text = last.read_text().strip()
+            if not text.isdigit():
+                raise ManifestError(f"{last}: expected the last published version number, "
+                                    f"got {text[:40]!r}")
+            recorded = int(text)
         present = self.versions(name)
         return max([recorded, *present]) + 1
 
@@ -336,7 +379,7 @@ class SkillLibrary:
             hint = (" it is a training run: export it first (skilllib export RUN --library ...)"
                     if (source / "config.json").is_file() else "")
             raise SkillLibraryError(f"{source} holds no exported skills ({EXPORT_FILE});{hint}")
-        fields = json.loads((source / EXPORT_FILE).read_text())
+        fields = _read_json(source / EXPORT_FILE, dict)
         kind = fields.get("kind", "skills")
         if kind not in MODEL_FILES:
             raise ManifestError(f"{source / EXPORT_FILE}: unknown kind {kind!r}")

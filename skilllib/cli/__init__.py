@@ -8,7 +8,6 @@ traceback of a ValueError instead.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
 
@@ -17,19 +16,9 @@ from skilllib.cli.library import add_library_commands, run_library_command
 from skilllib.cli.meta import add_meta_commands, run_meta_command
 from skilllib.cli.ship import add_ship_command, ship
 from skilllib.cli.train import add_train_command, run_train_command
-from skilllib.cli.usage import UsageError
-from skilllib.errors import (
-    InvalidInputError,
-    InvalidNameError,
-    SkillLibraryError,
-    VersionNotFoundError,
-)
+from skilllib.cli.usage import UsageError, report_errors
 
 __all__ = ["main"]
-
-EXIT_USAGE = 2
-EXIT_FAILURE = 1
-
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit code 2, as for bad values
@@ -50,28 +39,19 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``skilllib`` console script."""
     parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-        if args.command == "train":
-            return run_train_command(args)
-        if args.command == "ship":
-            return ship(args)
-        if args.command == "meta":
-            return run_meta_command(args)
-        if args.command in ("evaluate", "table1", "report"):
-            return run_eval_command(args)
-        return run_library_command(args)
-    except (UsageError, InvalidNameError, VersionNotFoundError, InvalidInputError) as err:
-        print(f"skilllib: error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except SkillLibraryError as err:
-        print(f"skilllib: error: {err}", file=sys.stderr)
-        return EXIT_FAILURE
-    except ValueError as err:
-        if os.environ.get("SKILLLIB_DEBUG"):  # the full traceback, for a bug rather than bad input
-            raise
-        print(f"skilllib: error: {err}", file=sys.stderr)
-        return EXIT_USAGE
+    return report_errors(lambda: _run(parser.parse_args(argv)))
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.command == "train":
+        return run_train_command(args)
+    if args.command == "ship":
+        return ship(args)
+    if args.command == "meta":
+        return run_meta_command(args)
+    if args.command in ("evaluate", "table1", "report"):
+        return run_eval_command(args)
+    return run_library_command(args)
 
 
 if __name__ == "__main__":

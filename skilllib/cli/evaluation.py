@@ -7,6 +7,7 @@ import json
 import time
 from pathlib import Path
 
+from skilllib.cli.usage import existing_library, positive_int
 from skilllib.store import SkillLibrary, parse_reference
 
 __all__ = ["add_eval_commands", "run_eval_command"]
@@ -15,7 +16,8 @@ __all__ = ["add_eval_commands", "run_eval_command"]
 def _executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", choices=("serial", "process", "ray"), default="process",
                    help="where trials run (process: all cores; ray: skilllib[ray])")
-    p.add_argument("--workers", type=int, help="processes or Ray CPUs (default: all cores)")
+    p.add_argument("--workers", type=positive_int,
+                   help="processes or Ray CPUs (default: all cores)")
     p.add_argument("--ray-address", help="ray.init(address=...) of a running cluster")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
@@ -33,7 +35,8 @@ def add_eval_commands(sub) -> None:
     ev.add_argument("--baseline", required=True, help="DIAYN skills NAME[@VERSION]")
     ev.add_argument("--skills-master", help="LTS meta-policy NAME[@VERSION]")
     ev.add_argument("--baseline-master", help="DIAYN meta-policy NAME[@VERSION]")
-    ev.add_argument("--trials", type=int, default=100, help="seeds per ordered pair and cell")
+    ev.add_argument("--trials", type=positive_int, default=100,
+                    help="seeds per ordered pair and cell")
     ev.add_argument("--warmup", type=int, default=200)
     ev.add_argument("--horizon", type=int, default=500)
     ev.add_argument("--window", type=int, default=100)
@@ -45,11 +48,14 @@ def add_eval_commands(sub) -> None:
 
     t1 = sub.add_parser("table1", help="the paper's Table 1 end to end, with a report")
     t1.add_argument("--quick", action="store_true",
-                    help="10 trials per pair and cell; where the library lacks an env, train "
-                         "small ones (4k steps) instead of the full budget")
+                    help="10 trials per pair and cell (with --train-missing: small trainings of "
+                         "4k steps instead of the full budget)")
+    t1.add_argument("--train-missing", action="store_true",
+                    help="train and publish (into OUT/library) the entries of every env the "
+                         "library lacks, with a stated budget, instead of refusing")
     t1.add_argument("--envs", help="comma-separated env keys (default: the paper's four)")
     t1.add_argument("--library", type=Path, help="library root (default: the shipped one)")
-    t1.add_argument("--trials", type=int, help="seeds per ordered pair and cell")
+    t1.add_argument("--trials", type=positive_int, help="seeds per ordered pair and cell")
     t1.add_argument("--out", type=Path, default=Path("reports/table1"), help="report folder")
     _executor_options(t1)
 
@@ -91,6 +97,9 @@ def run_eval_command(args: argparse.Namespace) -> int:
 
         print(json.dumps({"report": str(render(args.source, args.out, args.rejudge))}))
         return 0
+    from evaluation.executors import check_executor
+
+    check_executor(args.executor)
     if args.command == "table1":
         from evaluation.table1 import table1
 
@@ -98,7 +107,8 @@ def run_eval_command(args: argparse.Namespace) -> int:
         md = table1(args.out, envs, quick=args.quick, library_root=args.library,
                     executor=args.executor, trials=args.trials, workers=args.workers,
                     address=args.ray_address, seed=args.seed,
-                    train_missing=train_env_entries, quiet=args.quiet, judge=args.judge,
+                    train_missing=train_env_entries if args.train_missing else None,
+                    quiet=args.quiet, judge=args.judge,
                     versions=args.versions)
         print(md.read_text())
         return 0
@@ -112,6 +122,7 @@ def run_eval_command(args: argparse.Namespace) -> int:
     masters = {"lts": parse_reference(args.skills_master) if args.skills_master else None,
                "diayn": parse_reference(args.baseline_master) if args.baseline_master else None}
     start = time.perf_counter()
+    existing_library(args.library)
     skills = {"lts": parse_reference(args.skills), "diayn": parse_reference(args.baseline)}
     if args.versions == "all":
         skills = {alg: (name, "all") for alg, (name, _) in skills.items()}

@@ -9,17 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from skilllib.errors import SkillLibraryError
+from skilllib.cli.usage import UsageError, existing_library, positive_int
 from skilllib.store import SkillLibrary, parse_reference, validate_name
 
 __all__ = ["add_library_commands", "run_library_command"]
-
-
-def _library(args: argparse.Namespace) -> SkillLibrary:
-    if args.library is None:
-        from skilllib import pretrained
-
-        return pretrained()
-    return SkillLibrary(args.library)
 
 
 def add_library_commands(sub) -> None:
@@ -28,7 +21,8 @@ def add_library_commands(sub) -> None:
 
     export = sub.add_parser("export", help="export a trained run to ONNX and publish it")
     export.add_argument("run_dir", type=Path, help="training run folder")
-    export.add_argument("--library", type=Path, required=True, help="library root folder")
+    export.add_argument("--library", type=Path, required=True,
+                        help="library root folder (made if it does not exist)")
     export.add_argument("--name", required=True, help="library name, e.g. pendulum/lts")
     export.add_argument("--alias", action="append", default=[], help="alias for the new version")
 
@@ -54,7 +48,7 @@ def add_library_commands(sub) -> None:
     run.add_argument("--skill", type=int, default=0, help="primitive skill index")
     run.add_argument("--to", type=int, help="transition towards this skill (with --k)")
     run.add_argument("--k", type=int, default=5, help="step k of K along the transition")
-    run.add_argument("--episodes", type=int, default=3)
+    run.add_argument("--episodes", type=positive_int, default=3)
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--stochastic", action="store_true", help="sample actions")
     run.add_argument("--render", action="store_true", help="show the env on screen where it can")
@@ -130,14 +124,17 @@ def run_library_command(args: argparse.Namespace) -> int:
 
         from export import export_run  # torch: only this command needs it
 
-        lib = SkillLibrary(args.library)
+        if not (args.run_dir / "config.json").is_file():
+            raise UsageError(f"{str(args.run_dir)!r} is no training run folder (no config.json"
+                             f"{'' if args.run_dir.is_dir() else '; no such folder'})")
+        lib = existing_library(args.library, create=True)  # publishing may start a library
         validate_name(args.name)  # before the export's work
         with tempfile.TemporaryDirectory() as exported:
             export_run(args.run_dir, exported)
             version = lib.publish(exported, args.name, aliases=args.alias)
         print(json.dumps({"name": args.name, "version": version, "library": str(args.library)}))
         return 0
-    lib = _library(args)
+    lib = existing_library(args.library)
     if args.command == "run":
         return _run(lib, args)
     if args.action == "list":

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skilllib.cli.usage import existing_library, positive_int
 from skilllib.store import SkillLibrary, parse_reference, validate_name
 
 __all__ = ["MASTER_STEPS", "add_meta_commands", "run_meta_command", "ship_masters"]
@@ -65,7 +66,8 @@ def add_meta_commands(sub) -> None:
     ship.add_argument("--library", type=Path,
                       help="library root (default: the package's pretrained folder)")
     ship.add_argument("--steps", type=int, default=MASTER_STEPS, help="decisions per master")
-    ship.add_argument("--trials", type=int, default=20, help="held-out trials per ordered pair")
+    ship.add_argument("--trials", type=positive_int, default=20,
+                      help="held-out trials per ordered pair")
     ship.add_argument("--jobs", type=int, default=2)
     ship.add_argument("--seed", type=int, default=0)
     ship.add_argument("--work", type=Path, help="folder for the run folders (default: temporary)")
@@ -93,7 +95,7 @@ def _task(args: argparse.Namespace):
 def _train(args: argparse.Namespace) -> int:
     from meta.train import train_meta
 
-    lib = SkillLibrary(args.library)
+    lib = existing_library(args.library)
     name, version = parse_reference(args.skills)
     skills = lib.load(name, version)
     target = validate_name(args.name or f"{name}-master")
@@ -113,7 +115,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be > 0, got {args.episodes}")
-    lib = SkillLibrary(args.library)
+    lib = existing_library(args.library)
     name, version = parse_reference(args.skills)
     skills = lib.load(name, version)
     mode = args.mode
@@ -189,7 +191,7 @@ def ship_masters(args: argparse.Namespace) -> int:
         from skilllib import PRETRAINED_ROOT
 
         args.library = PRETRAINED_ROOT
-    lib = SkillLibrary(args.library)
+    lib = existing_library(args.library)
     name = f"{args.env}/{args.algo}"
     present = lib.versions(name)
     if not present:

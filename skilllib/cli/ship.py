@@ -78,13 +78,13 @@ def ship(args: argparse.Namespace) -> int:
         if key in overrides:
             raise UsageError(f"--set {key}=... is not allowed here; use --env, --algo, --seeds")
     found = recipe(args.env, args.algo)
-    configs = [config_from_recipe(args.env, args.algo, seed=s, tensorboard=False, **overrides)
-               for s in args.seeds]
+    overrides = {"tensorboard": False, **overrides}
+    configs = [config_from_recipe(args.env, args.algo, seed=s, **overrides) for s in args.seeds]
     if args.library is None:
         from skilllib import PRETRAINED_ROOT
 
         args.library = PRETRAINED_ROOT
-    lib = SkillLibrary(args.library)
+    lib = existing_library(args.library, create=True)  # publishing may start a library
     name = f"{args.env}/{args.algo}"
     with tempfile.TemporaryDirectory() as scratch:
         work = args.work or Path(scratch)

@@ -135,6 +135,8 @@ class SkillConfig:
     discrete SAC) or auto (fast when its torch kernels exist and agree, else reference)"""
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _typed(f.name, f.type, getattr(self, f.name)))
         if self.env not in ENVS:
             raise ValueError(f"unknown env {self.env!r}; known: {', '.join(ENVS)}")
         if self.algorithm not in ALGORITHMS:
@@ -256,6 +258,40 @@ class SkillConfig:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+
+def _typed(name: str, annotation: str, value: Any) -> Any:
+    """``value`` as the field's annotated type (an integral float is an int, an int a float;
+    ``ent_coef`` also takes a number), or a ValueError naming the field and the value."""
+    def bad(kind: str) -> ValueError:
+        return ValueError(f"{name} must be {kind}, got {value!r}")
+
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if annotation == "int":
+        if number and float(value).is_integer():
+            return int(value)
+        raise bad("an integer")
+    if annotation == "float":
+        if number:
+            return float(value)
+        raise bad("a number")
+    if annotation == "bool":
+        if isinstance(value, bool):
+            return value
+        raise bad("true or false")
+    if annotation == "str":
+        if isinstance(value, str) or (name == "ent_coef" and number):
+            return value
+        raise bad("a string")
+    if annotation.startswith("tuple["):
+        kind = annotation[len("tuple["):].split(",")[0]
+        if isinstance(value, (list, tuple)):
+            try:
+                return tuple(_typed(name, kind, v) for v in value)
+            except ValueError:
+                pass
+        raise bad(f"a list of {'integers' if kind == 'int' else 'numbers'}")
+    return value
 
 
 def field_docs(cls: type) -> dict[str, str]:

@@ -59,7 +59,7 @@ def kernels_ok() -> tuple[bool, str]:
                 grads, _ = linear_stack_backward(layers, inputs, out, out - target,
                                                  relu_last=False)
             step.step(grads)
-        error = max(float((a - b).abs().max()) for a, b in zip(net.parameters(),
+        error = max(float((a - b).detach().abs().max()) for a, b in zip(net.parameters(),
                                                                twin.parameters()))
         if not error <= 1e-5:
             return False, f"the fast step differs from autograd and Adam by {error:.3g}"
