@@ -25,48 +25,9 @@ import sys
 
 from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.library_quality import STATIC_RULE
+from evaluation.shipping_bar import skill_misses, smooth_pairs
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.cli.usage import report_errors
-
-CALIBRATION_BAR, JUMP_BAR = 0.1, 0.2  # LTS's smoothness bars (issue 12), per library or pair
-
-
-def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
-                 static: list[int] | None = None) -> list[str]:
-    """The shipping bar's misses of one skill manifest's metrics (``purity`` and ``static``
-    override the manifest's judge purity and static primitives)."""
-    misses = []
-    if m["heldout_primitive_accuracy"] < 0.95:
-        misses.append("accuracy")
-    if (m["judge_purity"] if purity is None else purity) < 0.9:
-        misses.append("purity")
-    static = m["static_primitives"] if static is None else static
-    if static:
-        misses.append(f"static {static}")
-    if env == "halfcheetah":
-        features = m["primitive_features"]
-        velocity = [f["mean"][0] for f in features]
-        if min(f["std"][0] for f in features) <= 0.1:
-            misses.append("a primitive does not move")
-        if max(velocity) - min(velocity) < 1.0:
-            misses.append("x-velocities spread < 1 m/s")
-    if algorithm == "lts":
-        if m["transition_calibration_error"] > CALIBRATION_BAR:
-            misses.append("calibration")
-        if m["transition_largest_jump"] > JUMP_BAR:
-            misses.append("jump")
-    return misses
-
-
-def smooth_pairs(m: dict) -> str:
-    """"k of n": the pairs whose own calibration error and largest jump meet the LTS bars
-    (``transition_pairs``; "-" for a manifest without them)."""
-    pairs = m.get("transition_pairs")
-    if not pairs:
-        return "-"
-    ok = sum(p["calibration_error"] <= CALIBRATION_BAR and p["largest_jump"] <= JUMP_BAR
-             for p in pairs.values())
-    return f"{ok} of {len(pairs)}"
 
 
 def _measured_now(lib: SkillLibrary, name: str, version: int) -> tuple[float, list[int]]:

@@ -10,11 +10,12 @@ which lasts seconds to minutes, falls on every side alike; ``--chunk 0`` gives e
 whole run as one turn (the protocol before round 17, whose rounds spread 1.8–3.1 here
 on one commit):
 
-- Box envs: the LTS and the DIAYN trainer (FastSAC with the skill objective: discriminator
-  update, relabelling and reward on every sampled batch) against plain
-  ``stable_baselines3.SAC`` (no objective);
-- Discrete envs: the trainer (FastDiscreteSAC + objective) against the previous
-  ``DiscreteSAC`` with the same objective hook, and the two SAC updates alone.
+- Box envs: the LTS and the DIAYN trainer (``sac_impl="fast"``: FastSAC with the skill
+  objective: discriminator update, relabelling and reward on every sampled batch) against
+  plain ``stable_baselines3.SAC`` (no objective), and the LTS trainer on the reference path
+  (``sac_impl="reference"``: SB3's own SAC, the same objective with autograd);
+- Discrete envs: the trainer (FastDiscreteSAC + objective) against the reference trainer
+  (``DiscreteSAC`` + the autograd objective), and the two SAC updates alone.
 
 Prints one JSON line. Target (issue 9): trainer >= 2.0x plain SB3 SAC on Pendulum and
 HalfCheetah.
@@ -26,6 +27,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 
 import torch
 from gymnasium import spaces
@@ -83,18 +85,9 @@ def _plain(cls, config: SkillConfig):
     return build
 
 
-def _trainer(config: SkillConfig, algo_cls=None):
+def _trainer(config: SkillConfig):
     def build():
-        trainer = SkillTrainer(config)
-        if algo_cls is None:
-            return trainer.model
-        # the same trainer (objective hook included) on another SAC class
-        hooked = _plain(algo_cls, config)()
-        hooked.replay_buffer.__class__ = type(trainer.model.replay_buffer)
-        hooked.replay_buffer.batch_hook = trainer.objective.__class__(
-            trainer.discriminator, hooked.replay_buffer, config.n_skills,
-            config.effective_p_transition, config.train_mixes, seed=config.seed)
-        return hooked
+        return SkillTrainer(config).model
     return build
 
 
@@ -127,17 +120,17 @@ def main() -> None:
         lts = configs["lts"]
         discrete = isinstance(make_skill_vec_env(lts).action_space, spaces.Discrete)
         builds = {"lts_steps_per_s": _trainer(lts),
-                  "diayn_steps_per_s": _trainer(configs["diayn"])}
+                  "diayn_steps_per_s": _trainer(configs["diayn"]),
+                  "reference_lts_steps_per_s": _trainer(replace(lts, sac_impl="reference"))}
         if discrete:
-            builds.update({"previous_lts_steps_per_s": _trainer(lts, DiscreteSAC),
-                           "fast_discrete_sac_steps_per_s": _plain(FastDiscreteSAC, lts),
+            builds.update({"fast_discrete_sac_steps_per_s": _plain(FastDiscreteSAC, lts),
                            "discrete_sac_steps_per_s": _plain(DiscreteSAC, lts)})
         else:
             builds["sb3_sac_steps_per_s"] = _plain(SAC, lts)
         row, rounds = _rates(builds, args.steps, args.repeats, args.chunk)
+        row["lts_ratio_vs_reference"] = round(row["lts_steps_per_s"]
+                                              / row["reference_lts_steps_per_s"], 3)
         if discrete:
-            row["lts_ratio_vs_previous"] = round(row["lts_steps_per_s"]
-                                                 / row["previous_lts_steps_per_s"], 3)
             row["sac_update_ratio"] = round(row["fast_discrete_sac_steps_per_s"]
                                             / row["discrete_sac_steps_per_s"], 3)
         else:

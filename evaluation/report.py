@@ -13,7 +13,7 @@ from typing import Any
 
 from evaluation.plots import draw_all
 
-__all__ = ["load_report", "rejudge", "render", "write_report"]
+__all__ = ["load_report", "rejudge", "render", "table1_lines", "write_report"]
 
 REPORT_JSON = "report.json"
 REPORT_MD = "report.md"
@@ -69,6 +69,15 @@ def _paper(cell: dict | None) -> str:
     return "—" if cell is None or cell["paper_pct"] is None else f"{cell['paper_pct']:g}"
 
 
+def table1_lines(document: dict[str, Any]) -> list[str]:
+    """Table 1 as markdown lines: every env's cells (success % with the Wilson 95% interval,
+    the per-seed range when pooled) beside the paper's values, and the footnote."""
+    return ["| env | DIAYN random | smooth | master | LTS random | smooth | master | trials/cell |",
+            "|---|---|---|---|---|---|---|---|", *_table_rows(document),
+            "", "⚠: judge purity below 0.9 for a library of the cell; the cell is unreliable. "
+            "With several seeds, a cell pools their trials and shows the per-seed range.", ""]
+
+
 def markdown(document: dict[str, Any]) -> str:
     """The report as markdown: Table 1 beside the paper, purity, diversity, smoothness."""
     lines = ["# Transition report", ""]
@@ -79,12 +88,8 @@ def markdown(document: dict[str, Any]) -> str:
     lines += _protocol(document)
     for note in document.get("notes", []):
         lines.append(f"- note: {note}")
-    lines += ["", "## Table 1: transition success % [Wilson 95%] (paper's value in brackets)", "",
-              "| env | DIAYN random | smooth | master | LTS random | smooth | master | trials/cell |",
-              "|---|---|---|---|---|---|---|---|"]
-    lines += _table_rows(document)
-    lines += ["", "⚠: judge purity below 0.9 for a library of the cell; the cell is unreliable. "
-              "With several seeds, a cell pools their trials and shows the per-seed range.", ""]
+    lines += ["", "## Table 1: transition success % [Wilson 95%] (paper's value in brackets)", ""]
+    lines += table1_lines(document)
     ablation = [row for judge in ("transductive", "inductive")
                 for row in _table_rows(document, "ablation_cells", judge)]
     if ablation:

@@ -19,6 +19,8 @@ from skilllib.latents import primitive, transition
 __all__ = ["SkillSet", "session_options"]
 
 SIMPLEX_ATOL = 1e-4
+_F32 = np.dtype(np.float32)
+_LATENT_CACHE = 256  # latents made by SkillSet.latent whose checked rows are kept
 
 
 def session_options(intra_op_threads: int = 1, inter_op_threads: int = 1) -> ort.SessionOptions:
@@ -64,6 +66,9 @@ class SkillSet:
             self._low = np.asarray(action["low"], dtype=np.float32)
             self._high = np.asarray(action["high"], dtype=np.float32)
         self.rng = np.random.default_rng(seed)
+        self._zeros: dict[int, np.ndarray] = {}  # size -> zeros, for the finiteness test
+        self._own_latents: dict[int, np.ndarray] = {}  # id -> a latent this set made
+        self._latent_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._check_models()
 
     def __repr__(self) -> str:
@@ -114,25 +119,41 @@ class SkillSet:
             raise ManifestError(f"{self.label}: " + "; ".join(problems))
 
     # -- input checks -------------------------------------------------------------------------
+    # Every input is checked (dtype, rank, width, finiteness, z on the simplex), at a cost below
+    # the inference's (bench/runtime_overhead.py): a C-contiguous float32 batch is used as it
+    # is, finiteness is one dot product with zeros (NaN or inf gives NaN, anything finite exactly
+    # 0, and no overflow), and a latent made by :meth:`latent` (read-only, owned by this set) is checked
+    # once and its rows reused.
 
     def _float_batch(self, value: Any, name: str, width: int) -> tuple[np.ndarray, bool]:
-        array = np.asarray(value)
-        if array.dtype.kind != "f":
-            raise InvalidInputError(
-                f"{self.label}: input {name} must be floating point, got dtype {array.dtype}"
-            )
+        array = value
+        if not (type(array) is np.ndarray and array.dtype == _F32
+                and array.flags.c_contiguous):
+            array = np.asarray(value)
+            if array.dtype.kind != "f":
+                raise InvalidInputError(
+                    f"{self.label}: input {name} must be floating point, got dtype {array.dtype}"
+                )
+            array = np.ascontiguousarray(array, dtype=np.float32)
         single = array.ndim == 1
-        if array.ndim not in (1, 2):
+        if single:
+            array = array.reshape(1, -1)
+        elif array.ndim != 2:
             raise InvalidInputError(
                 f"{self.label}: input {name} must have rank 1 or 2, got shape {array.shape}"
             )
-        array = array.reshape(-1, array.shape[-1]) if single else array
         if array.shape[1] != width:
+            shape = array.shape[1:] if single else array.shape
             raise InvalidInputError(
-                f"{self.label}: input {name} must have {width} columns, got shape {array.shape}"
+                f"{self.label}: input {name} must have {width} columns, got shape {shape}"
             )
-        array = np.ascontiguousarray(array, dtype=np.float32)
-        if not np.all(np.isfinite(array)):
+        flat = array.ravel()
+        zeros = self._zeros.get(flat.size)
+        if zeros is None:
+            if len(self._zeros) >= _LATENT_CACHE:
+                self._zeros.clear()
+            zeros = self._zeros[flat.size] = np.zeros(flat.size, dtype=np.float32)
+        if flat.dot(zeros):  # 0.0 when every entry is finite, NaN (truthy) otherwise
             raise InvalidInputError(f"{self.label}: input {name} contains NaN or inf")
         return array, single
 
@@ -140,6 +161,9 @@ class SkillSet:
         return self._float_batch(obs, "obs", self.obs_dim)
 
     def _z(self, z: Any, batch: int) -> np.ndarray:
+        cached = self._latent_rows.get((id(z), batch))
+        if cached is not None and cached[0] is z:
+            return cached[1]
         array, _ = self._float_batch(z, "z", self.num_skills)
         if len(array) == 1 and batch != 1:
             array = np.repeat(array, batch, axis=0)
@@ -153,6 +177,10 @@ class SkillSet:
             raise InvalidInputError(
                 f"{self.label}: input z row {row} is off the probability simplex: {array[row]}"
             )
+        if id(z) in self._own_latents:
+            if len(self._latent_rows) >= _LATENT_CACHE:
+                self._latent_rows.clear()
+            self._latent_rows[id(z), batch] = (z, array)
         return array
 
     # -- running ------------------------------------------------------------------------------
@@ -164,9 +192,8 @@ class SkillSet:
         ``deterministic=False`` samples from the policy with ``self.rng``.
         A single observation (obs_dim,) gives a single action.
         """
-        obs, single = self._obs(obs)
-        z = self._z(z, len(obs))
-        feed = {"obs": obs, "z": z}
+        obs, single = self._float_batch(obs, "obs", self.obs_dim)
+        feed = {"obs": obs, "z": self._z(z, len(obs))}
         if deterministic:
             action = self._policy.run(["action"], feed)[0]
         elif self.discrete:
@@ -190,15 +217,24 @@ class SkillSet:
 
     def discriminate(self, obs: Any) -> np.ndarray:
         """``log q_φ(ω_n | s)`` (B, N) for observations (B, obs_dim)."""
-        obs, single = self._obs(obs)
+        obs, single = self._float_batch(obs, "obs", self.obs_dim)
         log_probs = self._discriminator.run(None, {"obs": obs})[0]
         return log_probs[0] if single else log_probs
 
     def latent(self, i: int, j: int | None = None, k: int = 0, K: int | None = None) -> np.ndarray:
-        """``ω_i``, or ``z_{i,j,k}`` on the path ω_i -> ω_j with K steps (default: manifest K)."""
+        """``ω_i``, or ``z_{i,j,k}`` on the path ω_i -> ω_j with K steps (default: manifest K).
+
+        The array is read-only: :meth:`act` checks it once and reuses its rows."""
         if j is None:
-            return primitive(i, self.num_skills)
-        return transition(i, j, k, self.K if K is None else K, self.num_skills)
+            z = primitive(i, self.num_skills)
+        else:
+            z = transition(i, j, k, self.K if K is None else K, self.num_skills)
+        z.setflags(write=False)
+        if len(self._own_latents) >= _LATENT_CACHE:
+            self._own_latents.clear()
+            self._latent_rows.clear()
+        self._own_latents[id(z)] = z  # kept alive, so its id names no other array
+        return z
 
     def make_env(self, **kwargs: Any):
         """The gymnasium env the skills were trained on (its horizon unless overridden)."""

@@ -212,6 +212,40 @@ def test_bad_runtime_inputs(library, obs, z, match):
     assert "pendulum/lts@1" in str(info.value)
 
 
+@pytest.mark.parametrize("batch", [1, 7, 64, 300])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_every_non_finite_entry_is_found_wherever_it_lies(library, batch, bad):
+    """The finiteness test is one dot product with zeros: check it entry by entry."""
+    lib, _ = library
+    skills = lib.load("pendulum/lts", 1)
+    z = skills.latent(0)
+    obs = np.random.default_rng(0).standard_normal((batch, 3)).astype(np.float32) * 1e30
+    skills.act(obs, z)  # huge but finite values are inputs, not overflow
+    for row, col in [(0, 0), (batch - 1, 2), (batch // 2, 1)]:
+        broken = obs.copy()
+        broken[row, col] = bad
+        with pytest.raises(InvalidInputError, match="obs contains NaN or inf"):
+            skills.act(broken, z)
+        with pytest.raises(InvalidInputError, match="obs contains NaN or inf"):
+            skills.discriminate(broken)
+
+
+def test_a_latent_is_checked_once_and_a_writable_one_every_time(library):
+    lib, _ = library
+    skills = lib.load("pendulum/lts", 1)
+    z = skills.latent(0, 1, k=3)
+    assert not z.flags.writeable  # so its checked rows cannot go stale
+    obs = np.zeros((5, 3), np.float32)
+    first = skills.act(obs, z)
+    assert skills._z(z, 5) is skills._z(z, 5)  # the checked rows, reused
+    np.testing.assert_array_equal(skills.act(obs, z.copy()), first)
+    mine = z.copy()  # writable: checked on every call
+    skills.act(obs, mine)
+    mine[0] = 2.0
+    with pytest.raises(InvalidInputError, match="simplex"):
+        skills.act(obs, mine)
+
+
 def test_missing_version_and_alias(library):
     lib, _ = library
     with pytest.raises(VersionNotFoundError, match="no version 9"):

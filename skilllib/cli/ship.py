@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 
 from skilllib.cli.train import _parse_seeds, _parse_sets
-from skilllib.cli.usage import UsageError
+from skilllib.cli.usage import UsageError, existing_library
 from skilllib.store import SkillLibrary
 
 __all__ = ["add_ship_command", "ship"]

@@ -8,7 +8,7 @@ line (and every ``--set FIELD=VALUE``) overrides it; ``--recipe none`` starts fr
 
 A recipe that gives the discriminator a chosen part of the state (``disc_dims``) departs from
 the paper, which gives it the whole state: its ``prior`` says so, and the shipping command
-records it in every manifest (docs/results.md puts the full-state result beside it).
+records it in every manifest (docs/history/recipes.md tells the full-state results).
 """
 
 from __future__ import annotations
@@ -40,8 +40,7 @@ class Recipe:
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
 
-# HalfCheetah's fixed entropy coefficient and budget per algorithm (its recipe's comment says
-# why)
+# HalfCheetah's fixed entropy coefficient and budget per algorithm (why: its recipe's comment)
 _HC_ENT_COEF = {"lts": "0.05", "diayn": "0.1"}
 _HC_STEPS = {"lts": 600_000, "diayn": 300_000}
 # HalfCheetah's ``disc_still``: a step that moves the forward velocity by less than this share of
@@ -49,17 +48,10 @@ _HC_STEPS = {"lts": 600_000, "diayn": 300_000}
 _HC_STILL = 0.1
 
 RECIPES: dict[str, dict[str, Recipe]] = {
-    # both algorithms separate four primitives at 50k steps (held-out accuracy 0.94-1.00 over
-    # five seeds, docs/results.md); twice that budget for the judge's purity (DIAYN's round-1
-    # library had 0.60) and smoother LTS transitions, still about two minutes on one core
-    # with the whole state every library kept a primitive that holds the pendulum still at
-    # an angle (a held state is as discriminable as any motion); a transition that moves no
-    # discriminator input by 0.02 of its bounds in a step is still: it carries no skill
-    # (uniform target) and a still primitive is paid -log 4 (docs/results.md, round 7: paid 0,
-    # LTS seeds keep a held primitive; bounds normalisation alone removes none). LTS: two of
-    # the eight envs act deterministically (what the figures run), which lowers the largest
-    # jump on every seed (0.208 / 0.414 / 0.341 -> 0.196 / 0.339 / 0.301) and lifts seed 0's
-    # held-out accuracy (0.911 -> 0.978); four of eight is worse (docs/results.md, round 9)
+    # 100k steps separate four primitives on every seed (about two minutes on one core); a
+    # still transition carries no skill and a still primitive costs log 4, or every seed keeps
+    # a primitive holding the pendulum still; LTS: two envs act deterministically (smaller
+    # largest jumps, better held-out accuracy). Experiments: docs/history/recipes.md
     "pendulum": {algorithm: Recipe(
         {**_COMMON, "total_steps": 100_000, "disc_norm": "bounds", "disc_still": 0.02,
          "disc_still_penalty": math.log(4)},
@@ -72,11 +64,9 @@ RECIPES: dict[str, dict[str, Recipe]] = {
               "primitive that holds still)",
         extra={"deterministic_envs": 2} if algorithm == "lts" else {})
         for algorithm in ALGORITHMS},
-    # an episode ends when the pole falls, so every primitive gets an alive bonus and a
-    # 1000-step time limit; with the whole state, skills that separate lean the pole and run the
-    # cart off the track (docs/results.md), so the discriminator sees the cart position and the
-    # pole angle only, normalised by the observation bounds; at 600k steps all four LTS
-    # primitives hold the pole upright at different places on the track (accuracy 0.92)
+    # a fall ends the episode: an alive bonus and 1000-step episodes; with the whole state the
+    # separating skills drop the pole, so the discriminator sees cart position and pole angle
+    # (a stated prior). Experiments: docs/history/recipes.md
     "cartpole": {algorithm: Recipe(
         {**_COMMON, "total_steps": 800_000, "horizon": 1000, "reward_shift": 1.0,
          "disc_dims": (0, 2), "disc_norm": "bounds"},
@@ -85,75 +75,27 @@ RECIPES: dict[str, dict[str, Recipe]] = {
         prior="the discriminator sees the cart position and the pole angle (obs[0], obs[2]), "
               "not the whole state: with the whole state the separating skills fall")
         for algorithm in ALGORITHMS},
-    # the paper's discrete MountainCar-v0: a 1000-step time limit (gymnasium's is 200) and the
-    # discriminator's input normalised by the observation bounds (position and velocity differ
-    # in scale by 20x) raise the held-out accuracy from 0.34 to 0.78 at 200k steps; longer runs
-    # collapse (0.52 at 400k), a fixed entropy coefficient does not help (docs/results.md)
+    # the paper's discrete car: 1000-step episodes and bounds-normalised discriminator input
+    # are the best of the attempts, still short of the bar (longer runs collapse).
+    # Experiments: docs/history/recipes.md
     "mountaincar": {algorithm: Recipe(
         {**_COMMON, "total_steps": 200_000, "horizon": 1000, "disc_norm": "bounds"},
         "1000-step episodes, bounds-normalised discriminator input, 200k steps (the best of "
         "the attempts; it does not reach the bar, docs/results.md).")
         for algorithm in ALGORITHMS},
-    # the continuous-action MountainCar, shipped beside the discrete one: its whole time limit
-    # and bounds-normalised discriminator input separate four skills at 100k steps (0.96-0.99);
-    # 200k is worse (0.85)
+    # the continuous car, shipped beside the discrete one: the env's whole time limit and
+    # bounds-normalised input separate four skills at 100k steps (200k is worse).
+    # Experiments: docs/history/recipes.md
     "mountaincar-continuous": {algorithm: Recipe(
         {**_COMMON, "total_steps": 100_000, "horizon": 999, "disc_norm": "bounds"},
         "999-step episodes (the env's limit), bounds-normalised discriminator input, 100k "
         "steps.")
         for algorithm in ALGORITHMS},
-    # with the whole state (the paper) the discriminator separates four static poses perfectly
-    # (held-out accuracy 1.00, x-velocity std 0: nothing moves); on the nine velocities
-    # obs[8:17] (a prior, like DIAYN's x-y prior for its ant), normalised by warmup statistics,
-    # with a fixed entropy coefficient 0.1 (haarnoja/sac's DIAYN), two of four primitives move
-    # at 300-600k steps (0.75); neither more gradient steps per sample (8 per vector step:
-    # four static poses at 200k) nor a learned entropy did better (docs/results.md). Under
-    # the fixed entropy a frozen pose's sampled actions keep its joints moving, so only the
-    # deterministic policy (what evaluation runs) holds still: two of the eight envs collect
-    # with it, and a transition that moves no velocity by 0.05 of its warmup std is still (no
-    # skill, a still primitive paid -log 4): no DIAYN primitive holds a pose on any seed, nor
-    # any of LTS seed 0 (seeds 1 and 2 keep one each), docs/results.md round 8. Yet on every
-    # seed one DIAYN primitive wiggles in place (x-velocity std 0.02-0.07: its joints move, the
-    # body does not); DIAYN's discriminator sees the root's velocities only (forward, vertical,
-    # pitch: obs[8:11]), which a wiggle does not move: all four primitives move and spread over
-    # 1 m/s on two seeds of three, purity 0.99-1.00, at a lower held-out accuracy (0.77 / 0.92 /
-    # 0.94 against 0.94 / 0.99 / 0.97; seed 1 holds a pose), docs/results.md round 10; LTS's
-    # seed 0 was worse with it (0.93, a held pose). LTS's fixed entropy is 0.05: no static
-    # primitive on any seed (seed 1's fourth all but held, stds just over the rule's 0.001),
-    # held-out accuracy 1.00 / 0.88 / 0.98 against 0.1's 1.00 / 0.74 / 0.75 and
-    # calibration 0.08 / 0.08 / 0.12 against 0.10 / 0.18 / 0.19; DIAYN was less accurate with
-    # it (0.74 / 0.90 on seeds 0 / 1, a held pose on seed 0) and keeps 0.1; four deterministic
-    # envs instead of two were worse (0.50 / 0.78), docs/results.md round 11. Yet every LTS
-    # seed kept a primitive that hardly travels (x-velocity std 0.002-0.06), and the root's
-    # three velocities did not change that (seeds 0 / 1: 0.09 / 0.05); LTS's discriminator
-    # sees the forward velocity alone (obs[8], the cheetah's "x-y prior"): all four primitives
-    # move and spread over 2.5 m/s on two seeds of three (seed 2: one at std 0.09, spread
-    # 0.997 m/s), held-out accuracy 0.85 / 0.98 / 0.98, at worse calibration (0.14 / 0.13 / 0.16
-    # against 0.08 / 0.08 / 0.12), docs/results.md round 12. DIAYN's discriminator sees the
-    # forward velocity alone too: held-out accuracy 0.97 / 0.99 / 0.87 against the root
-    # velocities' 0.77 / 0.92 / 0.94, seed 1 meeting the whole bar, one primitive that hardly
-    # travels on seeds 0 and 2 (x-velocity std 0.097, 0.043), docs/results.md round 13.
-    # LTS's still threshold is 0.1 of the warmup std (round 8's 0.05): every LTS primitive of
-    # every seed moves (x-velocity std 0.19-1.35, spread 1.4-3.3 m/s) and calibration is
-    # better on every seed (0.12 / 0.09 / 0.11 against 0.14 / 0.13 / 0.16), at held-out
-    # accuracy 1.00 / 0.90 / 0.93 against 0.85 / 0.98 / 0.98; on seed 0 neither a fixed
-    # entropy of 0.1 (two held poses) nor 0.03 (0.89) did better, docs/results.md round 13.
-    # DIAYN takes the same still threshold: held-out accuracy 1.00 / 1.00 / 1.00 against 0.97 /
-    # 0.99 / 0.87, every primitive moves (x-velocity std 0.19 and up, spread 1.3-2.3 m/s): all
-    # three seeds meet the whole DIAYN bar, docs/results.md round 14.
-    # LTS trains 600k steps (DIAYN then 400k): at 600k LTS's held-out accuracy is 0.96 / 0.98 /
-    # 0.96 against 400k's 1.00 / 0.90 / 0.93 (seeds 0 / 1 / 2), every seed at that bar, every
-    # primitive moving (x-velocity std 0.38 and up, spread 2.7-4.7 m/s), calibration 0.10 /
-    # 0.10 / 0.14 against 0.12 / 0.09 / 0.11, largest jumps 0.34 / 0.38 / 0.52 against 0.47 /
-    # 0.28 / 0.27 (over the bar either way): four misses of the bar over the seeds against
-    # seven, docs/results.md round 15.
-    # on one core of round 6-15's machine beside another training, 400k steps took 15-22
-    # minutes (by what else ran), 600k 16-17 minutes (round 15): over the ten-minute budget.
-    # DIAYN trains 300k steps (round 18): every seed meets the whole DIAYN bar as at 400k
-    # (held-out accuracy 1.00 / 0.98 / 1.00, purity 1.00, every primitive moving, x-velocity
-    # std 0.17 and up, spread 1.8 / 2.1 / 1.3 m/s) in 516 / 516 / 502 s on round 17-18's
-    # machine (seeds 0 and 1 two at a time, seed 2 alone): inside the ten-minute budget, where
-    # 400k took 12 minutes there beside another training
+    # with the whole state the four primitives are static poses: the discriminator sees the
+    # forward velocity alone (a stated prior), a still transition carries no skill, two envs
+    # act deterministically (a fixed entropy's samples hide a held pose); LTS needs 600k steps
+    # and entropy 0.05 for held-out accuracy >= 0.95 on every seed, DIAYN 300k at 0.1.
+    # Experiments: docs/history/recipes.md
     "halfcheetah": {algorithm: Recipe(
         {**_COMMON, "total_steps": _HC_STEPS[algorithm], "ent_coef": _HC_ENT_COEF[algorithm],
          "disc_dims": (8,), "disc_norm": "warmup", "deterministic_envs": 2,

@@ -1,0 +1,179 @@
+"""Write docs/results.md, the current figures, from their sources so that it cannot drift.
+
+    python bench/results_page.py            # writes docs/results.md
+    python bench/results_page.py --check    # exit 1 when docs/results.md is not what it writes
+
+Sources: the shipped manifests (``skilllib/pretrained/``: every library version's figures and
+every master's held-out evaluation) and the latest benchmark outputs kept in
+``bench/results/NAME.json`` by ``python bench/record.py NAME -- COMMAND``. The history of
+experiments is in docs/history/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from evaluation.report import table1_lines
+from evaluation.shipping_bar import CALIBRATION_BAR, JUMP_BAR, skill_misses
+from skilllib import SkillLibrary, pretrained
+from skilllib.cli.usage import report_errors
+from skilllib.quality import non_crossing
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+PAGE = ROOT / "docs" / "results.md"
+
+
+def _record(name: str) -> dict | None:
+    path = RESULTS / f"{name}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _provenance(record: dict) -> str:
+    return (f"`{record['command']}` on {record['machine']}, {record['date'][:10]} "
+            f"({record['wall_seconds']:.0f} s)")
+
+
+def _f(value, digits: int = 3) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def table1_section() -> list[str]:
+    record = _record("table1")
+    lines = ["## Table 1", ""]
+    if record is None:
+        return [*lines, "Not measured yet: `python bench/record.py table1 -- python "
+                        "bench/table1_record.py`.", ""]
+    result = record["result"]
+    lines += [f"Transition success %, pooled over the shipped seeds of each library (every "
+              f"version, `--versions all`), {result['trials']} trials per ordered pair and "
+              f"seed, with Wilson 95% intervals and the per-seed range; the paper's value in "
+              f"brackets. {_provenance(record)}.", ""]
+    lines += table1_lines(result["document"])
+    return lines
+
+
+def skills_section(lib: SkillLibrary) -> list[str]:
+    lines = ["## Shipped skill libraries", "",
+             "Every version's figures as its manifest records them (`skilllib library show "
+             "NAME@VERSION`); the shipping bar is defined in `evaluation/shipping_bar.py` "
+             f"(LTS smoothness: calibration <= {CALIBRATION_BAR}, largest jump <= {JUMP_BAR}). "
+             "\"Non-crossing\" is the same two figures over the pairs whose largest jump crosses "
+             "no third primitive's states (`skilllib.quality.non_crossing`).", "",
+             "| library | seed | env steps | train s | held-out accuracy | judge purity | "
+             "calibration | largest jump | non-crossing pairs: calibration / jump | misses |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    meeting = total = 0
+    for name in lib.names():
+        if name.endswith("-master"):
+            continue
+        env, algorithm = name.split("/")
+        for version in lib.versions(name):
+            manifest = lib.manifest(name, version)
+            m = manifest["metrics"]
+            misses = skill_misses(env, algorithm, m)
+            meeting += not misses
+            total += 1
+            pairs = m.get("transition_pairs")
+            nc = non_crossing(pairs) if pairs else None
+            nc_text = "—" if nc is None else (
+                f"{nc['pairs']}: {_f(nc['calibration_error'])} / {_f(nc['largest_jump'])}")
+            lines.append(
+                f"| {name}@{version} | {manifest['training']['seed']} | {m['env_steps']} | "
+                f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "
+                f"{m['judge_purity']:.3f} | {m['transition_calibration_error']:.3f} | "
+                f"{m['transition_largest_jump']:.3f} | {nc_text} | "
+                f"{', '.join(misses) or '—'} |")
+    lines += ["", f"{meeting} of {total} shipped skill versions meet the whole shipping bar.", ""]
+    return lines
+
+
+def masters_section(lib: SkillLibrary) -> list[str]:
+    lines = ["## Shipped masters", "",
+             "Each master's held-out Table 1 success (its own trials, judged as Table 1 judges) "
+             "beside the scripted smooth controller on the same trials, pooled over the seeds.",
+             "", "| master | seeds | trials | master % | smooth % | master − smooth |",
+             "|---|---|---|---|---|---|"]
+    for name in lib.names():
+        if not name.endswith("-master"):
+            continue
+        rows = [lib.manifest(name, v)["metrics"] for v in lib.versions(name)]
+        rows = [m for m in rows if "success_pct" in m]
+        if not rows:
+            continue
+        trials = sum(m["trials"] for m in rows)
+        master = sum(m["success_pct"] * m["trials"] for m in rows) / trials
+        smooth = sum(m["smooth_success_pct"] * m["trials"] for m in rows) / trials
+        lines.append(f"| {name} | {len(rows)} | {trials} | {master:.1f} | {smooth:.1f} | "
+                     f"{master - smooth:+.1f} |")
+    return [*lines, ""]
+
+
+def speed_section() -> list[str]:
+    lines = ["## Speed", ""]
+    train = _record("train_throughput")
+    if train is not None:
+        lines += [f"Skill trainer against plain SB3 SAC (same networks, env and settings; "
+                  f"{_provenance(train)}):", "",
+                  "| env | LTS trainer (fast) env-steps/s | reference trainer | plain SB3 SAC "
+                  "(no skill objective) | fast / reference | fast / plain SB3 |",
+                  "|---|---|---|---|---|---|"]
+        for env, row in train["result"]["results"].items():
+            plain = row.get("sb3_sac_steps_per_s")
+            cells = [env, f"{row['lts_steps_per_s']:.0f}",
+                     f"{row['reference_lts_steps_per_s']:.0f}",
+                     "—" if plain is None else f"{plain:.0f}",
+                     f"{row['lts_ratio_vs_reference']:.2f}",
+                     "—" if plain is None else f"{row['lts_ratio']:.2f}"]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    runtime = _record("runtime_overhead")
+    if runtime is not None:
+        lines += [f"`SkillSet.act` and `discriminate` with every input check, against the bare "
+                  f"onnxruntime call on the same feed (median call; {_provenance(runtime)}):",
+                  "", "| skills | batch | bare act µs | act µs | act ratio | discriminate ratio |",
+                  "|---|---|---|---|---|---|"]
+        for row in runtime["result"]["rows"]:
+            lines.append(f"| {row['skills']} | {row['batch']} | {row['bare_act_us']:.1f} | "
+                         f"{row['act_us']:.1f} | {row['act_ratio']:.2f} | "
+                         f"{row['discriminate_ratio']:.2f} |")
+        lines.append("")
+    return lines
+
+
+def page() -> str:
+    lib = pretrained()
+    lines = ["# Current results", "",
+             "Generated by `python bench/results_page.py` from the shipped manifests and the "
+             "latest benchmark outputs (`bench/results/`); do not edit it by hand. Every figure "
+             "names the command that produced it. The experiments that led here, round by "
+             "round, are in [history/](history/README.md).", ""]
+    lines += table1_section()
+    lines += skills_section(lib)
+    lines += masters_section(lib)
+    lines += speed_section()
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 when docs/results.md differs from what this writes")
+    args = parser.parse_args()
+    text = page()
+    if args.check:
+        if not PAGE.is_file() or PAGE.read_text() != text:
+            print(f"skilllib: error: {PAGE} is stale: run python bench/results_page.py",
+                  file=sys.stderr)
+            return 1
+        return 0
+    PAGE.write_text(text)
+    print(json.dumps({"written": str(PAGE)}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(report_errors(main))

@@ -1,0 +1,72 @@
+"""What ``SkillSet``'s input checks cost: ``act`` and ``discriminate`` against the bare
+onnxruntime call on the same feed, at batch 1 and 64, on shipped skill sets (the median call, the
+calls interleaved).
+
+    python bench/runtime_overhead.py [--skills pendulum/lts,halfcheetah/lts] [--calls 20000]
+
+The latent is one the skill set made (``skills.latent``), as a rollout passes it. Prints one
+JSON line with the microseconds per call and the ratios. Targets: ``act`` <= 1.3x the bare
+call at batch 1 and <= 1.1x at batch 64.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from skilllib import pretrained
+from skilllib.cli.usage import report_errors
+
+
+def _us(fns: list, calls: int) -> list[float]:
+    """The median microseconds of one call of each function, the functions called in turn
+    within every round, so that a change of machine load touches all alike."""
+    for fn in fns:
+        for _ in range(calls // 10):
+            fn()
+    clock = time.perf_counter_ns
+    times = np.empty((len(fns), calls))
+    for call in range(calls):
+        for index, fn in enumerate(fns):
+            start = clock()
+            fn()
+            times[index, call] = clock() - start
+    return [float(t) / 1e3 for t in np.median(times, axis=1)]
+
+
+def measure(reference: str, batch: int, calls: int) -> dict:
+    skills = pretrained().load(reference)
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((batch, skills.obs_dim)).astype(np.float32)
+    z = skills.latent(0, 1, k=3)
+    z_rows = np.ascontiguousarray(np.broadcast_to(np.asarray(z, np.float32),
+                                                  (batch, skills.num_skills)))
+    policy, disc = skills._policy, skills._discriminator  # the bare sessions
+    feed = {"obs": obs, "z": z_rows}
+    bare_act, act, bare_disc, discriminate = _us(
+        [lambda: policy.run(["action"], feed), lambda: skills.act(obs, z),
+         lambda: disc.run(None, {"obs": obs}), lambda: skills.discriminate(obs)], calls)
+    return {"skills": skills.label, "batch": batch,
+            "bare_act_us": round(bare_act, 2), "act_us": round(act, 2),
+            "act_ratio": round(act / bare_act, 3),
+            "bare_discriminate_us": round(bare_disc, 2),
+            "discriminate_us": round(discriminate, 2),
+            "discriminate_ratio": round(discriminate / bare_disc, 3)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--skills", default="pendulum/lts,halfcheetah/lts")
+    parser.add_argument("--calls", type=int, default=20_000)
+    args = parser.parse_args()
+    rows = [measure(ref.strip(), batch, args.calls if batch == 1 else args.calls // 4)
+            for ref in args.skills.split(",") for batch in (1, 64)]
+    print(json.dumps({"bench": "runtime_overhead", "rows": rows}))
+
+
+if __name__ == "__main__":
+    sys.exit(report_errors(main))
