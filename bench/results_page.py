@@ -16,6 +16,7 @@ import json
 import sys
 from pathlib import Path
 
+from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.report import table1_lines
 from evaluation.shipping_bar import CALIBRATION_BAR, JUMP_BAR, skill_misses
 from skilllib import SkillLibrary, pretrained
@@ -56,6 +57,14 @@ def table1_section() -> list[str]:
     return lines
 
 
+def _purity(metrics: dict) -> str:
+    """The judge purity, with the judge protocol it was measured under when that is older than
+    today's (those versions' purity is due to be measured again)."""
+    protocol = metrics.get("judge_protocol", 1)
+    old = f" (protocol {protocol})" if protocol < JUDGE_PROTOCOL else ""
+    return f"{metrics['judge_purity']:.3f}{old}"
+
+
 def skills_section(lib: SkillLibrary) -> list[str]:
     lines = ["## Shipped skill libraries", "",
              "Every version's figures as its manifest records them (`skilllib library show "
@@ -84,7 +93,7 @@ def skills_section(lib: SkillLibrary) -> list[str]:
             lines.append(
                 f"| {name}@{version} | {manifest['training']['seed']} | {m['env_steps']} | "
                 f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "
-                f"{m['judge_purity']:.3f} | {m['transition_calibration_error']:.3f} | "
+                f"{_purity(m)} | {m['transition_calibration_error']:.3f} | "
                 f"{m['transition_largest_jump']:.3f} | {nc_text} | "
                 f"{', '.join(misses) or '—'} |")
     lines += ["", f"{meeting} of {total} shipped skill versions meet the whole shipping bar.", ""]

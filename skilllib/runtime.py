@@ -8,6 +8,7 @@ probability simplex. Each error names the library, version and input.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,9 @@ __all__ = ["SkillSet", "session_options"]
 
 SIMPLEX_ATOL = 1e-4
 _F32 = np.dtype(np.float32)
+# the smallest normal float32: any finite float32 times it is at most 4 in size, so a dot
+# product with these weights is finite exactly when every entry is (inf stays inf, NaN NaN)
+_TINY = np.float32(2.0 ** -126)
 _LATENT_CACHE = 256  # latents made by SkillSet.latent whose checked rows are kept
 
 
@@ -66,7 +70,7 @@ class SkillSet:
             self._low = np.asarray(action["low"], dtype=np.float32)
             self._high = np.asarray(action["high"], dtype=np.float32)
         self.rng = np.random.default_rng(seed)
-        self._zeros: dict[int, np.ndarray] = {}  # size -> zeros, for the finiteness test
+        self._tiny: dict[int, np.ndarray] = {}  # size -> _TINY weights, for the finiteness test
         self._own_latents: dict[int, np.ndarray] = {}  # id -> a latent this set made
         self._latent_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._check_models()
@@ -121,9 +125,8 @@ class SkillSet:
     # -- input checks -------------------------------------------------------------------------
     # Every input is checked (dtype, rank, width, finiteness, z on the simplex), at a cost below
     # the inference's (bench/runtime_overhead.py): a C-contiguous float32 batch is used as it
-    # is, finiteness is one dot product with zeros (NaN or inf gives NaN, anything finite exactly
-    # 0, and no overflow), and a latent made by :meth:`latent` (read-only, owned by this set) is checked
-    # once and its rows reused.
+    # is, finiteness is one dot product with tiny weights (see _TINY), and a latent made by
+    # :meth:`latent` (read-only, owned by this set) is checked once and its rows reused.
 
     def _float_batch(self, value: Any, name: str, width: int) -> tuple[np.ndarray, bool]:
         array = value
@@ -148,12 +151,12 @@ class SkillSet:
                 f"{self.label}: input {name} must have {width} columns, got shape {shape}"
             )
         flat = array.ravel()
-        zeros = self._zeros.get(flat.size)
-        if zeros is None:
-            if len(self._zeros) >= _LATENT_CACHE:
-                self._zeros.clear()
-            zeros = self._zeros[flat.size] = np.zeros(flat.size, dtype=np.float32)
-        if flat.dot(zeros):  # 0.0 when every entry is finite, NaN (truthy) otherwise
+        weights = self._tiny.get(flat.size)
+        if weights is None:
+            if len(self._tiny) >= _LATENT_CACHE:
+                self._tiny.clear()
+            weights = self._tiny[flat.size] = np.full(flat.size, _TINY, dtype=np.float32)
+        if not math.isfinite(flat.dot(weights)):
             raise InvalidInputError(f"{self.label}: input {name} contains NaN or inf")
         return array, single
 

@@ -72,13 +72,25 @@ def test_export_json_fields(trained):
     assert fields["env"]["observation_space"]["shape"] == [17]
     assert fields["env"]["action_space"]["shape"] == [6]
     assert fields["training"]["steps"] == 300
-    from skilllib.quality import primitive_accuracy
+    # the held-out accuracy by hand: each primitive run deterministically for 4 episodes of
+    # its own seeds (10000 + 4 i + e), the states after a burn-in of 50 steps classified
+    from skilllib.envs import make_env
 
-    held_out = primitive_accuracy(trainer.predict, trainer.discriminate, "halfcheetah", 4,
-                                  episodes=4, horizon=trainer.config.horizon)
-    assert fields["metrics"]["heldout_discriminator_accuracy"] == held_out["accuracy"]
-    assert fields["metrics"]["heldout_per_skill_accuracy"] == held_out["per_skill_accuracy"]
-    assert fields["package_versions"]["torch"].startswith("2.")
+    horizon, per_skill = trainer.config.horizon, []
+    for i in range(4):
+        hits = []
+        for e in range(4):
+            env = make_env("halfcheetah", max_episode_steps=horizon)
+            obs, _ = env.reset(seed=10_000 + 4 * i + e)
+            for t in range(horizon):
+                if t >= 50:
+                    hits.append(int(trainer.discriminate(obs[None]).argmax()) == i)
+                obs, *_ = env.step(trainer.predict(obs[None], np.eye(4, dtype=np.float32)[[i]])[0])
+        per_skill.append(float(np.mean(hits)))
+    assert fields["metrics"]["heldout_per_skill_accuracy"] == pytest.approx(per_skill)
+    assert fields["metrics"]["heldout_discriminator_accuracy"] == pytest.approx(
+        float(np.mean(per_skill)))
+    assert fields["package_versions"]["torch"] == torch.__version__
 
 
 def test_trace_batch_must_be_at_least_two(trained):

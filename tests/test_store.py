@@ -215,7 +215,7 @@ def test_bad_runtime_inputs(library, obs, z, match):
 @pytest.mark.parametrize("batch", [1, 7, 64, 300])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_every_non_finite_entry_is_found_wherever_it_lies(library, batch, bad):
-    """The finiteness test is one dot product with zeros: check it entry by entry."""
+    """The finiteness test is one dot product: check it entry by entry, with no warning."""
     lib, _ = library
     skills = lib.load("pendulum/lts", 1)
     z = skills.latent(0)
@@ -352,7 +352,13 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
             assert lib.verify("crash/skills", v)["ok"]
     assert len(lib.versions("crash/skills")) >= 3
     assert interrupted > 0, f"no kill of {kills} landed inside a publish; it proved nothing"
-    assert lib.publish(exported, "crash/skills") == max(lib.versions("crash/skills"))
+    # the next publish takes the number after every version ever published (complete or
+    # recorded in .last_version), and the interrupted ones left nothing behind
+    before = lib.versions("crash/skills")
+    recorded = int((folder / ".last_version").read_text())
+    published = lib.publish(exported, "crash/skills")
+    assert published == max(recorded, *before) + 1
+    assert lib.versions("crash/skills") == [*before, published]
     assert not (root / ".staging").exists()
 
 
