@@ -82,11 +82,12 @@ def main() -> None:
             for n in (int(x) for x in args.n_envs.split(",")):
                 z = np.repeat(z1[None], n, axis=0)
 
-                def sb3(envs, obs, z=z):
+                def sb3(envs, obs, z=z, model=model):
                     return model.predict(np.concatenate([obs, z], axis=1), deterministic=True)[0]
 
                 raw = _rate(env, n, args.steps, lambda envs, obs: envs.action_space.sample())
-                skill = _rate(env, n, args.steps, lambda envs, obs, z=z: skills.act(obs, z))
+                skill = _rate(env, n, args.steps,
+                              lambda envs, obs, z=z, skills=skills: skills.act(obs, z))
                 predict = _rate(env, n, args.steps, sb3)
                 rows[str(n)] = {
                     "raw_steps_per_s": round(raw, 1),
@@ -98,9 +99,10 @@ def main() -> None:
             # the policy call alone, one observation at a time, without the env step
             obs1 = skills.make_env().reset(seed=0)[0][None].astype(np.float32)
             rows["inference_us_per_call_batch1"] = {
-                "skillset": round(_call_us(lambda: skills.act(obs1, z1[None])), 1),
-                "sb3_predict": round(_call_us(lambda: model.predict(
-                    np.concatenate([obs1, z1[None]], axis=1), deterministic=True)), 1),
+                "skillset": round(_call_us(
+                    lambda s=skills, o=obs1, z=z1: s.act(o, z[None])), 1),
+                "sb3_predict": round(_call_us(lambda m=model, o=obs1, z=z1: m.predict(
+                    np.concatenate([o, z[None]], axis=1), deterministic=True)), 1),
             }
             rows["inference_us_per_call_batch1"]["sb3_over_skillset"] = round(
                 rows["inference_us_per_call_batch1"]["sb3_predict"]

@@ -14,6 +14,7 @@ import json
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from evaluation.table1 import TABLE1_ENVS, table1
 from skilllib.cli.usage import positive_int, report_errors
@@ -27,7 +28,7 @@ def main() -> None:
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as out:
         table1(out, args.envs.split(","), quick=True, trials=args.trials, versions="all")
-        report = json.loads(open(f"{out}/report.json").read())
+        report = json.loads(Path(out, "report.json").read_text())
     cells = {env: {"cells": r["cells"]} for env, r in report["envs"].items()}
     print(json.dumps({"bench": "table1_pooled", "trials": args.trials,
                       "wall_seconds": round(time.perf_counter() - start, 1),

@@ -182,7 +182,7 @@ def run_trial_chunk(chunk: dict[str, Any]) -> list[dict[str, Any]]:
         record = {
             "algorithm": chunk["algorithm"], "controller": chunk["controller"],
             "library": f"{skills.name}@{skills.version}", "start": i, "target": j, "seed": seed,
-            "base_steps": int(len(trajectory)), "complete": bool(complete),
+            "base_steps": len(trajectory), "complete": bool(complete),
             "features": features,
             "final_posterior": [round(float(q), 6) for q in posteriors[b]],
         }

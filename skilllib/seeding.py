@@ -6,7 +6,7 @@ import random
 
 import numpy as np
 
-__all__ = ["seed_everything", "seed_env"]
+__all__ = ["seed_everything"]
 
 
 def seed_everything(seed: int) -> np.random.Generator:
@@ -24,11 +24,3 @@ def seed_everything(seed: int) -> np.random.Generator:
     else:
         torch.manual_seed(seed)
     return np.random.default_rng(seed)
-
-
-def seed_env(env, seed: int):
-    """Reset ``env`` with ``seed`` and seed its action and observation spaces; returns reset()."""
-    out = env.reset(seed=int(seed))
-    env.action_space.seed(int(seed))
-    env.observation_space.seed(int(seed))
-    return out

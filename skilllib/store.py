@@ -141,8 +141,8 @@ class SkillLibrary:
     def require_root(self) -> None:
         """Raise :class:`LibraryNotFoundError` unless the library's root folder exists."""
         if not self.root.is_dir():
-            raise LibraryNotFoundError(f"no skill library at {str(self.root)!r}: "
-                                       f"{'not a folder' if self.root.exists() else 'no such folder'}")
+            why = "not a folder" if self.root.exists() else "no such folder"
+            raise LibraryNotFoundError(f"no skill library at {str(self.root)!r}: {why}")
 
     def names(self) -> list[str]:
         """Every library name that has at least one version (the root must exist)."""
@@ -408,7 +408,7 @@ class SkillLibrary:
             os.rename(work, target / str(number))
             fsync_dir(target)
             replace_atomically(target / LAST_VERSION, str(number).encode())
-            self._write_aliases(name, {**self.aliases(name), **{a: number for a in aliases}})
+            self._write_aliases(name, {**self.aliases(name), **dict.fromkeys(aliases, number)})
             shutil.rmtree(staging, ignore_errors=True)
         return number
 

@@ -123,7 +123,7 @@ def _copy_of_pendulum(tmp_path: Path) -> SkillLibrary:
 def test_a_corrupt_aliases_file_is_a_manifest_error(tmp_path, capsys):
     lib = _copy_of_pendulum(tmp_path)
     (lib.root / "pendulum" / "lts" / "aliases.json").write_text("{not json")
-    with pytest.raises(ManifestError, match="aliases.json"):
+    with pytest.raises(ManifestError, match=r"aliases\.json"):
         lib.load("pendulum/lts", "stable")
     (lib.root / "pendulum" / "lts" / "aliases.json").write_text('{"stable": "two"}')
     with pytest.raises(ManifestError, match="'two'"):
@@ -146,7 +146,7 @@ def test_a_corrupt_export_file_is_a_manifest_error(tmp_path):
     source.mkdir()
     (source / "export.json").write_text("[1, 2")
     lib = SkillLibrary(tmp_path / "lib")
-    with pytest.raises(ManifestError, match="export.json"):
+    with pytest.raises(ManifestError, match=r"export\.json"):
         lib.publish(source, "pendulum/lts")
     (source / "export.json").write_text("[1, 2]")
     with pytest.raises(ManifestError, match="expected a JSON dict, got list"):

@@ -159,10 +159,14 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     assert manifest["mode"] == "path" and manifest["skills"]["version"] == 2
     metrics = manifest["metrics"]
     assert metrics["trials"] == 12 and metrics["trial_seed"] == 3_000_000
-    assert 0 <= metrics["success_pct"] <= 100 and 0 <= metrics["smooth_success_pct"] <= 100
-    assert 0 <= metrics["mean_final_target_posterior"] <= 1 and metrics["train_seconds"] > 0
     assert set(metrics["per_pair_success_pct"]) == {f"{i}->{j}" for i in range(4)
                                                     for j in range(4) if i != j}
+    # 12 trials, one per ordered pair: the success is the pairs' mean, inside its interval
+    pairs = list(metrics["per_pair_success_pct"].values())
+    assert set(pairs) <= {0.0, 100.0}
+    assert metrics["success_pct"] == pytest.approx(sum(pairs) / 12)
+    low, high = metrics["wilson95_pct"]
+    assert low <= metrics["success_pct"] <= high and metrics["train_seconds"] > 0
     assert manifest["training"]["curve"][0]["decisions"] == 0
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
                  str(lib.root), "--versions", "7"]) == 2

@@ -61,8 +61,6 @@ def test_halfcheetah_model_has_gymnasiums_masses_without_the_deprecated_attribut
     import subprocess
     import sys
 
-    import mujoco
-
     ours = make_env("halfcheetah").unwrapped.model
     from skilllib.envs import ASSETS
 
@@ -80,7 +78,8 @@ def test_halfcheetah_model_has_gymnasiums_masses_without_the_deprecated_attribut
                            ours.geom_size.ravel()])
     np.testing.assert_allclose(mine, ref, rtol=1e-12, atol=1e-12)
     assert ours.body_mass.sum() == pytest.approx(14.0, abs=1e-9)
-    assert isinstance(ours, mujoco.MjModel)
+    # world, torso and six limbs; three root slides/hinges and six joints; six motors
+    assert (ours.nbody, ours.njnt, ours.nu) == (8, 9, 6)
 
 
 def test_halfcheetah_loads_quietly(tmp_path):

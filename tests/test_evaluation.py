@@ -89,7 +89,7 @@ def _record(library, target, labels, complete=True, algorithm="lts", controller=
 
 
 def test_success_needs_every_sub_window_on_target_and_an_unterminated_episode():
-    judge, rng = _fitted()
+    judge, _rng = _fitted()
     refs = {"lib@1": {"features": judge.references_.tolist(),
                       "labels": judge.reference_labels_.tolist()}}
     at = {s: (CENTRES[s] + 0.1).tolist() for s in range(4)}
@@ -123,7 +123,7 @@ def test_pooled_seed_cell_arithmetic_by_hand():
 def test_judge_bad_input():
     with pytest.raises(TooFewReferences, match="more than 5 references"):
         SpectralJudge(4).fit(np.zeros((5, 2)), np.array([0, 1, 2, 3, 0]))
-    with pytest.raises(ValueError, match="labels must lie in 0..3"):
+    with pytest.raises(ValueError, match=r"labels must lie in 0\.\.3"):
         SpectralJudge(4).fit(np.zeros((6, 2)), np.array([0, 1, 4, 0, 1, 2]))
     with pytest.raises(RuntimeError):
         SpectralJudge(4).label(np.zeros((2, 2)))
@@ -184,7 +184,7 @@ TINY = TrialConfig(n_trials=2, warmup=20, horizon=60, window=20, hold=10, refere
 
 @pytest.fixture(scope="module")
 def two_libraries(published, trained):
-    lib, skills = published
+    lib, _skills = published
     _, exported = trained("pendulum", "diayn")
     if not lib.versions("pendulum/diayn"):
         lib.publish(exported, "pendulum/diayn")

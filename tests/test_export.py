@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -15,8 +16,8 @@ from skilllib.envs import ENVS
 def test_onnx_parity_every_env(trained, env):
     trainer, out = trained(env)
     graph, outputs, disc = _graphs(trainer)
-    policy = open(f"{out}/policy.onnx", "rb").read()
-    discriminator = open(f"{out}/discriminator.onnx", "rb").read()
+    policy = Path(out, "policy.onnx").read_bytes()
+    discriminator = Path(out, "discriminator.onnx").read_bytes()
     worst = check_parity(graph, policy, lambda b: _example(trainer, b, 100 + b), ["obs", "z"],
                          batches=(1, 7, 1024))
     assert worst <= 1e-5
@@ -67,7 +68,7 @@ def test_onnx_action_matches_sb3_predict(trained, env):
 
 def test_export_json_fields(trained):
     trainer, out = trained("halfcheetah")
-    fields = json.loads(open(f"{out}/export.json").read())
+    fields = json.loads(Path(out, "export.json").read_text())
     assert fields["N"] == 4 and fields["K"] == 10 and fields["algorithm"] == "lts"
     assert fields["env"]["observation_space"]["shape"] == [17]
     assert fields["env"]["action_space"]["shape"] == [6]

@@ -124,7 +124,7 @@ def test_latent_table_decodes_rows_when_too_large_to_build(monkeypatch):
 
 def test_latent_table_bad_arguments():
     for args in [(1, 0.5), (4, 1.5), (4, -0.1)]:
-        with pytest.raises(ValueError, match="n|p_transition"):
+        with pytest.raises(ValueError, match=r"n|p_transition"):
             LatentTable(*args)
     with pytest.raises(ValueError, match="mix"):
         LatentTable(4, 0.5, (0.5, 1.0))

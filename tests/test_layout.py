@@ -25,8 +25,7 @@ def _imports() -> dict[str, set[str]]:
                     found |= {a.name for a in node.names}
                 elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
                     found.add(node.module)
-            graph[_module(path)] = {m for m in found if m.split(".")[0] in PACKAGES + (
-                "torch", "onnx", "stable_baselines3")}
+            graph[_module(path)] = {m for m in found if m.split(".")[0] in (*PACKAGES, "torch", "onnx", "stable_baselines3")}
     return graph
 
 
@@ -82,9 +81,9 @@ def test_no_import_cycles():
             if _is(dep, module):
                 continue
             if state.get(dep) == 1:
-                raise AssertionError("import cycle: " + " -> ".join(trail + [dep]))
+                raise AssertionError("import cycle: " + " -> ".join([*trail, dep]))
             if dep not in state:
-                visit(dep, trail + [dep])
+                visit(dep, [*trail, dep])
         state[module] = 2
 
     for module in sorted(modules):

@@ -81,7 +81,7 @@ def test_weights_mode_mixes_primitive_actions(published):
     expected = w @ s.act(np.repeat(obs[None], 4, 0), np.eye(4, dtype=np.float32))
     np.testing.assert_allclose(env.base_action(obs, "weights", w.astype(np.float32)), expected,
                                atol=1e-6)
-    _, reward, _, _, info = env.step(logits)
+    _, _reward, _, _, info = env.step(logits)
     np.testing.assert_allclose(info["weights"], w, atol=1e-6)
 
 
@@ -183,9 +183,18 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     curve = json.loads((tmp_path / mode / "eval" / "curve.json").read_text())
     assert [p["decisions"] for p in curve] == [0, 128, 256] == [p["decisions"]
                                                                for p in result.curve]
-    assert all(0 <= p["mean_final_target_posterior"] <= 1 for p in curve)
-    assert all(0 <= p["mean_ending_target_posterior"] <= 1 for p in curve)
-    assert all(p["mean_reward"] <= 0 for p in curve)  # log q summed over the ending window
+    # the last point is the final policy's evaluation: the same figures again from an
+    # evaluator of this task and config, run on the trained model's deterministic actions
+    from meta.train import MetaConfig, TransitionEvalCallback
+
+    config = MetaConfig(mode=mode, steps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=2,
+                        hold=10, horizon=50, eval_every=128, eval_episodes=2, pool_size=4)
+    again = TransitionEvalCallback(s, TransitionTask(warmup=10, window=20, reward="ending"),
+                                   config, every=128, episodes=2)
+    point = again.evaluate(lambda o: result.model.predict(o, deterministic=True)[0])
+    for key in ("mean_reward", "mean_final_target_posterior", "mean_ending_target_posterior"):
+        assert point[key] == pytest.approx(curve[-1][key], abs=1e-9), key
+    assert point["mean_reward"] < 0 and 0 < point["mean_final_target_posterior"] < 1
     assert (tmp_path / mode / "pool.npz").is_file()
     version = lib.publish(tmp_path / mode, f"pendulum/master-{mode}")
     master = load_master(lib, f"pendulum/master-{mode}", version, s)

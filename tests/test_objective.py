@@ -40,8 +40,8 @@ def _batch(rows: int, z: np.ndarray, seed: int = 0, reward: float = 0.0) -> Repl
 def _objective(buffer=None, **kw) -> SkillObjective:
     torch.manual_seed(0)
     disc = Discriminator(OBS, N, hidden=16, layers=2)
-    args = dict(n_skills=N, p_transition=1.0, mixes=(0.25, 0.5, 0.75), relabel_fraction=0.5,
-                seed=3)
+    args = {"n_skills": N, "p_transition": 1.0, "mixes": (0.25, 0.5, 0.75), "relabel_fraction": 0.5,
+                "seed": 3}
     args.update(kw)
     return SkillObjective(disc, buffer if buffer is not None else _buffer(), **args)
 

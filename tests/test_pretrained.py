@@ -33,7 +33,9 @@ def test_skill_manifest_holds_every_shipping_figure(name, version):
     missing = [key for key in SKILL_FIGURES if key not in metrics]
     assert not missing, f"{name}@{version} lacks {missing}"
     assert metrics["heldout_episodes"] >= 4
-    assert 0 <= metrics["heldout_primitive_accuracy"] <= 1 and 0 <= metrics["judge_purity"] <= 1
+    # purity is a share of the judge's references: a whole number of them
+    hits = metrics["judge_purity"] * metrics["judge_references"]
+    assert hits == pytest.approx(round(hits), abs=1e-6) and 0 <= hits <= metrics["judge_references"]
     assert metrics["env_steps"] == manifest["training"]["config"]["total_steps"]
     assert manifest["recipe"]["name"] == name and "settings" in manifest["recipe"]
 

@@ -4,7 +4,20 @@ import numpy as np
 import pytest
 import torch
 
-from skilllib.train.rewards import diayn_reward, entropy, lts_reward, paper_eq10_reward
+from skilllib.train.rewards import entropy, lts_reward, paper_eq10_reward
+
+
+def diayn_reward(log_q, index):
+    """DIAYN's reward ``r = log q_φ(ω_i|s') - log p(ω_i)``, uniform ``p``, for skill ``index``
+    (the paper's formula, written here to check that one-hot LTS is exactly it)."""
+    n = log_q.shape[-1]
+    if isinstance(log_q, torch.Tensor):
+        idx = torch.as_tensor(index, device=log_q.device).long().reshape(-1, 1)
+        picked = torch.gather(log_q, -1, idx).squeeze(-1)
+    else:
+        idx = np.asarray(index).astype(np.int64).reshape(-1, 1)
+        picked = np.take_along_axis(np.asarray(log_q), idx, axis=-1)[..., 0]
+    return picked + math.log(n)
 
 
 def _log_q(rows):

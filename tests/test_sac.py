@@ -24,10 +24,20 @@ from skilllib.train.fast.passes import (
     stacked_backward,
     stacked_forward,
 )
-from skilllib.train.fast.sac import FastSAC, same_start
+from skilllib.train.fast.sac import FastSAC
 from skilllib.train.trainer import make_skill_vec_env
 
 B = 256  # a multiple of 16: SB3's two noise draws and FastSAC's one give the same numbers
+
+
+def same_start(fast: FastSAC, reference: SAC) -> None:
+    """Give ``fast`` exactly the actor, critics and entropy coefficient of an SB3 ``reference``."""
+    fast.actor.load_state_dict(reference.actor.state_dict())
+    fast.critic.load_from(reference.critic)
+    fast.critic_target.load_from(reference.critic_target)
+    if reference.log_ent_coef is not None:
+        with torch.no_grad():
+            fast.log_ent_coef.copy_(reference.log_ent_coef)
 
 
 class _Fixed:
@@ -56,8 +66,8 @@ def _max_diff(a, b) -> float:
                                                    ("pendulum", 32, 0.1)])
 def test_fast_sac_equals_sb3_sac_step_for_step(env, hidden, ent_coef):
     config = SkillConfig(env=env, n_envs=1, tensorboard=False)
-    kw = dict(batch_size=B, learning_starts=0, policy_kwargs={"net_arch": [hidden] * 3},
-              device="cpu", seed=0, ent_coef=ent_coef)
+    kw = {"batch_size": B, "learning_starts": 0, "policy_kwargs": {"net_arch": [hidden] * 3},
+              "device": "cpu", "seed": 0, "ent_coef": ent_coef}
     reference = SAC("MlpPolicy", make_skill_vec_env(config), **kw)
     fast = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
     same_start(fast, reference)
@@ -95,8 +105,8 @@ def test_fast_sac_equals_sb3_sac_step_for_step(env, hidden, ent_coef):
 
 def test_fast_discrete_sac_equals_discrete_sac_step_for_step():
     config = SkillConfig(env="cartpole", n_envs=1, tensorboard=False)
-    kw = dict(batch_size=B, learning_starts=0, policy_kwargs={"net_arch": [32] * 3},
-              device="cpu", seed=0)
+    kw = {"batch_size": B, "learning_starts": 0, "policy_kwargs": {"net_arch": [32] * 3},
+              "device": "cpu", "seed": 0}
     reference = DiscreteSAC("MlpPolicy", make_skill_vec_env(config), **kw)
     fast = FastDiscreteSAC("MlpPolicy", make_skill_vec_env(config), **kw)
     fast.actor.load_state_dict(reference.actor.state_dict())
@@ -241,7 +251,7 @@ def test_fused_adam_step_on_one_flat_buffer_keeps_the_parameters_and_their_state
 
 def test_collection_samples_the_actions_sb3_would():
     config = SkillConfig(env="pendulum", n_envs=3, tensorboard=False)  # actions in [-2, 2]
-    kw = dict(learning_starts=0, policy_kwargs={"net_arch": [32] * 3}, device="cpu", seed=0)
+    kw = {"learning_starts": 0, "policy_kwargs": {"net_arch": [32] * 3}, "device": "cpu", "seed": 0}
     reference = SAC("MlpPolicy", make_skill_vec_env(config), **kw)
     fast = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
     same_start(fast, reference)
@@ -318,7 +328,7 @@ def test_warmup_actions_refuse_a_space_that_is_not_one_uniform_draw():
 
 def test_fast_sac_warmup_actions_equal_sb3s():
     config = SkillConfig(env="pendulum", n_envs=3, tensorboard=False)  # actions in [-2, 2]
-    kw = dict(learning_starts=100, policy_kwargs={"net_arch": [32] * 3}, device="cpu", seed=0)
+    kw = {"learning_starts": 100, "policy_kwargs": {"net_arch": [32] * 3}, "device": "cpu", "seed": 0}
     reference = SAC("MlpPolicy", make_skill_vec_env(config), **kw)
     fast = FastSAC("MlpPolicy", make_skill_vec_env(config), **kw)
     for _ in range(3):

@@ -100,7 +100,7 @@ def test_flipped_byte_is_caught_and_others_still_load(library):
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
-    with pytest.raises(IntegrityError, match="policy.onnx"):
+    with pytest.raises(IntegrityError, match=r"policy\.onnx"):
         lib.load("pendulum/lts", 2)
     with pytest.raises(IntegrityError):
         lib.verify("pendulum/lts", 2)
@@ -263,7 +263,7 @@ def test_lock_timeout(library):
     impatient = SkillLibrary(lib.root, lock_timeout=0.2)
     with lib._locked():
         start = time.monotonic()
-        with pytest.raises(LockTimeoutError, match="within 0.2 s"):
+        with pytest.raises(LockTimeoutError, match=r"within 0\.2 s"):
             impatient.publish(exported, "pendulum/lts")
         assert time.monotonic() - start < 2
     assert lib.versions("pendulum/lts") == [1, 2]

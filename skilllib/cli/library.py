@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from skilllib.errors import SkillLibraryError
 from skilllib.cli.usage import UsageError, existing_library, positive_int
+from skilllib.errors import SkillLibraryError
 from skilllib.store import SkillLibrary, parse_reference, validate_name
 
 __all__ = ["add_library_commands", "run_library_command"]

@@ -33,7 +33,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from skilllib.latents import LatentTable, validate_mixes
-from skilllib.train.discriminator import Discriminator
+from skilllib.train.discriminator import Discriminator, soft_cross_entropy
 from skilllib.train.fast.adam import FusedAdamStep
 from skilllib.train.fast.passes import (
     graph_free,
@@ -348,8 +348,8 @@ class SkillObjective:
             log_q, logits, inputs = self._forward(state)
         if not self.fast:
             with torch.enable_grad():
-                loss = -(z * torch.log_softmax(self.discriminator.net(inputs[0]), dim=-1)).sum(
-                    dim=1).mean()
+                loss = soft_cross_entropy(
+                    torch.log_softmax(self.discriminator.net(inputs[0]), dim=-1), z)
                 self.optimizer.zero_grad()
                 loss.backward()
             self.optimizer.step()

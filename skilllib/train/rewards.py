@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["REWARDS", "diayn_reward", "entropy", "lts_reward", "paper_eq10_reward"]
+__all__ = ["REWARDS", "entropy", "lts_reward", "paper_eq10_reward"]
 
 
 def _is_torch(x: Any) -> bool:
@@ -39,20 +39,6 @@ def lts_reward(log_q: Any, z: Any, alpha: float = 1.0) -> Any:
     n = log_q.shape[-1]
     cross = (z * log_q).sum(-1) if _is_torch(log_q) else np.sum(z * log_q, axis=-1)
     return math.log(n) + cross + alpha * entropy(z)
-
-
-def diayn_reward(log_q: Any, index: Any) -> Any:
-    """DIAYN's reward ``r = log q_φ(ω_i|s') - log p(ω_i)``, uniform ``p``, for skill ``index``."""
-    n = log_q.shape[-1]
-    if _is_torch(log_q):
-        import torch
-
-        idx = torch.as_tensor(index, device=log_q.device).long().reshape(-1, 1)
-        picked = torch.gather(log_q, -1, idx).squeeze(-1)
-    else:
-        idx = np.asarray(index).astype(np.int64).reshape(-1, 1)
-        picked = np.take_along_axis(np.asarray(log_q), idx, axis=-1)[..., 0]
-    return picked + math.log(n)
 
 
 def paper_eq10_reward(log_q: Any, z: Any, alpha: float = 1.0) -> Any:

@@ -16,6 +16,7 @@ Weights follow ``nn.Linear`` (out, in) for :func:`linear_stack_forward`, and are
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
@@ -64,7 +65,7 @@ def stacked_parameters(sizes: Sequence[int], n: int) -> tuple[nn.ParameterList,
     """Weights (n, in, out) and biases (n, 1, out) of ``n`` MLPs with layer ``sizes``, each
     initialised as ``nn.Linear`` initialises its own (Kaiming-uniform weights, uniform bias)."""
     weights, biases = nn.ParameterList(), nn.ParameterList()
-    for fan_in, fan_out in zip(sizes, sizes[1:]):
+    for fan_in, fan_out in itertools.pairwise(sizes):
         w = torch.empty(n, fan_out, fan_in)
         for c in range(n):
             nn.init.kaiming_uniform_(w[c], a=math.sqrt(5))

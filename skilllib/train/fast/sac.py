@@ -6,8 +6,9 @@ SB3's. On the small networks of this project every torch call costs more in disp
 arithmetic, and an autograd backward node more again, so the update is written to make few
 calls:
 
-- the twin critics are one :class:`~skilllib.train.fast.critic.StackedCritic` (each layer's weights stacked, one batched
-  matmul per layer for both Q-networks), the online pair and the target pair alike;
+- the twin critics are one :class:`~skilllib.train.fast.critic.StackedCritic` (each layer's
+  weights stacked, one batched matmul per layer for both Q-networks), the online pair and
+  the target pair alike;
 - the actor runs once on ``[obs; next_obs]``; its squashed Gaussian is sampled and scored in a
   few fused operations, without ``torch.distributions`` objects, drawing the same normal noise
   in the same order as SB3;
@@ -67,7 +68,7 @@ from skilllib.train.fast.passes import BoundLinear, stacked_backward, stacked_fo
 from skilllib.train.metrics import LogAtDump
 from skilllib.train.sac import DeterministicRows
 
-__all__ = ["FastSAC", "FastSACPolicy", "same_start"]
+__all__ = ["FastSAC", "FastSACPolicy"]
 
 
 class FastSACPolicy(SACPolicy):
@@ -244,13 +245,3 @@ def _sac_metrics(ent_coef, ent_grad, error, log_prob, min_q) -> dict[str, torch.
     ``-(log α · (log π + target)).mean()`` = log α · ``ent_grad``."""
     return {"train/ent_coef_loss": torch.log(ent_coef).reshape(-1) * ent_grad.reshape(-1),
             **_sac_metrics_fixed_ent(ent_coef, ent_grad, error, log_prob, min_q)}
-
-
-def same_start(fast: FastSAC, reference: SAC) -> None:
-    """Give ``fast`` exactly the actor, critics and entropy coefficient of an SB3 ``reference``."""
-    fast.actor.load_state_dict(reference.actor.state_dict())
-    fast.critic.load_from(reference.critic)
-    fast.critic_target.load_from(reference.critic_target)
-    if reference.log_ent_coef is not None:
-        with torch.no_grad():
-            fast.log_ent_coef.copy_(reference.log_ent_coef)
