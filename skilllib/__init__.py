@@ -22,6 +22,7 @@ from skilllib.errors import (
     SkillLibraryError,
     VersionNotFoundError,
 )
+from skilllib.downstream import register_tasks
 from skilllib.runtime import SkillSet
 from skilllib.store import SkillLibrary
 
@@ -43,6 +44,11 @@ __all__ = [
 ]
 
 PRETRAINED_ROOT = Path(__file__).resolve().parent / "pretrained"
+
+
+# the downstream tasks, as gymnasium.make("skilllib/HalfCheetahVelocitySchedule-v0") finds
+# them (numpy and gymnasium only; registering is all this does)
+register_tasks()
 
 
 def pretrained() -> SkillLibrary:

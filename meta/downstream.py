@@ -1,0 +1,178 @@
+"""Masters over a skill library on a downstream task (:mod:`skilllib.downstream`).
+
+:class:`DownstreamMetaEnv` is a gymnasium env over one task env and one skill set: each meta
+step holds one decision for ``hold`` base steps (fewer when the task ends) and returns the
+task's summed reward; the meta observation is the task's own observation (the base state, the
+target, the share of the segment left), and the last step's ``info`` carries the task's
+``success``. The decision, by mode:
+
+- ``select``: Discrete(N), run primitive ω_a (DIAYN's hierarchical baseline);
+- ``weights``: Box(N) logits, softmax weights w, the base action Σ w_n π(s, ω_n) (the mixture
+  of action probabilities, its argmax, for Discrete actions): the paper's DIAYN-master;
+- ``latent``: Box(N) logits, softmax weights w, then the transitional latent between the two
+  primitives of largest weight, ``z = (1 − m)·ω_i + m·ω_j`` with ``m = w_j / (w_i + w_j)``: one
+  continuous choice, no harder to explore than the weights, that reaches every primitive and
+  every transitional skill of the library (LTS's latents lie on such paths);
+- ``latent-flat``: MultiDiscrete([N, N, K+1]) = (i, j, k) → z_{i,j,k}, the flat form (kept to
+  measure against ``latent``: its N·N·(K+1) joint choices explore worse).
+
+:func:`train_master` trains PPO (stable-baselines3) for a number of base env steps and
+evaluates the deterministic policy on held-out episodes at given checkpoints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
+from skilllib.downstream import run_episodes
+from skilllib.seeding import seed_everything
+
+__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "top_two_latent", "train_master"]
+
+DOWNSTREAM_MODES = ("select", "weights", "latent", "latent-flat")
+
+
+def top_two_latent(weights: np.ndarray) -> np.ndarray:
+    """``(1 − m)·ω_i + m·ω_j`` for the two largest weights w_i ≥ w_j, ``m = w_j / (w_i + w_j)``
+    (rows of (B, N) weights on the simplex)."""
+    weights = np.atleast_2d(weights)
+    order = np.argsort(-weights, axis=1, kind="stable")
+    i, j = order[:, 0], order[:, 1]
+    rows = np.arange(len(weights))
+    wi, wj = weights[rows, i], weights[rows, j]
+    m = wj / np.maximum(wi + wj, 1e-12)
+    z = np.zeros_like(weights, dtype=np.float32)
+    z[rows, i] = 1.0 - m
+    z[rows, j] += m
+    return z
+
+
+class DownstreamMetaEnv(gym.Env):
+    """A master's view of a downstream task over a skill set (module docstring)."""
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, skills, task_id: str, mode: str = "weights", hold: int = 10,
+                 K: int | None = None):
+        if mode not in DOWNSTREAM_MODES:
+            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(DOWNSTREAM_MODES)}")
+        if int(hold) != hold or hold < 1:
+            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
+        self.skills, self.task_id, self.mode, self.hold = skills, task_id, mode, int(hold)
+        self.task = gym.make(task_id).unwrapped
+        self.base_dim = self.task.base_dim
+        if self.base_dim != skills.obs_dim:
+            raise ValueError(f"{task_id} observes {self.base_dim} base dims, {skills.label} "
+                             f"takes {skills.obs_dim}: a library of another env")
+        n = skills.num_skills
+        self.K = skills.K if K is None else int(K)
+        self.observation_space = self.task.observation_space
+        if mode == "select":
+            self.action_space = gym.spaces.Discrete(n)
+        elif mode == "latent-flat":
+            self.action_space = gym.spaces.MultiDiscrete([n, n, self.K + 1])
+        else:
+            self.action_space = gym.spaces.Box(-WEIGHT_LOGIT_BOUND, WEIGHT_LOGIT_BOUND, (n,),
+                                               dtype=np.float32)
+        self._eye = np.eye(n, dtype=np.float32)
+        self._rng = np.random.default_rng(0)
+
+    def latent(self, action) -> tuple[str, np.ndarray]:
+        """The decision as ``("latent", z)`` or ``("weights", w)``, each (1, N)."""
+        if self.mode == "select":
+            return "latent", self._eye[[int(np.asarray(action).reshape(-1)[0])]]
+        if self.mode == "latent-flat":
+            i, j, k = (int(a) for a in np.asarray(action).reshape(-1))
+            z = (1 - k / self.K) * self._eye[i] + (k / self.K) * self._eye[j]
+            return "latent", z[None].astype(np.float32)
+        w = softmax(np.clip(np.asarray(action, np.float64).reshape(1, -1), -WEIGHT_LOGIT_BOUND,
+                            WEIGHT_LOGIT_BOUND)).astype(np.float32)
+        return ("weights", w) if self.mode == "weights" else ("latent", top_two_latent(w))
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng([int(seed), 0xD0])
+        self._obs, info = self.task.reset(seed=seed)
+        return self._obs, info
+
+    def step(self, action):
+        kind, values = self.latent(action)
+        total, terminated, truncated, info = 0.0, False, False, {}
+        for _ in range(self.hold):
+            base = self._obs[None, : self.base_dim]
+            env_action = mixture_actions(self.skills, base, kind, values, [self._rng],
+                                         discrete_mixture="argmax")[0]
+            self._obs, reward, terminated, truncated, info = self.task.step(env_action)
+            total += reward
+            if terminated or truncated:
+                break
+        return self._obs, float(total), terminated, truncated, info
+
+    def close(self) -> None:
+        self.task.close()
+
+
+class _Checkpoints(BaseCallback):
+    """Evaluate the deterministic policy when training passes each checkpoint's base steps."""
+
+    def __init__(self, evaluate, checkpoints: Sequence[int], hold: int):
+        super().__init__()
+        self.evaluate, self.hold = evaluate, int(hold)
+        self.pending = sorted(int(c) for c in checkpoints)
+        self.points: list[dict[str, Any]] = []
+
+    def _on_step(self) -> bool:
+        while self.pending and self.num_timesteps * self.hold >= self.pending[0]:
+            self.points.append({"steps": self.pending.pop(0), **self.evaluate(self.model)})
+        return True
+
+
+def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints: Sequence[int],
+                 seed: int, eval_seeds: Sequence[int], hold: int = 10, n_envs: int = 8,
+                 out_dir: str | Path | None = None, **ppo: Any) -> dict[str, Any]:
+    """PPO over ``skills`` on ``task_id`` for ``budget_steps`` base env steps (decisions of
+    ``hold`` steps); the deterministic policy's held-out success and return on ``eval_seeds``
+    at every checkpoint (base steps). With ``out_dir`` the policy is exported to ONNX there
+    (``export.json``, kind meta). Returns ``{"curve": [...], "model": PPO}``."""
+    seed_everything(seed)
+    env = DummyVecEnv([lambda: DownstreamMetaEnv(skills, task_id, mode, hold)] * n_envs)
+    env.seed(seed)
+    settings = {"n_steps": 64, "batch_size": 128, "n_epochs": 10, "learning_rate": 2e-3,
+                "gamma": 0.99, "ent_coef": 0.01, **ppo}
+    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [64, 64]}, seed=seed,
+                device="cpu", verbose=0, **settings)
+    model.set_logger(Logger(None, []))  # SB3's own would leave an empty /tmp folder behind
+
+    def evaluate(m) -> dict[str, float]:
+        def act(obs):
+            return m.predict(obs, deterministic=True)[0]
+        result = run_episodes(lambda: DownstreamMetaEnv(skills, task_id, mode, hold), act,
+                              eval_seeds)
+        return {"success": float(np.mean(result["success"])),
+                "return": float(np.mean(result["return"]))}
+
+    callback = _Checkpoints(evaluate, checkpoints, hold)
+    decisions = -(-int(budget_steps) // hold)
+    model.learn(decisions, callback=callback)
+    while callback.pending:  # a checkpoint at the very end of the budget
+        callback.points.append({"steps": callback.pending.pop(0), **evaluate(model)})
+    if out_dir is not None:
+        from export.meta import export_ppo
+
+        export_ppo(model, out_dir, {"downstream": {
+            "task": task_id, "mode": mode, "hold": hold, "skills": {
+                "name": skills.name, "version": skills.version,
+                "policy_sha256": skills.manifest["files"]["policy.onnx"]["sha256"]}}})
+    env.close()
+    return {"curve": callback.points, "model": model}

@@ -1,0 +1,334 @@
+"""Downstream switching tasks: new tasks that need several behaviours in sequence.
+
+Each task is a gymnasium env over the base env the skill libraries were trained on, registered
+as ``skilllib/<Name>-v0`` (and ``skilllib/<Name>Sparse-v0``) when ``skilllib`` is imported
+(numpy and gymnasium only, never torch). Its observation is the base observation followed by
+the task features (the current target, then the share of the current segment left), so
+``obs[:base_dim]`` is exactly what a skill policy takes. An episode is a schedule of segments,
+each with its own target, drawn from the reset seed and never the same twice in a row. Every
+step's ``info`` has ``"target"`` (the target in force during that step) and ``"segment"`` (its
+index); the last step's ``info`` has ``"success"``, the share of the segments that succeeded.
+
+The dense variant pays a per-step shaping of the task's rule (a gradient a flat learner can
+climb); the sparse one pays +1 at the end of each segment that succeeds and 0 otherwise (a
+flat learner must explore). Success is the same in both.
+
+- ``HalfCheetahVelocitySchedule``: 1000 steps, 4 segments of 250, target forward velocity
+  v* ∈ {−1, −0.5, 0.5, 1} m/s; dense reward −|ẋ − v*| (ẋ the root's x-velocity, obs[8]); a
+  segment succeeds when the mean ẋ over its last 100 steps is within 0.3 m/s of v* (a gait's
+  velocity oscillates within a stride, so the rule is on the mean).
+- ``CartPolePositionSchedule``: CartPole's dynamics, 1000 steps, 4 segments of 250, target cart
+  position x* ∈ {−1, −0.5, 0, 0.5, 1}; dense reward 1 − |x − x*|/2.4 per step alive; a fall ends
+  the episode (the segments left fail); a segment succeeds when the pole stays up through it and
+  the mean |x − x*| over its last 50 steps is ≤ 0.2.
+- ``PendulumModeSchedule``: 600 steps, 3 segments of 200, a mode from {spin counter-clockwise,
+  spin clockwise, hang still}; a spin segment succeeds when θ̇ has the mode's sign and |θ̇| ≥ 3
+  on ≥ 80 % of its last 50 steps, hang-still when cos θ ≤ −0.9 and |θ̇| ≤ 0.5 on ≥ 80 % of them;
+  dense reward: spin clip(σ·θ̇/3, −1, 1) with σ the mode's sign, hang still −cos θ −
+  min(|θ̇|, 3)/3 (1 at best, hanging motionless).
+- ``MountainCarWaypoints``: the continuous-action car (the discrete libraries do not separate
+  their skills yet), 1000 steps, waypoints in order: the left hill (x ≤ −1.0), the flag
+  (x ≥ 0.45), the left hill, the flag; a segment is the time until its waypoint is reached, and
+  the episode ends when all four are. Sparse reward +1 per waypoint reached in order (by the
+  segment rule this is also what the dense rule pays), so the dense variant adds a
+  potential-based shaping, (|x − x_w| − |x' − x_w|)/1.8 towards the waypoint w sought; the
+  features are the waypoint's side (−1 left hill, +1 flag) and the share of the episode left.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from skilllib.envs import make_env
+
+__all__ = ["TASKS", "CartPolePositionSchedule", "HalfCheetahVelocitySchedule",
+           "MountainCarWaypoints", "PendulumModeSchedule", "SwitchingTask", "register_tasks",
+           "run_episodes", "task_ids"]
+
+
+class SwitchingTask(gym.Env):
+    """A schedule of segments over a base env; subclasses set the rules (module docstring)."""
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+    env_key: str = ""
+    horizon: int = 1000
+    segment_steps: int = 250
+    targets: tuple = ()
+    feature_low: tuple = ()
+    feature_high: tuple = ()
+
+    def __init__(self, sparse: bool = False):
+        self.sparse = bool(sparse)
+        self._env = make_env(self.env_key, max_episode_steps=self.horizon).unwrapped
+        base = self._env.observation_space
+        self.base_dim = int(base.shape[0])
+        low = np.concatenate([base.low, self.feature_low, [0.0]]).astype(np.float32)
+        high = np.concatenate([base.high, self.feature_high, [1.0]]).astype(np.float32)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.action_space = self._env.action_space
+        self.n_segments = self.horizon // self.segment_steps
+        self._schedule: list = []
+        self._base_obs = np.zeros(self.base_dim)
+
+    # -- the rules: what a subclass defines ---------------------------------------------------
+
+    def features(self, target) -> np.ndarray:
+        """The target's features (``feature_low``'s length)."""
+        return np.array([target], dtype=np.float32)
+
+    def measure(self, obs: np.ndarray, target) -> np.ndarray | float:
+        """What a segment's success is judged on, recorded at every step (from the new obs)."""
+        raise NotImplementedError
+
+    def dense_reward(self, prev_obs: np.ndarray, obs: np.ndarray, target) -> float:
+        raise NotImplementedError
+
+    def segment_succeeded(self, measures: list, target) -> bool:
+        raise NotImplementedError
+
+    def fell(self, terminated: bool) -> bool:
+        """Whether the base env's termination ends the task (a fallen pole)."""
+        return bool(terminated)
+
+    def draw_schedule(self) -> list:
+        """The episode's targets, from the reset seed, never the same twice in a row."""
+        schedule = [self.targets[self.np_random.integers(len(self.targets))]]
+        while len(schedule) < self.n_segments:
+            others = [t for t in self.targets if t != schedule[-1]]
+            schedule.append(others[self.np_random.integers(len(others))])
+        return schedule
+
+    # -- gymnasium ----------------------------------------------------------------------------
+
+    def _obs(self) -> np.ndarray:
+        segment = min(self._segment, len(self._schedule) - 1)
+        left = 1.0 - self._seg_t / self.segment_steps
+        return np.concatenate([np.asarray(self._base_obs, np.float32),
+                               self.features(self._schedule[segment]),
+                               [max(left, 0.0)]]).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        # the base env's seed comes from the task's stream, so one seed fixes both
+        base_seed = None if seed is None else int(self.np_random.integers(2 ** 31))
+        self._base_obs, _ = self._env.reset(seed=base_seed)
+        self._schedule = self.draw_schedule()
+        self._t = self._seg_t = self._segment = 0
+        self._measures: list = []
+        self._successes: list[bool] = []
+        return self._obs(), {"target": self._schedule[0], "segment": 0}
+
+    def step(self, action):
+        target, segment = self._schedule[self._segment], self._segment
+        prev = self._base_obs
+        self._base_obs, _, base_terminated, _, _ = self._env.step(action)
+        self._t += 1
+        self._seg_t += 1
+        self._measures.append(self.measure(self._base_obs, target))
+        terminated = self.fell(base_terminated)
+        reward = 0.0 if self.sparse else self.dense_reward(prev, self._base_obs, target)
+        if not terminated and self._seg_t >= self.segment_steps:
+            success = self.segment_succeeded(self._measures, target)
+            self._successes.append(success)
+            if self.sparse:
+                reward += float(success)
+            self._segment += 1
+            self._seg_t = 0
+            self._measures = []
+        truncated = not terminated and self._t >= self.horizon
+        terminated = terminated or self._segment >= self.n_segments and not truncated
+        info = {"target": target, "segment": segment}
+        if terminated or truncated:
+            info["success"] = sum(self._successes) / self.n_segments
+        return self._obs(), float(reward), bool(terminated), bool(truncated), info
+
+    def close(self) -> None:
+        self._env.close()
+
+
+class HalfCheetahVelocitySchedule(SwitchingTask):
+    """Run at a scheduled forward velocity, four segments of 250 steps (module docstring)."""
+
+    env_key = "halfcheetah"
+    targets = (-1.0, -0.5, 0.5, 1.0)
+    feature_low, feature_high = (-1.0,), (1.0,)
+    window, tolerance = 100, 0.3
+
+    def measure(self, obs, target):
+        return float(obs[8])
+
+    def dense_reward(self, prev_obs, obs, target):
+        return -abs(float(obs[8]) - target)
+
+    def segment_succeeded(self, measures, target):
+        return abs(float(np.mean(measures[-self.window:])) - target) <= self.tolerance
+
+    def fell(self, terminated):
+        return False
+
+
+class CartPolePositionSchedule(SwitchingTask):
+    """Hold the pole up with the cart at a scheduled position (module docstring)."""
+
+    env_key = "cartpole"
+    targets = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    feature_low, feature_high = (-1.0,), (1.0,)
+    window, tolerance, track = 50, 0.2, 2.4
+
+    def measure(self, obs, target):
+        return abs(float(obs[0]) - target)
+
+    def dense_reward(self, prev_obs, obs, target):
+        return 1.0 - abs(float(obs[0]) - target) / self.track
+
+    def segment_succeeded(self, measures, target):
+        return float(np.mean(measures[-self.window:])) <= self.tolerance
+
+
+class PendulumModeSchedule(SwitchingTask):
+    """Spin one way, the other way, or hang still, three segments of 200 (module docstring)."""
+
+    env_key = "pendulum"
+    horizon, segment_steps = 600, 200
+    MODES = ("spin counter-clockwise", "spin clockwise", "hang still")
+    targets = (0, 1, 2)
+    feature_low, feature_high = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
+    window, share, speed = 50, 0.8, 3.0
+
+    def features(self, target):
+        return np.eye(3, dtype=np.float32)[target]
+
+    def measure(self, obs, target):
+        cos, velocity = float(obs[0]), float(obs[2])
+        if target == 2:
+            return cos <= -0.9 and abs(velocity) <= 0.5
+        sign = 1.0 if target == 0 else -1.0
+        return sign * velocity >= self.speed
+
+    def dense_reward(self, prev_obs, obs, target):
+        cos, velocity = float(obs[0]), float(obs[2])
+        if target == 2:
+            return -cos - min(abs(velocity), self.speed) / self.speed
+        sign = 1.0 if target == 0 else -1.0
+        return float(np.clip(sign * velocity / self.speed, -1.0, 1.0))
+
+    def segment_succeeded(self, measures, target):
+        return float(np.mean(measures[-self.window:])) >= self.share
+
+    def fell(self, terminated):
+        return False
+
+
+class MountainCarWaypoints(SwitchingTask):
+    """Left hill, flag, left hill, flag, in order, within 1000 steps (module docstring)."""
+
+    env_key = "mountaincar-continuous"
+    segment_steps = 1000  # a segment lasts until its waypoint is reached
+    WAYPOINTS = (-1.0, 0.45, -1.0, 0.45)
+    targets = (-1.0, 0.45)
+    feature_low, feature_high = (-1.0,), (1.0,)
+    n_waypoints, width = 4, 1.8
+
+    def __init__(self, sparse: bool = False):
+        super().__init__(sparse)
+        self.n_segments = self.n_waypoints
+
+    def draw_schedule(self):
+        return list(self.WAYPOINTS)
+
+    def features(self, target):
+        return np.array([-1.0 if target < 0 else 1.0], dtype=np.float32)
+
+    def _obs(self):
+        left = 1.0 - self._t / self.horizon
+        segment = min(self._segment, self.n_waypoints - 1)
+        return np.concatenate([np.asarray(self._base_obs, np.float32),
+                               self.features(self._schedule[segment]), [left]]
+                              ).astype(np.float32)
+
+    @staticmethod
+    def reached(x: float, target: float) -> bool:
+        return x <= target if target < 0 else x >= target
+
+    def measure(self, obs, target):
+        return self.reached(float(obs[0]), target)
+
+    def dense_reward(self, prev_obs, obs, target):
+        shaping = (abs(float(prev_obs[0]) - target) - abs(float(obs[0]) - target)) / self.width
+        return float(self.reached(float(obs[0]), target)) + shaping
+
+    def fell(self, terminated):
+        return False  # the base env's own goal is one waypoint here, not the end
+
+    def step(self, action):
+        target, segment = self._schedule[self._segment], self._segment
+        prev = self._base_obs
+        self._base_obs, _, _, _, _ = self._env.step(action)
+        self._t += 1
+        reached = self.reached(float(self._base_obs[0]), target)
+        reward = float(reached) if self.sparse else self.dense_reward(prev, self._base_obs,
+                                                                      target)
+        if reached:
+            self._successes.append(True)
+            self._segment += 1
+        terminated = self._segment >= self.n_waypoints
+        truncated = not terminated and self._t >= self.horizon
+        info = {"target": target, "segment": segment}
+        if terminated or truncated:
+            info["success"] = sum(self._successes) / self.n_waypoints
+        return self._obs(), float(reward), bool(terminated), bool(truncated), info
+
+
+#: task name -> its class; each is registered dense and sparse
+TASKS: dict[str, type[SwitchingTask]] = {
+    "HalfCheetahVelocitySchedule": HalfCheetahVelocitySchedule,
+    "CartPolePositionSchedule": CartPolePositionSchedule,
+    "PendulumModeSchedule": PendulumModeSchedule,
+    "MountainCarWaypoints": MountainCarWaypoints,
+}
+
+
+def task_ids() -> list[str]:
+    """Every registered task id, dense then sparse for each task."""
+    return [f"skilllib/{name}{variant}-v0" for name in TASKS for variant in ("", "Sparse")]
+
+
+def register_tasks() -> None:
+    """Register every task with gymnasium (once; importing ``skilllib`` does it)."""
+    for name in TASKS:
+        for variant, sparse in (("", False), ("Sparse", True)):
+            task_id = f"skilllib/{name}{variant}-v0"
+            if task_id not in gym.registry:
+                gym.register(id=task_id, entry_point=f"skilllib.downstream:{name}",
+                             kwargs={"sparse": sparse}, disable_env_checker=True)
+
+
+def run_episodes(make: Callable[[], gym.Env], act: Callable[[np.ndarray], np.ndarray],
+                 seeds: Sequence[int]) -> dict[str, list[float]]:
+    """One episode from each seed, all in lockstep with one ``act(obs_batch)`` per step:
+    each episode's ``success`` (its last ``info``'s) and return. ``make()`` builds one env (a
+    task, or a meta env over one)."""
+    envs = [make() for _ in seeds]
+    try:
+        obs = np.stack([env.reset(seed=int(s))[0] for env, s in zip(envs, seeds)])
+        live = np.ones(len(envs), dtype=bool)
+        returns = np.zeros(len(envs))
+        success = np.zeros(len(envs))
+        while live.any():
+            rows = np.flatnonzero(live)
+            actions = act(obs[rows])
+            for row, action in zip(rows, actions):
+                o, r, terminated, truncated, info = envs[row].step(action)
+                obs[row] = o
+                returns[row] += r
+                if terminated or truncated:
+                    live[row] = False
+                    success[row] = info["success"]
+    finally:
+        for env in envs:
+            env.close()
+    return {"success": success.tolist(), "return": returns.tolist()}
