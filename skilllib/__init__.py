@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from skilllib.downstream import register_tasks
 from skilllib.errors import (
     IntegrityError,
     InvalidInputError,
@@ -22,7 +23,6 @@ from skilllib.errors import (
     SkillLibraryError,
     VersionNotFoundError,
 )
-from skilllib.downstream import register_tasks
 from skilllib.runtime import SkillSet
 from skilllib.store import SkillLibrary
 

@@ -140,7 +140,7 @@ class SwitchingTask(gym.Env):
             self._seg_t = 0
             self._measures = []
         truncated = not terminated and self._t >= self.horizon
-        terminated = terminated or self._segment >= self.n_segments and not truncated
+        terminated = terminated or (self._segment >= self.n_segments and not truncated)
         info = {"target": target, "segment": segment}
         if terminated or truncated:
             info["success"] = sum(self._successes) / self.n_segments
