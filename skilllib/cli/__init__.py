@@ -1,4 +1,5 @@
-"""The ``skilllib`` command line: train, ship, export, library, run, meta, evaluate, table1, report.
+"""The ``skilllib`` command line: train, ship, export, library, run, meta, evaluate, table1, report,
+downstream.
 
 Bad input prints one line naming the bad value to stderr and exits with code 2, before anything
 is written; a library that fails its checks exits with 1. ``SKILLLIB_DEBUG=1`` shows the
@@ -11,6 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from skilllib.cli.downstream import add_downstream_command, run_downstream
 from skilllib.cli.evaluation import add_eval_commands, run_eval_command
 from skilllib.cli.library import add_library_commands, run_library_command
 from skilllib.cli.meta import add_meta_commands, run_meta_command
@@ -33,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_library_commands(sub)
     add_meta_commands(sub)
     add_eval_commands(sub)
+    add_downstream_command(sub)
     return parser
 
 
@@ -51,6 +54,8 @@ def _run(args: argparse.Namespace) -> int:
         return run_meta_command(args)
     if args.command in ("evaluate", "table1", "report"):
         return run_eval_command(args)
+    if args.command == "downstream":
+        return run_downstream(args)
     return run_library_command(args)
 
 

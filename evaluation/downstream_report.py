@@ -1,0 +1,220 @@
+"""The downstream benchmark's report: ``report.json``, ``report.md`` and figures, from the
+results of its (task, method, seed) jobs.
+
+A job result is ``{"task", "method", "seed", "budget_steps", "pretrain_steps", "skills",
+"wall_seconds", "curve": [{"steps", "success", "return"}, ...]}``. ``report.json`` holds
+``"tasks"`` → task id → ``"methods"`` → method → ``"success"`` and ``"return"`` (per seed at
+the budget), ``"curve"`` (``{"steps": [...], "success": [[per seed] per checkpoint]}``),
+``"steps_to_80"`` (per seed, the first checkpoint at which held-out success reached 0.8, None
+if none did), ``"budget_steps"``, ``"pretrain_steps"``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SUCCESS_BAR", "build_report", "expectations", "write_downstream_report"]
+
+SUCCESS_BAR = 0.8
+# Student's t, two-sided 95 %, by degrees of freedom (seeds - 1)
+_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+        9: 2.262}
+
+
+def interval95(values: list[float]) -> tuple[float, float]:
+    """Student-t 95 % interval of the mean over seeds (the mean itself for one seed),
+    clipped to [0, 1]."""
+    v = np.asarray(values, dtype=np.float64)
+    if len(v) < 2:
+        return float(v.mean()), float(v.mean())
+    half = _T95.get(len(v) - 1, 1.96) * v.std(ddof=1) / math.sqrt(len(v))
+    return max(0.0, float(v.mean() - half)), min(1.0, float(v.mean() + half))
+
+
+def _steps_to(curve: list[dict], bar: float) -> int | None:
+    return next((p["steps"] for p in curve if p["success"] >= bar), None)
+
+
+def build_report(results: list[dict], meta: dict[str, Any]) -> dict[str, Any]:
+    """The report document from every job's result (see the module docstring)."""
+    tasks: dict[str, Any] = {}
+    for r in sorted(results, key=lambda r: (r["task"], r["method"], r["seed"])):
+        task = tasks.setdefault(r["task"], {"budget_steps": r["budget_steps"], "methods": {}})
+        m = task["methods"].setdefault(r["method"], {
+            "seeds": [], "success": [], "return": [], "steps_to_80": [], "wall_seconds": [],
+            "skills": [], "budget_steps": r["budget_steps"],
+            "pretrain_steps": r["pretrain_steps"], "curve": {"steps": [], "success": []}})
+        at_budget = next(p for p in r["curve"] if p["steps"] == r["budget_steps"])
+        m["seeds"].append(r["seed"])
+        m["success"].append(at_budget["success"])
+        m["return"].append(at_budget["return"])
+        m["steps_to_80"].append(_steps_to(r["curve"], SUCCESS_BAR))
+        m["wall_seconds"].append(r["wall_seconds"])
+        m["skills"].append(r["skills"])
+        steps = [p["steps"] for p in r["curve"]]
+        if not m["curve"]["steps"]:
+            m["curve"]["steps"] = steps
+            m["curve"]["success"] = [[] for _ in steps]
+        for row, point in zip(m["curve"]["success"], r["curve"]):
+            row.append(point["success"])
+    for task in tasks.values():
+        for m in task["methods"].values():
+            m["success_mean"] = float(np.mean(m["success"]))
+            m["success_interval95"] = list(interval95(m["success"]))
+    return {**meta, "tasks": tasks}
+
+
+def _best(methods: dict, prefix: str) -> tuple[str | None, dict | None]:
+    named = {k: v for k, v in methods.items() if k.startswith(prefix)}
+    if not named:
+        return None, None
+    name = max(named, key=lambda k: named[k]["success_mean"])
+    return name, named[name]
+
+
+def _median_steps(m: dict) -> float:
+    steps = [s if s is not None else math.inf for s in m["steps_to_80"]]
+    return float(np.median(steps))
+
+
+def expectations(report: dict) -> list[str]:
+    """The benchmark's questions answered from its numbers (misses stated as misses)."""
+    lines = []
+    for task_id, task in report["tasks"].items():
+        methods = task["methods"]
+        lts_name, lts = _best(methods, "lts-")
+        diayn_name, diayn = _best(methods, "diayn-")
+        sac = methods.get("sac")
+        if lts is None:
+            continue
+        head = f"- `{task_id}`:"
+        if sac is not None:
+            a, b = _median_steps(lts), _median_steps(sac)
+            faster = not math.isinf(a) and a <= b / 2
+            lines.append(f"{head} best LTS master `{lts_name}` reaches {SUCCESS_BAR:.0%} at "
+                         f"{_fmt_steps(a)} (median over seeds), SAC from scratch at "
+                         f"{_fmt_steps(b)}: {'at most half' if faster else 'not half'} the "
+                         f"env steps ({'met' if faster else 'missed'}); at the budget "
+                         f"{lts['success_mean']:.2f} against SAC's {sac['success_mean']:.2f} "
+                         f"({lts['success_mean'] - sac['success_mean']:+.2f})")
+        if diayn is not None:
+            ok = lts["success_mean"] >= diayn["success_mean"]
+            lines.append(f"{head} best LTS master {lts['success_mean']:.2f} vs best DIAYN "
+                         f"master `{diayn_name}` {diayn['success_mean']:.2f} "
+                         f"({'met' if ok else 'missed'}: LTS ≥ DIAYN)")
+        if "lts-latent" in methods and "lts-select" in methods:
+            a, b = methods["lts-latent"]["success_mean"], methods["lts-select"]["success_mean"]
+            lines.append(f"{head} `lts-latent` {a:.2f} vs `lts-select` {b:.2f} "
+                         f"({'met' if a >= b else 'missed'}: transitional skills ≥ primitives "
+                         f"alone)")
+    return lines
+
+
+def _fmt_steps(steps: float | None) -> str:
+    if steps is None or math.isinf(steps):
+        return "never"
+    return f"{steps / 1000:g}k"
+
+
+def markdown(report: dict) -> str:
+    lines = ["# Downstream tasks: a skill library against learning from scratch", "",
+             f"- created: {report.get('created', '?')}; run time {report.get('wall_seconds', 0):.0f}"
+             f" s; seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
+             f"per checkpoint (seeds disjoint from training); masters decide every "
+             f"{report.get('hold')} base steps" + ("; --quick (a quarter of the budgets)"
+                                                  if report.get("quick") else ""), ""]
+    for task_id, task in report["tasks"].items():
+        lines += [f"## {task_id}", "", f"Budget: {task['budget_steps']} base env steps per "
+                  f"method.", "",
+                  "| method | library pretraining steps | success at budget [95% CI] | per seed "
+                  "| return | steps to 80% (per seed) | " +
+                  " | ".join(f"@{s / 1000:g}k" for s in _all_steps(task)) + " |",
+                  "|---|---|---|---|---|---|" + "---|" * len(_all_steps(task))]
+        for name, m in task["methods"].items():
+            low, high = m["success_interval95"]
+            curve = dict(zip(m["curve"]["steps"], m["curve"]["success"]))
+            cells = [f"{np.mean(curve[s]):.2f}" if s in curve else "" for s in _all_steps(task)]
+            lines.append(
+                f"| {name} | {m['pretrain_steps'] or '—'} | {m['success_mean']:.2f} "
+                f"[{low:.2f}, {high:.2f}] | {', '.join(f'{v:.2f}' for v in m['success'])} | "
+                f"{np.mean(m['return']):.1f} | "
+                f"{', '.join(_fmt_steps(s) for s in m['steps_to_80'])} | " + " | ".join(cells)
+                + " |")
+        lines += ["", f"![learning curves]({_curve_file(task_id)})", ""]
+    lines += ["## What the numbers say", "", *expectations(report), "",
+              "![final success](final_success.png)", ""]
+    return "\n".join(lines)
+
+
+def _all_steps(task: dict) -> list[int]:
+    return sorted({s for m in task["methods"].values() for s in m["curve"]["steps"]})
+
+
+def _curve_file(task_id: str) -> str:
+    return "curves_" + task_id.split("/")[-1].removesuffix("-v0") + ".png"
+
+
+def draw_figures(report: dict, out: Path) -> list[str]:
+    """Learning curves per task (mean over seeds, the seeds' range shaded) and a bar chart of
+    the success at the budget with 95 % intervals; returns the file names."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    for task_id, task in report["tasks"].items():
+        fig, ax = plt.subplots(figsize=(6.4, 4))
+        for name, m in task["methods"].items():
+            steps = np.asarray(m["curve"]["steps"]) / 1000
+            values = np.asarray(m["curve"]["success"], dtype=np.float64)
+            ax.plot(steps, values.mean(axis=1), marker="o", label=name)
+            ax.fill_between(steps, values.min(axis=1), values.max(axis=1), alpha=0.15)
+        ax.axvline(task["budget_steps"] / 1000, color="grey", lw=0.8, ls=":")
+        ax.set(xlabel="base env steps (thousands)", ylabel="held-out success", ylim=(-0.02, 1.02),
+               title=task_id)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / _curve_file(task_id), dpi=110)
+        plt.close(fig)
+        files.append(_curve_file(task_id))
+    tasks = list(report["tasks"])
+    methods = sorted({m for t in report["tasks"].values() for m in t["methods"]})
+    fig, ax = plt.subplots(figsize=(max(6.4, 1.3 * len(tasks)), 4))
+    width = 0.8 / max(1, len(methods))
+    for k, name in enumerate(methods):
+        xs, ys, errs = [], [], [[], []]
+        for t, task_id in enumerate(tasks):
+            m = report["tasks"][task_id]["methods"].get(name)
+            if m is None:
+                continue
+            low, high = m["success_interval95"]
+            xs.append(t + (k - (len(methods) - 1) / 2) * width)
+            ys.append(m["success_mean"])
+            errs[0].append(m["success_mean"] - low)
+            errs[1].append(high - m["success_mean"])
+        ax.bar(xs, ys, width, yerr=errs, capsize=2, label=name)
+    ax.set_xticks(range(len(tasks)))
+    ax.set_xticklabels([t.split("/")[-1].removesuffix("-v0") for t in tasks], rotation=20,
+                       ha="right", fontsize=7)
+    ax.set(ylabel="held-out success at the budget", ylim=(0, 1.05))
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "final_success.png", dpi=110)
+    plt.close(fig)
+    return [*files, "final_success.png"]
+
+
+def write_downstream_report(report: dict, out_dir: str | Path) -> Path:
+    """Write report.json, report.md and the figures into ``out_dir``; returns report.md."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
+    draw_figures(report, out)
+    (out / "report.md").write_text(markdown(report))
+    return out / "report.md"

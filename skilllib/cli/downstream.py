@@ -1,0 +1,187 @@
+"""``skilllib downstream``: does a skill library make a new multi-phase task cheaper?
+
+Every (task, method, seed) job trains on the task for the task's budget of base env steps and
+evaluates its deterministic policy on held-out episodes at fixed checkpoints; the jobs run
+through the evaluation executors (serial, process, Ray); the report goes to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from skilllib.cli.usage import UsageError, existing_library, positive_int
+from skilllib.downstream import TASKS, task_ids
+
+__all__ = ["BUDGETS", "CHECKPOINTS", "METHODS", "add_downstream_command", "plan_jobs",
+           "run_downstream", "run_job"]
+
+#: base env steps per method, by task (dense and sparse alike)
+BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
+           "PendulumModeSchedule": 100_000, "MountainCarWaypoints": 100_000}
+#: shares of the budget at which every job is evaluated
+CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
+#: SAC from scratch on these tasks goes on to this many budgets (its checkpoints give both)
+EXTENDED = {"skilllib/HalfCheetahVelocityScheduleSparse-v0": 4}
+#: method -> (library algorithm, master mode); sac learns from scratch
+METHODS = {"sac": (None, None), "diayn-select": ("diayn", "select"),
+           "lts-select": ("lts", "select"), "diayn-weights": ("diayn", "weights"),
+           "lts-weights": ("lts", "weights"), "lts-latent": ("lts", "latent"),
+           "lts-latent-flat": ("lts", "latent-flat")}
+#: task -> the env key of the skill libraries it uses
+LIBRARY_ENV = {"HalfCheetahVelocitySchedule": "halfcheetah", "CartPolePositionSchedule":
+               "cartpole", "PendulumModeSchedule": "pendulum",
+               "MountainCarWaypoints": "mountaincar-continuous"}
+HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e (training: seed + env)
+
+
+def add_downstream_command(sub) -> None:
+    """Register ``downstream`` on an argparse subparsers object."""
+    p = sub.add_parser("downstream", help="masters over skill libraries against SAC from "
+                                          "scratch on switching tasks, with a report")
+    p.add_argument("--tasks", default="all",
+                   help=f"comma-separated task ids or names, or all ({', '.join(task_ids())})")
+    p.add_argument("--methods", default="all", help=f"comma-separated, or all "
+                                                    f"({', '.join(METHODS)})")
+    p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
+    p.add_argument("--jobs", type=positive_int, default=2, help="jobs at once (process executor)")
+    p.add_argument("--executor", choices=("serial", "process", "ray"), default="process")
+    p.add_argument("--ray-address", help="ray.init(address=...) of a running cluster")
+    p.add_argument("--library", type=Path, help="skill library root (default: the shipped one)")
+    p.add_argument("--versions", choices=("latest", "per-seed"), default="latest",
+                   help="latest: every seed's master drives the latest version; per-seed: the "
+                        "version trained with the run's seed")
+    p.add_argument("--hold", type=positive_int, default=10, help="base steps per decision")
+    p.add_argument("--episodes", type=positive_int, default=20,
+                   help="held-out episodes per checkpoint")
+    p.add_argument("--quick", action="store_true",
+                   help="one seed (the first), a quarter of every budget, SAC not extended")
+    p.add_argument("--budget-scale", type=float, default=1.0, help=argparse.SUPPRESS)
+    p.add_argument("--out", type=Path, default=Path("reports/downstream"))
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+
+
+def _pick(text: str, known: list[str], what: str) -> list[str]:
+    if text == "all":
+        return list(known)
+    picked = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in picked if t not in known]
+    if bad or not picked:
+        raise UsageError(f"--{what} {text!r}: unknown {', '.join(map(repr, bad)) or 'none'}; "
+                         f"known: {', '.join(known)}")
+    return picked
+
+
+def _task_id(text: str) -> str:
+    if text in task_ids():
+        return text
+    for name in TASKS:  # a bare name like HalfCheetahVelocitySchedule or ...Sparse
+        for variant in ("", "Sparse"):
+            if text == f"{name}{variant}":
+                return f"skilllib/{name}{variant}-v0"
+    raise UsageError(f"--tasks: unknown task {text!r}; known: {', '.join(task_ids())}")
+
+
+def _name(task_id: str) -> str:
+    return task_id.split("/")[-1].removesuffix("-v0").removesuffix("Sparse")
+
+
+def _version_for(lib, name: str, seed: int, versions: str) -> int:
+    if versions == "latest":
+        return lib.resolve(name)
+    for v in lib.versions(name):
+        if lib.manifest(name, v)["training"]["seed"] == seed:
+            return v
+    raise UsageError(f"--versions per-seed: {name} has no version trained with seed {seed}")
+
+
+def plan_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Every (task, method, seed) job, checked before any runs."""
+    tasks = ([*task_ids()] if args.tasks == "all"
+             else [_task_id(t.strip()) for t in args.tasks.split(",") if t.strip()])
+    methods = _pick(args.methods, list(METHODS), "methods")
+    try:
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    except ValueError:
+        raise UsageError(f"--seeds {args.seeds!r}: expected comma-separated integers") from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds {args.seeds!r}: expected distinct integers")
+    if args.quick:
+        seeds = seeds[:1]
+    scale = (0.25 if args.quick else 1.0) * args.budget_scale
+    if not scale > 0:
+        raise UsageError(f"--budget-scale must be > 0, got {args.budget_scale}")
+    lib = existing_library(args.library, read_only=True)
+    jobs = []
+    for task_id in tasks:
+        budget = max(1000, int(BUDGETS[_name(task_id)] * scale))
+        for method in methods:
+            algorithm, mode = METHODS[method]
+            extend = 1 if args.quick or method != "sac" else EXTENDED.get(task_id, 1)
+            checkpoints = sorted({int(budget * f) for f in CHECKPOINTS}
+                                 | {budget * k for k in range(2, extend + 1)})
+            for seed in seeds:
+                job = {"task": task_id, "method": method, "seed": seed, "budget_steps": budget,
+                       "train_steps": budget * extend, "checkpoints": checkpoints,
+                       "hold": args.hold, "mode": mode, "library": str(lib.root),
+                       "eval_seeds": [HELDOUT_SEED + e for e in range(args.episodes)],
+                       "skills": None, "pretrain_steps": None}
+                if algorithm is not None:
+                    name = f"{LIBRARY_ENV[_name(task_id)]}/{algorithm}"
+                    version = _version_for(lib, name, seed, args.versions)
+                    job["skills"] = f"{name}@{version}"
+                    job["pretrain_steps"] = int(lib.manifest(name, version)["training"]["steps"])
+                jobs.append(job)
+    # the longest first, so that two workers finish together
+    return sorted(jobs, key=lambda j: -j["train_steps"] * (4 if j["method"] == "sac" else 1))
+
+
+def run_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Train and evaluate one (task, method, seed): the job's result for the report."""
+    import torch
+
+    from skilllib.store import SkillLibrary, parse_reference
+
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    if job["method"] == "sac":
+        from skilllib.train.downstream import train_sac
+
+        result = train_sac(job["task"], job["train_steps"], job["checkpoints"], job["seed"],
+                           job["eval_seeds"])
+    else:
+        from meta.downstream import train_master
+
+        skills = SkillLibrary(job["library"], read_only=True).load(
+            *parse_reference(job["skills"]))
+        result = train_master(skills, job["task"], job["mode"], job["train_steps"],
+                              job["checkpoints"], job["seed"], job["eval_seeds"],
+                              hold=job["hold"])
+    keep = ("task", "method", "seed", "budget_steps", "pretrain_steps", "skills")
+    return {**{k: job[k] for k in keep}, "curve": result["curve"],
+            "wall_seconds": time.perf_counter() - start}
+
+
+def run_downstream(args: argparse.Namespace) -> int:
+    """Run ``downstream``; returns the exit code."""
+    from evaluation.downstream_report import build_report, write_downstream_report
+    from evaluation.executors import check_executor, run_chunks
+
+    check_executor(args.executor)
+    jobs = plan_jobs(args)
+    start = time.perf_counter()
+    results = run_chunks(run_job, jobs, executor=args.executor, workers=args.jobs,
+                         address=args.ray_address,
+                         progress=None if args.quiet else "downstream")
+    seeds = sorted({j["seed"] for j in jobs})
+    report = build_report(results, {
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "wall_seconds": time.perf_counter() - start, "seeds": seeds, "hold": args.hold,
+        "eval_episodes": args.episodes, "quick": bool(args.quick),
+        "executor": args.executor, "jobs": args.jobs, "versions": args.versions})
+    md = write_downstream_report(report, args.out)
+    print(md.read_text())
+    return 0

@@ -1,0 +1,279 @@
+"""The downstream switching tasks by hand, the masters' env, and the benchmark command."""
+
+import json
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import skilllib
+from meta.downstream import DownstreamMetaEnv, top_two_latent
+from skilllib.downstream import (
+    CartPolePositionSchedule,
+    HalfCheetahVelocitySchedule,
+    MountainCarWaypoints,
+    PendulumModeSchedule,
+    run_episodes,
+    task_ids,
+)
+
+
+class _Scripted:
+    """A base env that plays back given observations (and terminations), whatever the action."""
+
+    def __init__(self, observations, terminated=None):
+        self.observations = [np.asarray(o, np.float64) for o in observations]
+        self.terminated = terminated or [False] * len(self.observations)
+        self.t = 0
+
+    def reset(self, seed=None):
+        self.t = 0
+        return self.observations[0], {}
+
+    def step(self, action):
+        self.t += 1
+        return self.observations[self.t], 0.0, self.terminated[self.t], False, {}
+
+    def close(self):
+        pass
+
+
+def _play(task, observations, terminated=None, schedule=None):
+    """Run ``task`` over scripted base observations: (rewards, infos, terminated, truncated)."""
+    task.reset(seed=0)
+    task._env = _Scripted(observations, terminated)
+    task._base_obs = task._env.reset()[0]
+    if schedule is not None:
+        task._schedule = list(schedule)
+    rewards, infos = [], []
+    while True:
+        _, reward, term, trunc, info = task.step(task.action_space.sample())
+        rewards.append(reward)
+        infos.append(info)
+        if term or trunc:
+            return np.array(rewards), infos, term, trunc
+
+
+def _cheetah(velocities):
+    obs = np.zeros((len(velocities), 17))
+    obs[:, 8] = velocities
+    return obs
+
+
+def test_halfcheetah_velocity_schedule_by_hand():
+    schedule = [-1.0, 0.5, 1.0, -0.5]
+    v = np.zeros(1001)
+    # segment 0 (steps 1..250): the last 100 steps average -0.75 (within 0.3 of -1): success
+    v[1:251] = -0.75
+    # segment 1: oscillating 0.5 +- 0.8 per step, mean 0.5: success (the rule is on the mean)
+    v[251:501] = 0.5 + 0.8 * np.where(np.arange(250) % 2 == 0, 1, -1)
+    # segment 2: right on target until its last 100 steps, which average 0.6: failure
+    v[501:651], v[651:751] = 1.0, 0.6
+    # segment 3: -0.5 exactly
+    v[751:] = -0.5
+    task = HalfCheetahVelocitySchedule()
+    rewards, infos, term, trunc = _play(task, _cheetah(v), schedule=schedule)
+    assert (term, trunc, len(rewards)) == (False, True, 1000)
+    targets = np.repeat(schedule, 250)
+    np.testing.assert_allclose(rewards, -np.abs(v[1:] - targets))
+    assert [i["target"] for i in infos] == list(targets)
+    assert [i["segment"] for i in infos] == list(np.repeat(range(4), 250))
+    assert infos[-1]["success"] == 0.75 and "success" not in infos[-2]
+    sparse = HalfCheetahVelocitySchedule(sparse=True)
+    rewards, infos, *_ = _play(sparse, _cheetah(v), schedule=schedule)
+    assert rewards.sum() == 3 and list(np.flatnonzero(rewards)) == [249, 499, 999]
+    assert infos[-1]["success"] == 0.75
+
+
+def test_cartpole_position_schedule_by_hand():
+    schedule = [1.0, -0.5, 0.0, 0.5]
+    x = np.zeros(1001)
+    x[1:251] = 0.9            # segment 0: |x - 1| = 0.1 <= 0.2 over its last 50: success
+    x[251:501] = 0.0          # segment 1: |0 - (-0.5)| = 0.5: failure
+    x[501:] = 0.0             # segment 2 on target, then the pole falls at step 600
+    obs = np.zeros((1001, 4))
+    obs[:, 0] = x
+    fell = [False] * 1001
+    fell[600] = True
+    task = CartPolePositionSchedule()
+    rewards, infos, term, trunc = _play(task, obs, fell, schedule=schedule)
+    assert (term, trunc, len(rewards)) == (True, False, 600)
+    targets = np.repeat(schedule, 250)[:600]
+    np.testing.assert_allclose(rewards, 1 - np.abs(x[1:601] - targets) / 2.4)
+    assert infos[-1]["success"] == 0.25  # the segments left after the fall fail
+    sparse = CartPolePositionSchedule(sparse=True)
+    rewards, infos, *_ = _play(sparse, obs, fell, schedule=schedule)
+    assert list(np.flatnonzero(rewards)) == [249] and infos[-1]["success"] == 0.25
+
+
+def test_pendulum_mode_schedule_by_hand():
+    schedule = [0, 2, 1]  # spin counter-clockwise, hang still, spin clockwise
+    obs = np.zeros((601, 3))
+    obs[:, 0] = 1.0
+    obs[1:201, 2] = 4.0                      # segment 0: spinning +4: success
+    obs[161:201:5, 2] = 2.0                  # 8 of its last 50 steps slow: 84 % fast, success
+    obs[201:401, 0], obs[201:401, 2] = -0.95, 0.2   # segment 1: hanging, still: success
+    obs[401:601, 2] = 3.5                    # segment 2: the wrong way: failure
+    task = PendulumModeSchedule()
+    rewards, infos, term, trunc = _play(task, obs, schedule=schedule)
+    assert (term, trunc, len(rewards)) == (False, True, 600)
+    np.testing.assert_allclose(rewards[:200], np.clip(obs[1:201, 2] / 3, -1, 1))
+    np.testing.assert_allclose(rewards[200:400], 0.95 - 0.2 / 3)
+    np.testing.assert_allclose(rewards[400:], -1.0)
+    assert infos[-1]["success"] == pytest.approx(2 / 3)
+    assert task.observation_space.contains(task._obs())
+    np.testing.assert_array_equal(task._obs()[3:6], [0, 1, 0])  # the last segment's mode
+
+
+def test_mountaincar_waypoints_by_hand():
+    x = np.concatenate([np.linspace(-0.5, -1.05, 50), np.linspace(-1.05, 0.5, 100),
+                        np.linspace(0.5, -0.9, 100), np.full(751, -0.9)])
+    obs = np.stack([x, np.zeros_like(x)], axis=1)
+    task = MountainCarWaypoints()
+    rewards, infos, term, trunc = _play(task, obs)
+    assert (term, trunc, len(rewards)) == (False, True, 1000)
+    reached = [t for t, r in enumerate(rewards) if r >= 0.5]
+    assert len(reached) == 2 and infos[-1]["success"] == 0.5
+    sparse = MountainCarWaypoints(sparse=True)
+    rewards, infos, *_ = _play(sparse, obs)
+    assert rewards.sum() == 2 and infos[-1]["success"] == 0.5
+    assert [i["segment"] for i in infos][reached[0]:reached[0] + 2] == [0, 1]
+    # all four reached: the episode ends there, a success of 1
+    x = np.concatenate([np.linspace(-0.5, -1.1, 20), np.linspace(-1.1, 0.5, 20),
+                        np.linspace(0.5, -1.1, 20), np.linspace(-1.1, 0.5, 20), [0.5] * 921])
+    rewards, infos, term, _ = _play(MountainCarWaypoints(sparse=True),
+                                    np.stack([x, np.zeros_like(x)], axis=1))
+    assert term and len(rewards) < 100 and rewards.sum() == 4 and infos[-1]["success"] == 1.0
+
+
+@pytest.mark.parametrize("task_id", task_ids())
+def test_every_task_passes_gymnasiums_and_sb3s_checks(task_id):
+    env = gym.make(task_id)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*(infinity|symmetric and normalized).*")
+        check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+    obs, info = env.reset(seed=1)
+    base_dim = env.unwrapped.base_dim
+    assert obs.shape == (base_dim + len(env.unwrapped.feature_low) + 1,)
+    assert obs[-1] == 1.0 and "target" in info
+
+
+@pytest.mark.parametrize("cls", [HalfCheetahVelocitySchedule, CartPolePositionSchedule,
+                                 PendulumModeSchedule])
+def test_schedules_come_from_the_seed_and_never_repeat_a_target(cls):
+    task = cls()
+    schedules = []
+    for seed in range(60):
+        obs, _ = task.reset(seed=seed)
+        again, _ = task.reset(seed=seed)
+        np.testing.assert_array_equal(obs, again)
+        schedules.append(tuple(task._schedule))
+        assert all(a != b for a, b in zip(task._schedule, task._schedule[1:]))
+        assert set(task._schedule) <= set(task.targets)
+    k, n = len(task.targets), task.n_segments
+    assert len(set(schedules)) >= min(k * (k - 1) ** (n - 1), 20)  # the seed decides
+    assert {s[0] for s in schedules} == set(task.targets)
+
+
+def test_registration_imports_no_torch():
+    code = ("import sys, gymnasium, skilllib; "
+            "env = gymnasium.make('skilllib/HalfCheetahVelocityScheduleSparse-v0'); "
+            "env.reset(seed=0); print('torch' in sys.modules, env.unwrapped.sparse)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.split() == ["False", "True"]
+    assert set(task_ids()) <= set(gym.registry)
+
+
+def test_top_two_latent_by_hand():
+    w = np.array([[0.1, 0.6, 0.3, 0.0], [0.25, 0.25, 0.5, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    # ties go to the lower index
+    np.testing.assert_allclose(top_two_latent(w), [[0, 2 / 3, 1 / 3, 0], [1 / 3, 0, 2 / 3, 0],
+                                                   [0.0, 0.0, 0.0, 1.0]], atol=1e-6)
+
+
+def test_a_master_step_runs_the_chosen_skill_for_hold_steps():
+    skills = skilllib.pretrained().load("pendulum/lts")
+    env = DownstreamMetaEnv(skills, "skilllib/PendulumModeSchedule-v0", mode="select", hold=7)
+    obs, _ = env.reset(seed=4)
+    twin = gym.make("skilllib/PendulumModeSchedule-v0").unwrapped
+    expected, _ = twin.reset(seed=4)
+    np.testing.assert_array_equal(obs, expected)
+    total = 0.0
+    for _ in range(7):
+        expected, reward, *_ = twin.step(skills.act(expected[:3], skills.latent(2)))
+        total += reward
+    obs, reward, *_ = env.step(2)
+    np.testing.assert_allclose(obs, expected)
+    assert reward == pytest.approx(total)
+    with pytest.raises(ValueError, match="a library of another env"):
+        DownstreamMetaEnv(skills, "skilllib/CartPolePositionSchedule-v0")
+
+
+def test_run_episodes_reports_each_episodes_success():
+    env_id = "skilllib/CartPolePositionSchedule-v0"
+    result = run_episodes(lambda: gym.make(env_id), lambda obs: np.zeros(len(obs), int), [1, 2])
+    assert result["success"] == [0.0, 0.0] and all(0 < r < 30 for r in result["return"])
+
+
+def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
+    from skilllib.cli import main
+
+    out = tmp_path / "report"
+    assert main(["downstream", "--tasks", "PendulumModeScheduleSparse", "--methods",
+                 "sac,lts-latent,diayn-select", "--seeds", "0,1", "--budget-scale", "0.01",
+                 "--episodes", "2", "--executor", "serial", "--quiet", "--out", str(out)]) == 0
+    assert "# Downstream tasks" in capsys.readouterr().out
+    report = json.loads((out / "report.json").read_text())
+    task = report["tasks"]["skilllib/PendulumModeScheduleSparse-v0"]
+    assert task["budget_steps"] == 1000 and sorted(task["methods"]) == [
+        "diayn-select", "lts-latent", "sac"]
+    for name, m in task["methods"].items():
+        assert m["seeds"] == [0, 1] and len(m["success"]) == len(m["return"]) == 2
+        assert m["curve"]["steps"] == [50, 125, 250, 500, 1000]
+        assert [len(row) for row in m["curve"]["success"]] == [2] * 5
+        assert m["success"] == m["curve"]["success"][-1]  # the budget is the last checkpoint
+        assert len(m["steps_to_80"]) == 2 and m["budget_steps"] == 1000
+        assert m["pretrain_steps"] == (None if name == "sac" else 100_000)
+    for name in ("report.md", "final_success.png", "curves_PendulumModeScheduleSparse.png"):
+        assert (out / name).stat().st_size > 0
+
+
+def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):
+    from skilllib.cli import main
+
+    for args, needle in ((["--tasks", "Acrobot"], "unknown task 'Acrobot'"),
+                         (["--methods", "sac,ppo"], "unknown 'ppo'")):
+        assert main(["downstream", *args, "--out", str(tmp_path / "r")]) == 2
+        assert needle in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("mode", ["select", "weights", "latent", "latent-flat"])
+def test_a_tiny_master_runs_through_onnx_as_its_sb3_policy(tmp_path, mode):
+    import onnxruntime as ort
+
+    from meta.downstream import train_master
+
+    skills = skilllib.pretrained().load("pendulum/lts")
+    result = train_master(skills, "skilllib/PendulumModeSchedule-v0", mode, 640, [320, 640],
+                          seed=0, eval_seeds=[5, 6], hold=10, n_envs=2, n_steps=16,
+                          batch_size=32, n_epochs=1, out_dir=tmp_path)
+    assert [p["steps"] for p in result["curve"]] == [320, 640]
+    fields = json.loads((tmp_path / "export.json").read_text())
+    assert fields["kind"] == "meta" and fields["downstream"]["mode"] == mode
+    session = ort.InferenceSession(str(tmp_path / "policy.onnx"),
+                                   providers=["CPUExecutionProvider"])
+    obs = np.random.default_rng(0).normal(size=(32, 7)).astype(np.float32)
+    got = session.run(None, {"obs": obs})[0]
+    want = result["model"].predict(obs, deterministic=True)[0]
+    if mode in ("weights", "latent"):
+        np.testing.assert_allclose(got, want, atol=1e-5)
+    else:
+        np.testing.assert_array_equal(got.reshape(want.shape), want)
