@@ -2,7 +2,9 @@
 results of its (task, method, seed) jobs.
 
 A job result is ``{"task", "method", "seed", "budget_steps", "pretrain_steps", "skills",
-"wall_seconds", "curve": [{"steps", "success", "return"}, ...]}``. ``report.json`` holds
+"trained_steps", "wall_seconds", "curve": [{"steps", "success", "return"}, ...]}``; a master
+trains whole PPO rollouts, so its ``trained_steps`` may fall short of the budget by less than
+one rollout (512 decisions), never over it. ``report.json`` holds
 ``"tasks"`` → task id → ``"methods"`` → method → ``"success"`` and ``"return"`` (per seed at
 the budget), ``"curve"`` (``{"steps": [...], "success": [[per seed] per checkpoint]}``),
 ``"steps_to_80"`` (per seed, the first checkpoint at which held-out success reached 0.8, None
@@ -47,6 +49,7 @@ def build_report(results: list[dict], meta: dict[str, Any]) -> dict[str, Any]:
         task = tasks.setdefault(r["task"], {"budget_steps": r["budget_steps"], "methods": {}})
         m = task["methods"].setdefault(r["method"], {
             "seeds": [], "success": [], "return": [], "steps_to_80": [], "wall_seconds": [],
+            "trained_steps": [],
             "skills": [], "budget_steps": r["budget_steps"],
             "pretrain_steps": r["pretrain_steps"], "curve": {"steps": [], "success": []}})
         at_budget = next(p for p in r["curve"] if p["steps"] == r["budget_steps"])
@@ -55,6 +58,7 @@ def build_report(results: list[dict], meta: dict[str, Any]) -> dict[str, Any]:
         m["return"].append(at_budget["return"])
         m["steps_to_80"].append(_steps_to(r["curve"], SUCCESS_BAR))
         m["wall_seconds"].append(r["wall_seconds"])
+        m["trained_steps"].append(r["trained_steps"])
         m["skills"].append(r["skills"])
         steps = [p["steps"] for p in r["curve"]]
         if not m["curve"]["steps"]:
@@ -131,16 +135,18 @@ def markdown(report: dict) -> str:
     for task_id, task in report["tasks"].items():
         lines += [f"## {task_id}", "", f"Budget: {task['budget_steps']} base env steps per "
                   f"method.", "",
-                  "| method | library pretraining steps | success at budget [95% CI] | per seed "
-                  "| return | steps to 80% (per seed) | " +
+                  "| method | library pretraining steps | trained steps | success at budget "
+                  "[95% CI] | per seed | return | steps to 80% (per seed) | " +
                   " | ".join(f"@{s / 1000:g}k" for s in _all_steps(task)) + " |",
-                  "|---|---|---|---|---|---|" + "---|" * len(_all_steps(task))]
+                  "|---|---|---|---|---|---|---|" + "---|" * len(_all_steps(task))]
         for name, m in task["methods"].items():
             low, high = m["success_interval95"]
             curve = dict(zip(m["curve"]["steps"], m["curve"]["success"]))
             cells = [f"{np.mean(curve[s]):.2f}" if s in curve else "" for s in _all_steps(task)]
             lines.append(
-                f"| {name} | {m['pretrain_steps'] or '—'} | {m['success_mean']:.2f} "
+                f"| {name} | {m['pretrain_steps'] or '—'} | "
+                f"{max(m['trained_steps'])} | "
+                f"{m['success_mean']:.2f} "
                 f"[{low:.2f}, {high:.2f}] | {', '.join(f'{v:.2f}' for v in m['success'])} | "
                 f"{np.mean(m['return']):.1f} | "
                 f"{', '.join(_fmt_steps(s) for s in m['steps_to_80'])} | " + " | ".join(cells)

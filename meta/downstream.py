@@ -141,9 +141,10 @@ class _Checkpoints(BaseCallback):
 def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints: Sequence[int],
                  seed: int, eval_seeds: Sequence[int], hold: int = 10, n_envs: int = 8,
                  out_dir: str | Path | None = None, **ppo: Any) -> dict[str, Any]:
-    """PPO over ``skills`` on ``task_id`` for ``budget_steps`` base env steps (decisions of
-    ``hold`` steps); the deterministic policy's held-out success and return on ``eval_seeds``
-    at every checkpoint (base steps). With ``out_dir`` the policy is exported to ONNX there
+    """PPO over ``skills`` on ``task_id`` for at most ``budget_steps`` base env steps (whole
+    rollouts of decisions of ``hold`` steps); the deterministic policy's held-out success and
+    return on ``eval_seeds`` at every checkpoint (base steps; those at or past the end of
+    training are the final policy's). With ``out_dir`` the policy is exported to ONNX there
     (``export.json``, kind meta). Returns ``{"curve": [...], "model": PPO}``."""
     seed_everything(seed)
     env = DummyVecEnv([lambda: DownstreamMetaEnv(skills, task_id, mode, hold)] * n_envs)
@@ -162,11 +163,14 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
         return {"success": float(np.mean(result["success"])),
                 "return": float(np.mean(result["return"]))}
 
-    callback = _Checkpoints(evaluate, checkpoints, hold)
-    decisions = -(-int(budget_steps) // hold)
+    # whole rollouts, at most the budget: the trained model has used no more base steps than
+    # it is reported at; checkpoints before the end are evaluated as training passes them
+    rollout = model.n_steps * n_envs
+    decisions = max(rollout, int(budget_steps) // hold // rollout * rollout)
+    end = decisions * hold
+    callback = _Checkpoints(evaluate, [c for c in checkpoints if c < end], hold)
     model.learn(decisions, callback=callback)
-    while callback.pending:  # a checkpoint at the very end of the budget
-        callback.points.append({"steps": callback.pending.pop(0), **evaluate(model)})
+    points = callback.points + [{"steps": c, **evaluate(model)} for c in checkpoints if c >= end]
     if out_dir is not None:
         from export.meta import export_ppo
 
@@ -175,4 +179,4 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
                 "name": skills.name, "version": skills.version,
                 "policy_sha256": skills.manifest["files"]["policy.onnx"]["sha256"]}}})
     env.close()
-    return {"curve": callback.points, "model": model}
+    return {"curve": points, "model": model, "trained_steps": int(model.num_timesteps) * hold}

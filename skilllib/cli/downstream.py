@@ -162,7 +162,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
                               hold=job["hold"])
     keep = ("task", "method", "seed", "budget_steps", "pretrain_steps", "skills")
     return {**{k: job[k] for k in keep}, "curve": result["curve"],
-            "wall_seconds": time.perf_counter() - start}
+            "trained_steps": result["trained_steps"], "wall_seconds": time.perf_counter() - start}
 
 
 def run_downstream(args: argparse.Namespace) -> int:

@@ -76,4 +76,4 @@ def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed:
     while callback.pending:
         callback.points.append({"steps": callback.pending.pop(0), **evaluate(model)})
     env.close()
-    return {"curve": callback.points, "model": model}
+    return {"curve": callback.points, "model": model, "trained_steps": int(model.num_timesteps)}

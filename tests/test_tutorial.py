@@ -1,0 +1,24 @@
+"""docs/downstream.md runs as it is written (its python blocks, in order, in one namespace)."""
+
+import re
+from pathlib import Path
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "downstream.md"
+
+
+def test_the_downstream_tutorial_runs(tmp_path, monkeypatch, capsys):
+    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
+    assert len(blocks) == 3
+    task_lines = blocks[0].split("class PendulumSpeedSchedule")[1].split("gym.register")[0]
+    assert len(task_lines.strip().splitlines()) < 40  # a new task in under 40 lines
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": "tutorial"}
+    for block in blocks:
+        exec(compile(block, str(DOC), "exec"), namespace)
+    out = capsys.readouterr().out
+    assert "pretraining steps" in out and "master success" in out
+    curve = namespace["result"]["curve"]
+    assert [p["steps"] for p in curve] == [2000, 8000]
+    assert all(0.0 <= p["success"] <= 1.0 for p in curve)
+    # the evaluation of section 3 is the curve's last point: the same policy, the same seeds
+    assert abs(sum(namespace["trained"]["success"]) / 10 - curve[-1]["success"]) < 1e-9
