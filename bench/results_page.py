@@ -1,7 +1,8 @@
-"""Write docs/results.md, the current figures, from their sources so that it cannot drift.
+"""Write docs/results.md (the current figures) and README.md's Table 1 block from their
+sources, so that they cannot drift.
 
-    python bench/results_page.py            # writes docs/results.md
-    python bench/results_page.py --check    # exit 1 when docs/results.md is not what it writes
+    python bench/results_page.py            # writes docs/results.md and README's block
+    python bench/results_page.py --check    # exit 1 when either is not what it writes
 
 Sources: the shipped manifests (``skilllib/pretrained/``: every library version's figures and
 every master's held-out evaluation) and the latest benchmark outputs kept in
@@ -26,6 +27,8 @@ from skilllib.quality import non_crossing
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 PAGE = ROOT / "docs" / "results.md"
+README = ROOT / "README.md"
+BLOCK = ("<!-- table1:begin (bench/results_page.py writes this block) -->", "<!-- table1:end -->")
 
 
 def _record(name: str) -> dict | None:
@@ -167,20 +170,47 @@ def page() -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+def readme_block() -> str:
+    """README's Table 1: the pooled cells beside the paper's, from the same record."""
+    record = _record("table1")
+    if record is None:
+        return "Table 1 has not been measured yet (docs/results.md says how)."
+    result = record["result"]
+    rows = [line for line in table1_lines(result["document"]) if line.startswith("|")]
+    return "\n".join([
+        f"Transition success % from the shipped libraries, every seed pooled ({result['trials']} "
+        f"trials per ordered pair and seed), Wilson 95% interval and per-seed range, the "
+        f"paper's value in brackets; ⚠ marks a library whose judge purity is below 0.9 "
+        f"(`python bench/table1_pooled.py`, {record['date'][:10]}):", "", *rows])
+
+
+def readme_text() -> str:
+    """README.md with its Table 1 block as this script writes it."""
+    text = README.read_text()
+    begin, end = BLOCK
+    if begin not in text or end not in text:
+        raise ValueError(f"{README} lacks the markers {begin} ... {end}")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{begin}\n{readme_block()}\n{end}{tail}"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true",
                         help="exit 1 when docs/results.md differs from what this writes")
     args = parser.parse_args()
-    text = page()
+    pages = {PAGE: page(), README: readme_text()}
     if args.check:
-        if not PAGE.is_file() or PAGE.read_text() != text:
-            print(f"skilllib: error: {PAGE} is stale: run python bench/results_page.py",
+        stale = [str(p) for p, text in pages.items() if not p.is_file() or p.read_text() != text]
+        if stale:
+            print(f"skilllib: error: {', '.join(stale)} stale: run python bench/results_page.py",
                   file=sys.stderr)
             return 1
         return 0
-    PAGE.write_text(text)
-    print(json.dumps({"written": str(PAGE)}))
+    for path, text in pages.items():
+        path.write_text(text)
+    print(json.dumps({"written": [str(p) for p in pages]}))
     return 0
 
 

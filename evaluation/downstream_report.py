@@ -130,8 +130,10 @@ def markdown(report: dict) -> str:
              f"- created: {report.get('created', '?')}; run time {report.get('wall_seconds', 0):.0f}"
              f" s; seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
              f"per checkpoint (seeds disjoint from training); masters decide every "
-             f"{report.get('hold')} base steps" + ("; --quick (a quarter of the budgets)"
-                                                  if report.get("quick") else ""), ""]
+             f"{report.get('hold')} base steps; SAC on the sparse HalfCheetah task trained "
+             f"{report.get('sac_extend', 1)}× its budget" + (
+                 "; --quick (one seed, a quarter of the budgets)" if report.get("quick") else ""),
+             ""]
     for task_id, task in report["tasks"].items():
         lines += [f"## {task_id}", "", f"Budget: {task['budget_steps']} base env steps per "
                   f"method.", "",

@@ -89,3 +89,16 @@ def test_loading_mujoco_skills_under_another_mujoco_warns(monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         lib.load("halfcheetah/lts")
+
+
+def test_the_figures_the_readme_and_results_page_state_are_the_shipped_ones():
+    """README's Table 1 and docs/results.md are generated from the manifests and bench/results;
+    an edit by hand or a reship without regenerating them fails here."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "bench/results_page.py", "--check"], cwd=root,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr

@@ -1,5 +1,4 @@
-"""The ``skilllib`` command line: train, ship, export, library, run, meta, evaluate, table1, report,
-downstream.
+"""The skilllib command line: skills, libraries, meta-policies, Table 1 and downstream tasks.
 
 Bad input prints one line naming the bad value to stderr and exits with code 2, before anything
 is written; a library that fails its checks exits with 1. ``SKILLLIB_DEBUG=1`` shows the

@@ -24,8 +24,9 @@ BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 2
            "PendulumModeSchedule": 100_000, "MountainCarWaypoints": 100_000}
 #: shares of the budget at which every job is evaluated
 CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
-#: SAC from scratch on these tasks goes on to this many budgets (its checkpoints give both)
-EXTENDED = {"skilllib/HalfCheetahVelocityScheduleSparse-v0": 4}
+#: the tasks on which SAC from scratch goes on past the budget (``--sac-extend`` budgets; its
+#: checkpoints give both figures): does learning from scratch ever catch up?
+EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",)
 #: method -> (library algorithm, master mode); sac learns from scratch
 METHODS = {"sac": (None, None), "diayn-select": ("diayn", "select"),
            "lts-select": ("lts", "select"), "diayn-weights": ("diayn", "weights"),
@@ -57,6 +58,9 @@ def add_downstream_command(sub) -> None:
     p.add_argument("--hold", type=positive_int, default=10, help="base steps per decision")
     p.add_argument("--episodes", type=positive_int, default=20,
                    help="held-out episodes per checkpoint")
+    p.add_argument("--sac-extend", type=positive_int, default=4,
+                   help="SAC from scratch on the sparse HalfCheetah task trains this many "
+                        "budgets (1: the budget only)")
     p.add_argument("--quick", action="store_true",
                    help="one seed (the first), a quarter of every budget, SAC not extended")
     p.add_argument("--budget-scale", type=float, default=1.0, help=argparse.SUPPRESS)
@@ -120,7 +124,8 @@ def plan_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
         budget = max(1000, int(BUDGETS[_name(task_id)] * scale))
         for method in methods:
             algorithm, mode = METHODS[method]
-            extend = 1 if args.quick or method != "sac" else EXTENDED.get(task_id, 1)
+            extend = (args.sac_extend if method == "sac" and task_id in EXTENDED
+                      and not args.quick else 1)
             checkpoints = sorted({int(budget * f) for f in CHECKPOINTS}
                                  | {budget * k for k in range(2, extend + 1)})
             for seed in seeds:
@@ -181,7 +186,8 @@ def run_downstream(args: argparse.Namespace) -> int:
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "wall_seconds": time.perf_counter() - start, "seeds": seeds, "hold": args.hold,
         "eval_episodes": args.episodes, "quick": bool(args.quick),
-        "executor": args.executor, "jobs": args.jobs, "versions": args.versions})
+        "executor": args.executor, "jobs": args.jobs, "versions": args.versions,
+        "sac_extend": 1 if args.quick else args.sac_extend})
     md = write_downstream_report(report, args.out)
     print(md.read_text())
     return 0
