@@ -174,9 +174,18 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     if out_dir is not None:
         from export.meta import export_ppo
 
-        export_ppo(model, out_dir, {"downstream": {
-            "task": task_id, "mode": mode, "hold": hold, "skills": {
-                "name": skills.name, "version": skills.version,
-                "policy_sha256": skills.manifest["files"]["policy.onnx"]["sha256"]}}})
+        task = env.envs[0].task
+        export_ppo(model, out_dir, {
+            "mode": mode, "task": {"name": "downstream", "id": task_id}, "hold": hold,
+            "K": env.envs[0].K, "horizon": task.horizon, "observation": ["task"],
+            "downstream": {"task": task_id, "mode": mode, "budget_steps": int(budget_steps)},
+            "skills": {"name": skills.name, "version": skills.version,
+                       "policy_sha256": skills.manifest["files"]["policy.onnx"]["sha256"]},
+            "training": {"algorithm": "ppo", "steps": int(model.num_timesteps) * hold,
+                         "decisions": int(model.num_timesteps), "seed": seed,
+                         "ppo": settings, "n_envs": n_envs, "curve": points},
+            "metrics": {"heldout_episodes": len(eval_seeds),
+                        "heldout_success": points[-1]["success"],
+                        "heldout_return": points[-1]["return"]}})
     env.close()
     return {"curve": points, "model": model, "trained_steps": int(model.num_timesteps) * hold}

@@ -277,3 +277,9 @@ def test_a_tiny_master_runs_through_onnx_as_its_sb3_policy(tmp_path, mode):
         np.testing.assert_allclose(got, want, atol=1e-5)
     else:
         np.testing.assert_array_equal(got.reshape(want.shape), want)
+    # it publishes as a meta entry of a library, its curve and held-out figures in the manifest
+    lib = skilllib.SkillLibrary(tmp_path / "lib")
+    version = lib.publish(tmp_path, "pendulum/lts-mode-master")
+    manifest = lib.manifest("pendulum/lts-mode-master", version)
+    assert manifest["kind"] == "meta" and manifest["downstream"]["task"] == fields["task"]["id"]
+    assert manifest["metrics"]["heldout_success"] == result["curve"][-1]["success"]

@@ -93,6 +93,16 @@ def _name(task_id: str) -> str:
     return task_id.split("/")[-1].removesuffix("-v0").removesuffix("Sparse")
 
 
+def _short(task_id: str) -> str:
+    """``skilllib/HalfCheetahVelocityScheduleSparse-v0`` -> ``halfcheetah-velocity-sparse``."""
+    name = _name(task_id)
+    words = {"HalfCheetahVelocitySchedule": "halfcheetah-velocity",
+             "CartPolePositionSchedule": "cartpole-position",
+             "PendulumModeSchedule": "pendulum-mode",
+             "MountainCarWaypoints": "mountaincar-waypoints"}[name]
+    return words + ("-sparse" if "Sparse-v0" in task_id else "")
+
+
 def _version_for(lib, name: str, seed: int, versions: str) -> int:
     if versions == "latest":
         return lib.resolve(name)
@@ -133,12 +143,14 @@ def plan_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                        "train_steps": budget * extend, "checkpoints": checkpoints,
                        "hold": args.hold, "mode": mode, "library": str(lib.root),
                        "eval_seeds": [HELDOUT_SEED + e for e in range(args.episodes)],
-                       "skills": None, "pretrain_steps": None}
+                       "skills": None, "pretrain_steps": None, "export_dir": None}
                 if algorithm is not None:
                     name = f"{LIBRARY_ENV[_name(task_id)]}/{algorithm}"
                     version = _version_for(lib, name, seed, args.versions)
                     job["skills"] = f"{name}@{version}"
                     job["pretrain_steps"] = int(lib.manifest(name, version)["training"]["steps"])
+                    job["export_dir"] = str(args.out / "masters" / f"{_short(task_id)}-{method}"
+                                                                   f"-seed{seed}")
                 jobs.append(job)
     # the longest first, so that two workers finish together
     return sorted(jobs, key=lambda j: -j["train_steps"] * (4 if j["method"] == "sac" else 1))
@@ -164,7 +176,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
             *parse_reference(job["skills"]))
         result = train_master(skills, job["task"], job["mode"], job["train_steps"],
                               job["checkpoints"], job["seed"], job["eval_seeds"],
-                              hold=job["hold"])
+                              hold=job["hold"], out_dir=job["export_dir"])
     keep = ("task", "method", "seed", "budget_steps", "pretrain_steps", "skills")
     return {**{k: job[k] for k in keep}, "curve": result["curve"],
             "trained_steps": result["trained_steps"], "wall_seconds": time.perf_counter() - start}
