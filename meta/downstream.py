@@ -37,7 +37,8 @@ from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
 from skilllib.downstream import run_episodes
 from skilllib.seeding import seed_everything
 
-__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "top_two_latent", "train_master"]
+__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "load_downstream_master", "top_two_latent",
+           "train_master"]
 
 DOWNSTREAM_MODES = ("select", "weights", "latent", "latent-flat")
 
@@ -189,3 +190,29 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
                         "heldout_return": points[-1]["return"]}})
     env.close()
     return {"curve": points, "model": model, "trained_steps": int(model.num_timesteps) * hold}
+
+
+def load_downstream_master(library, name: str, version, skills):
+    """The downstream master ``name@version`` of ``library``: ``(manifest, act)``, ``act``
+    mapping a batch of task observations to decisions through onnxruntime. Refused with
+    :class:`~skilllib.errors.ManifestError` unless it is a downstream master trained on the
+    very skill set ``skills`` (name, version and policy file)."""
+    import onnxruntime as ort
+
+    from skilllib.errors import ManifestError
+
+    manifest, blobs = library.read_files(name, version)
+    label = f"{name}@{manifest['version']}"
+    if manifest["kind"] != "meta" or "downstream" not in manifest:
+        raise ManifestError(f"{label} is no downstream master")
+    trained_on = manifest["skills"]
+    got = (skills.name, skills.version, skills.manifest["files"]["policy.onnx"]["sha256"])
+    if got != (trained_on["name"], trained_on["version"], trained_on["policy_sha256"]):
+        raise ManifestError(f"{label} was trained on skills {trained_on['name']}@"
+                            f"{trained_on['version']}, not {got[0]}@{got[1]}")
+    session = ort.InferenceSession(blobs["policy.onnx"], providers=["CPUExecutionProvider"])
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return session.run(None, {"obs": np.asarray(obs, dtype=np.float32)})[0]
+
+    return manifest, act

@@ -283,3 +283,35 @@ def test_a_tiny_master_runs_through_onnx_as_its_sb3_policy(tmp_path, mode):
     manifest = lib.manifest("pendulum/lts-mode-master", version)
     assert manifest["kind"] == "meta" and manifest["downstream"]["task"] == fields["task"]["id"]
     assert manifest["metrics"]["heldout_success"] == result["curve"][-1]["success"]
+
+
+def test_published_masters_reproduce_their_figures_without_training(tmp_path, capsys):
+    from skilllib.cli import main
+
+    lib = tmp_path / "lib"
+    import shutil
+
+    shutil.copytree(skilllib.pretrained().root / "pendulum", lib / "pendulum")
+    common = ["--tasks", "PendulumModeSchedule", "--methods", "sac,lts-latent,diayn-select",
+              "--seeds", "0", "--budget-scale", "0.01", "--episodes", "3", "--executor",
+              "serial", "--quiet", "--library", str(lib)]
+    assert main(["downstream", *common, "--publish", "--out", str(tmp_path / "trained")]) == 0
+    out = capsys.readouterr().out
+    assert '"published": "pendulum/lts-latent-mode-master@1"' in out
+    assert main(["downstream", *common, "--evaluate-only", "--reference",
+                 str(tmp_path / "trained" / "report.json"), "--out", str(tmp_path / "again")]) == 0
+    trained = json.loads((tmp_path / "trained" / "report.json").read_text())
+    again = json.loads((tmp_path / "again" / "report.json").read_text())
+    assert again["evaluate_only"] and again["reproduced"]
+    for name in ("sac", "lts-latent", "diayn-select"):
+        a = again["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"][name]
+        t = trained["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"][name]
+        assert (a["success"], a["curve"]) == (t["success"], t["curve"]), name
+    # a master of other skills is refused
+    from meta.downstream import load_downstream_master
+    from skilllib.errors import ManifestError
+
+    other = skilllib.SkillLibrary(lib)
+    with pytest.raises(ManifestError, match="was trained on skills"):
+        load_downstream_master(other, "pendulum/lts-latent-mode-master", 1,
+                               other.load("pendulum/diayn"))

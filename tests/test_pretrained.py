@@ -7,7 +7,10 @@ from skilllib.envs import ENVS
 
 LIB = pretrained()
 SKILLS = [(n, v) for n in LIB.names() if not n.endswith("-master") for v in LIB.versions(n)]
-MASTERS = [(n, v) for n in LIB.names() if n.endswith("-master") for v in LIB.versions(n)]
+MASTERS = [(n, v) for n in LIB.names() if n.endswith("-master") for v in LIB.versions(n)
+           if "downstream" not in LIB.manifest(n, v)]
+DOWNSTREAM = [(n, v) for n in LIB.names() if n.endswith("-master") for v in LIB.versions(n)
+              if "downstream" in LIB.manifest(n, v)]
 
 SKILL_FIGURES = ("heldout_primitive_accuracy", "heldout_per_skill_accuracy", "heldout_episodes",
                  "judge_purity", "between_skill_variance", "within_skill_variance",
@@ -102,3 +105,12 @@ def test_the_figures_the_readme_and_results_page_state_are_the_shipped_ones():
     done = subprocess.run([sys.executable, "bench/results_page.py", "--check"], cwd=root,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("name, version", DOWNSTREAM)
+def test_downstream_master_manifest_holds_its_curve(name, version):
+    manifest = LIB.manifest(name, version)
+    curve = manifest["training"]["curve"]
+    assert curve[-1]["steps"] == manifest["downstream"]["budget_steps"]
+    assert manifest["metrics"]["heldout_success"] == curve[-1]["success"]
+    assert manifest["training"]["steps"] <= manifest["downstream"]["budget_steps"]

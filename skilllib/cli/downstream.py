@@ -64,6 +64,15 @@ def add_downstream_command(sub) -> None:
     p.add_argument("--quick", action="store_true",
                    help="one seed (the first), a quarter of every budget, SAC not extended")
     p.add_argument("--budget-scale", type=float, default=1.0, help=argparse.SUPPRESS)
+    p.add_argument("--publish", action="store_true",
+                   help="publish every trained master into --library (default: the shipped "
+                        "one) as ENV/METHOD-TASK-master, one version per seed")
+    p.add_argument("--evaluate-only", action="store_true",
+                   help="train nothing: evaluate the published masters of every (task, method, "
+                        "seed) at the budget on the held-out episodes (their curves from their "
+                        "manifests); SAC's rows come from --reference")
+    p.add_argument("--reference", type=Path,
+                   help="with --evaluate-only: a report.json whose SAC rows to show beside")
     p.add_argument("--out", type=Path, default=Path("reports/downstream"))
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
@@ -101,6 +110,51 @@ def _short(task_id: str) -> str:
              "PendulumModeSchedule": "pendulum-mode",
              "MountainCarWaypoints": "mountaincar-waypoints"}[name]
     return words + ("-sparse" if "Sparse-v0" in task_id else "")
+
+
+def master_name(task_id: str, method: str) -> str:
+    """The library name of a downstream master, e.g. ``halfcheetah/lts-latent-velocity-sparse-
+    master`` for ``lts-latent`` on the sparse HalfCheetah task."""
+    env = LIBRARY_ENV[_name(task_id)]
+    return f"{env}/{method}-{_short(task_id).split('-', 1)[1]}-master"
+
+
+def _published_version(lib, job: dict) -> int:
+    """The published master of one job: its name's version trained with the job's seed on the
+    job's skills."""
+    name = master_name(job["task"], job["method"])
+    skills_name, skills_version = job["skills"].split("@")
+    for version in lib.versions(name):
+        m = lib.manifest(name, version)
+        if m["training"]["seed"] == job["seed"] and (m["skills"]["name"], m["skills"][
+                "version"]) == (skills_name, int(skills_version)):
+            return version
+    raise UsageError(f"--evaluate-only: {name} has no version trained with seed {job['seed']} "
+                     f"on {job['skills']} in {lib.root} (publish one with --publish)")
+
+
+def evaluate_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One published master re-evaluated at the budget (the job's result, no training)."""
+    from meta.downstream import DownstreamMetaEnv, load_downstream_master
+    from skilllib.downstream import run_episodes
+    from skilllib.store import SkillLibrary, parse_reference
+
+    start = time.perf_counter()
+    lib = SkillLibrary(job["library"], read_only=True)
+    skills = lib.load(*parse_reference(job["skills"]))
+    manifest, act = load_downstream_master(lib, master_name(job["task"], job["method"]),
+                                           job["version"], skills)
+    result = run_episodes(lambda: DownstreamMetaEnv(skills, job["task"], job["mode"],
+                                                    job["hold"]), act, job["eval_seeds"])
+    curve = [dict(p) for p in manifest["training"]["curve"]]
+    recorded = next(p for p in curve if p["steps"] == job["budget_steps"])
+    recorded["success"] = sum(result["success"]) / len(result["success"])
+    recorded["return"] = sum(result["return"]) / len(result["return"])
+    keep = ("task", "method", "seed", "budget_steps", "pretrain_steps", "skills")
+    return {**{k: job[k] for k in keep}, "curve": curve,
+            "trained_steps": manifest["training"]["steps"],
+            "recorded_success": manifest["metrics"]["heldout_success"],
+            "wall_seconds": time.perf_counter() - start}
 
 
 def _version_for(lib, name: str, seed: int, versions: str) -> int:
@@ -188,11 +242,22 @@ def run_downstream(args: argparse.Namespace) -> int:
     from evaluation.executors import check_executor, run_chunks
 
     check_executor(args.executor)
+    if args.publish and args.evaluate_only:
+        raise UsageError("--publish and --evaluate-only exclude each other")
     jobs = plan_jobs(args)
+    reference_rows = []
+    if args.evaluate_only:
+        lib = existing_library(args.library, read_only=True)
+        jobs = [j for j in jobs if j["method"] != "sac"]
+        for job in jobs:
+            job["version"] = _published_version(lib, job)
+        if args.reference is not None:
+            reference_rows = _sac_rows(args.reference, {j["task"] for j in jobs})
     start = time.perf_counter()
-    results = run_chunks(run_job, jobs, executor=args.executor, workers=args.jobs,
-                         address=args.ray_address,
+    results = run_chunks(evaluate_job if args.evaluate_only else run_job, jobs,
+                         executor=args.executor, workers=args.jobs, address=args.ray_address,
                          progress=None if args.quiet else "downstream")
+    results += reference_rows
     seeds = sorted({j["seed"] for j in jobs})
     report = build_report(results, {
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -200,6 +265,48 @@ def run_downstream(args: argparse.Namespace) -> int:
         "eval_episodes": args.episodes, "quick": bool(args.quick),
         "executor": args.executor, "jobs": args.jobs, "versions": args.versions,
         "sac_extend": 1 if args.quick else args.sac_extend})
+    if args.evaluate_only:
+        report["evaluate_only"] = True
+        report["reproduced"] = all(r["curve"][-1]["success"] == r["recorded_success"]
+                                   for r in results if "recorded_success" in r)
     md = write_downstream_report(report, args.out)
+    if args.publish:
+        _publish(args, jobs)
     print(md.read_text())
     return 0
+
+
+def _publish(args: argparse.Namespace, jobs: list[dict[str, Any]]) -> None:
+    import json
+
+    from skilllib import PRETRAINED_ROOT
+
+    lib = existing_library(args.library or PRETRAINED_ROOT, create=True)
+    for job in jobs:
+        if job["export_dir"] is not None:
+            name = master_name(job["task"], job["method"])
+            version = lib.publish(job["export_dir"], name)
+            print(json.dumps({"published": f"{name}@{version}", "seed": job["seed"]}))
+
+
+def _sac_rows(path: Path, tasks: set[str]) -> list[dict[str, Any]]:
+    """SAC's per-seed results from an earlier report.json, as job results."""
+    import json
+
+    if not path.is_file():
+        raise UsageError(f"--reference {str(path)!r}: no such report.json")
+    rows = []
+    for task_id, task in json.loads(path.read_text())["tasks"].items():
+        m = task["methods"].get("sac")
+        if task_id not in tasks or m is None:
+            continue
+        for s, seed in enumerate(m["seeds"]):
+            rows.append({"task": task_id, "method": "sac", "seed": seed,
+                         "budget_steps": m["budget_steps"], "pretrain_steps": None,
+                         "skills": None, "trained_steps": m["trained_steps"][s],
+                         "wall_seconds": m["wall_seconds"][s],
+                         "curve": [{"steps": st, "success": row[s], "return": m["return"][s]
+                                    if st == m["budget_steps"] else None}
+                                   for st, row in zip(m["curve"]["steps"],
+                                                      m["curve"]["success"])]})
+    return rows
