@@ -28,7 +28,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 PAGE = ROOT / "docs" / "results.md"
 README = ROOT / "README.md"
-BLOCK = ("<!-- table1:begin (bench/results_page.py writes this block) -->", "<!-- table1:end -->")
+BLOCKS = {"table1": ("<!-- table1:begin (bench/results_page.py writes this block) -->",
+                     "<!-- table1:end -->"),
+          "downstream": ("<!-- downstream:begin (bench/results_page.py writes this block) -->",
+                         "<!-- downstream:end -->")}
 
 
 def _record(name: str) -> dict | None:
@@ -124,6 +127,48 @@ def masters_section(lib: SkillLibrary) -> list[str]:
     return [*lines, ""]
 
 
+DOWNSTREAM = ROOT / "docs" / "downstream" / "report.json"
+
+
+def downstream_lines() -> list[str]:
+    """The downstream benchmark's table: per task, each method's held-out success at the
+    budget (mean over seeds) and its median steps to 80 %, from docs/downstream/report.json."""
+    if not DOWNSTREAM.is_file():
+        return ["The downstream benchmark has not been run into docs/downstream/ yet."]
+    report = json.loads(DOWNSTREAM.read_text())
+    methods = [m for m in ("sac", "diayn-select", "diayn-weights", "lts-select", "lts-weights",
+                           "lts-latent", "lts-latent-flat")
+               if any(m in t["methods"] for t in report["tasks"].values())]
+    lines = [f"Held-out success at the budget, mean over seeds {report['seeds']} (steps to 80 % "
+             f"success, median over seeds; — never), from `docs/downstream/report.json` "
+             f"({report['created'][:10]}, {report['wall_seconds'] / 60:.0f} min with "
+             f"`--jobs {report['jobs']}`; SAC on the sparse HalfCheetah task trained "
+             f"{report.get('sac_extend', 1)}× its budget):", "",
+             "| task | budget | " + " | ".join(methods) + " |",
+             "|---|---|" + "---|" * len(methods)]
+    for task_id, task in report["tasks"].items():
+        cells = []
+        for name in methods:
+            m = task["methods"].get(name)
+            if m is None:
+                cells.append("")
+                continue
+            steps = sorted(s if s is not None else float("inf") for s in m["steps_to_80"])
+            median = steps[len(steps) // 2]
+            reach = "—" if median == float("inf") else f"{median / 1000:g}k"
+            cells.append(f"{m['success_mean']:.2f} ({reach})")
+        lines.append(f"| {task_id.split('/')[-1].removesuffix('-v0')} | "
+                     f"{task['budget_steps'] // 1000}k | " + " | ".join(cells) + " |")
+    return lines
+
+
+def downstream_section() -> list[str]:
+    return ["## Downstream tasks", "", *downstream_lines(), "",
+            "Each master's library pretraining steps, the per-seed figures, the learning curves "
+            "and the benchmark's questions answered are in "
+            "[downstream/report.md](downstream/report.md).", ""]
+
+
 def speed_section() -> list[str]:
     lines = ["## Speed", ""]
     train = _record("train_throughput")
@@ -166,6 +211,7 @@ def page() -> str:
     lines += table1_section()
     lines += skills_section(lib)
     lines += masters_section(lib)
+    lines += downstream_section()
     lines += speed_section()
     return "\n".join(lines).rstrip() + "\n"
 
@@ -185,14 +231,16 @@ def readme_block() -> str:
 
 
 def readme_text() -> str:
-    """README.md with its Table 1 block as this script writes it."""
+    """README.md with its generated blocks (Table 1, downstream) as this script writes them."""
     text = README.read_text()
-    begin, end = BLOCK
-    if begin not in text or end not in text:
-        raise ValueError(f"{README} lacks the markers {begin} ... {end}")
-    head, rest = text.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    return f"{head}{begin}\n{readme_block()}\n{end}{tail}"
+    for key, body in (("table1", readme_block()), ("downstream", "\n".join(downstream_lines()))):
+        begin, end = BLOCKS[key]
+        if begin not in text or end not in text:
+            raise ValueError(f"{README} lacks the markers {begin} ... {end}")
+        head, rest = text.split(begin, 1)
+        _, tail = rest.split(end, 1)
+        text = f"{head}{begin}\n{body}\n{end}{tail}"
+    return text
 
 
 def main() -> int:
