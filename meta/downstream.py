@@ -156,13 +156,14 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
                 device="cpu", verbose=0, **settings)
     model.set_logger(Logger(None, []))  # SB3's own would leave an empty /tmp folder behind
 
-    def evaluate(m) -> dict[str, float]:
-        def act(obs):
-            return m.predict(obs, deterministic=True)[0]
+    def evaluate_act(act) -> dict[str, float]:
         result = run_episodes(lambda: DownstreamMetaEnv(skills, task_id, mode, hold), act,
                               eval_seeds)
         return {"success": float(np.mean(result["success"])),
                 "return": float(np.mean(result["return"]))}
+
+    def evaluate(m) -> dict[str, float]:
+        return evaluate_act(lambda obs: m.predict(obs, deterministic=True)[0])
 
     # whole rollouts, at most the budget: the trained model has used no more base steps than
     # it is reported at; checkpoints before the end are evaluated as training passes them
@@ -171,12 +172,21 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     end = decisions * hold
     callback = _Checkpoints(evaluate, [c for c in checkpoints if c < end], hold)
     model.learn(decisions, callback=callback)
-    points = callback.points + [{"steps": c, **evaluate(model)} for c in checkpoints if c >= end]
-    if out_dir is not None:
+    final = [c for c in checkpoints if c >= end]
+    if out_dir is None:
+        points = callback.points + [{"steps": c, **evaluate(model)} for c in final]
+    else:
+        # the final policy is evaluated as it ships, through onnxruntime, so that its published
+        # figures are exactly what --evaluate-only finds (torch and onnxruntime differ by ~1e-6,
+        # which a 1000-step MuJoCo rollout amplifies)
+        import json
+
+        import onnxruntime as ort
+
         from export.meta import export_ppo
 
         task = env.envs[0].task
-        export_ppo(model, out_dir, {
+        fields = {
             "mode": mode, "task": {"name": "downstream", "id": task_id}, "hold": hold,
             "K": env.envs[0].K, "horizon": task.horizon, "observation": ["task"],
             "downstream": {"task": task_id, "mode": mode, "budget_steps": int(budget_steps)},
@@ -184,10 +194,20 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
                        "policy_sha256": skills.manifest["files"]["policy.onnx"]["sha256"]},
             "training": {"algorithm": "ppo", "steps": int(model.num_timesteps) * hold,
                          "decisions": int(model.num_timesteps), "seed": seed,
-                         "ppo": settings, "n_envs": n_envs, "curve": points},
-            "metrics": {"heldout_episodes": len(eval_seeds),
-                        "heldout_success": points[-1]["success"],
-                        "heldout_return": points[-1]["return"]}})
+                         "ppo": settings, "n_envs": n_envs}}
+        export_ppo(model, out_dir, fields)
+        session = ort.InferenceSession(str(Path(out_dir) / "policy.onnx"),
+                                       providers=["CPUExecutionProvider"])
+        points = callback.points + [{"steps": c, **evaluate_act(
+            lambda obs: session.run(None, {"obs": np.asarray(obs, np.float32)})[0])}
+            for c in final]
+        path = Path(out_dir) / "export.json"
+        info = json.loads(path.read_text())
+        info["training"]["curve"] = points
+        info["metrics"] = {"heldout_episodes": len(eval_seeds),
+                           "heldout_success": points[-1]["success"],
+                           "heldout_return": points[-1]["return"], "evaluated_by": "onnxruntime"}
+        path.write_text(json.dumps(info, indent=2, sort_keys=True))
     env.close()
     return {"curve": points, "model": model, "trained_steps": int(model.num_timesteps) * hold}
 

@@ -302,7 +302,8 @@ def test_published_masters_reproduce_their_figures_without_training(tmp_path, ca
                  str(tmp_path / "trained" / "report.json"), "--out", str(tmp_path / "again")]) == 0
     trained = json.loads((tmp_path / "trained" / "report.json").read_text())
     again = json.loads((tmp_path / "again" / "report.json").read_text())
-    assert again["evaluate_only"] and again["reproduced"]
+    assert again["evaluate_only"] and again["reproduced"] == {"masters": 2, "exact": 2,
+                                                                "max_abs_diff": 0.0}
     for name in ("sac", "lts-latent", "diayn-select"):
         a = again["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"][name]
         t = trained["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"][name]

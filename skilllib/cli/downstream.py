@@ -266,9 +266,14 @@ def run_downstream(args: argparse.Namespace) -> int:
         "executor": args.executor, "jobs": args.jobs, "versions": args.versions,
         "sac_extend": 1 if args.quick else args.sac_extend})
     if args.evaluate_only:
+        # exact for masters whose published figures were measured through onnxruntime;
+        # within rollout noise for those measured through torch (Box actions: ~1e-6 apart)
+        checked = [r for r in results if "recorded_success" in r]
+        diffs = [abs(r["curve"][-1]["success"] - r["recorded_success"]) for r in checked]
         report["evaluate_only"] = True
-        report["reproduced"] = all(r["curve"][-1]["success"] == r["recorded_success"]
-                                   for r in results if "recorded_success" in r)
+        report["reproduced"] = {"masters": len(checked),
+                                "exact": sum(d == 0 for d in diffs),
+                                "max_abs_diff": max(diffs, default=0.0)}
     md = write_downstream_report(report, args.out)
     if args.publish:
         _publish(args, jobs)
