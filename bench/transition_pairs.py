@@ -22,9 +22,8 @@ import argparse
 import json
 import sys
 
-from shipped_table import JUMP_BAR  # LTS's largest-jump bar (issue 12), defined once
-
 from evaluation.library_quality import episode_horizon
+from evaluation.shipping_bar import JUMP_BAR  # LTS's largest-jump bar, defined once
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.cli.usage import report_errors
 from skilllib.quality import non_crossing, transition_quality
