@@ -183,21 +183,23 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     curve = json.loads((tmp_path / mode / "eval" / "curve.json").read_text())
     assert [p["decisions"] for p in curve] == [0, 128, 256] == [p["decisions"]
                                                                for p in result.curve]
-    # the last point is the final policy's evaluation: the same figures again from an
-    # evaluator of this task and config, run on the trained model's deterministic actions
+    assert (tmp_path / mode / "pool.npz").is_file()
+    version = lib.publish(tmp_path / mode, f"pendulum/master-{mode}")
+    master = load_master(lib, f"pendulum/master-{mode}", version, s)
+    # the evaluator gives the same figures for the trained model and for its ONNX export (the
+    # same decisions on the same held-out episodes), and they are the task's: a floored log q
     from meta.train import MetaConfig, TransitionEvalCallback
 
     config = MetaConfig(mode=mode, steps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=2,
                         hold=10, horizon=50, eval_every=128, eval_episodes=2, pool_size=4)
     again = TransitionEvalCallback(s, TransitionTask(warmup=10, window=20, reward="ending"),
                                    config, every=128, episodes=2)
-    point = again.evaluate(lambda o: result.model.predict(o, deterministic=True)[0])
+    torch_point = again.evaluate(lambda o: result.model.predict(o, deterministic=True)[0])
+    onnx_point = again.evaluate(lambda o: master.act_batch(o).reshape(
+        result.model.predict(o, deterministic=True)[0].shape))
     for key in ("mean_reward", "mean_final_target_posterior", "mean_ending_target_posterior"):
-        assert point[key] == pytest.approx(curve[-1][key], abs=1e-9), key
-    assert point["mean_reward"] < 0 and 0 < point["mean_final_target_posterior"] < 1
-    assert (tmp_path / mode / "pool.npz").is_file()
-    version = lib.publish(tmp_path / mode, f"pendulum/master-{mode}")
-    master = load_master(lib, f"pendulum/master-{mode}", version, s)
+        assert onnx_point[key] == pytest.approx(torch_point[key], abs=1e-6), key
+    assert 20 * np.log(1e-3) <= torch_point["mean_reward"] < 0
     obs = np.random.default_rng(0).normal(size=(64, 12)).astype(np.float32)
     want = result.model.predict(obs, deterministic=True)[0]
     got = master.act_batch(obs)

@@ -276,7 +276,11 @@ def test_pretrained_is_read_only(library):
     with pytest.raises(ReadOnlyLibraryError):
         lib.publish(exported, "pendulum/lts")
     shipped = sorted(str(p.parent.relative_to(lib.root)) for p in lib.root.glob("*/*/aliases.json"))
-    assert lib.names() == shipped and len(shipped) == 20  # 5 envs x (lts, diayn) x (skills, master)
+    assert lib.names() == shipped
+    downstream = [n for n in shipped if "downstream" in lib.manifest(n)]
+    # 5 envs x (lts, diayn) x (skills, master), and the downstream masters
+    assert len(shipped) - len(downstream) == 20
+    assert all(n.endswith("-master") for n in downstream)
 
 
 PUBLISH = """

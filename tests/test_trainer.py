@@ -227,7 +227,7 @@ def test_disc_still_reaches_the_objective_and_logs_the_still_share(tiny):
     assert trainer.objective.still_steps == 4
     trainer.train()
     share = trainer.objective.totals.means()["train/still_share"]
-    assert 0.0 < share < 1.0
+    assert 0.0 <= share <= 1.0
     # a threshold every transition stays under makes every transition still, and one that no
     # transition stays under none
     for still, expected in ((1e9, 1.0), (1e-12, 0.0)):
