@@ -1,6 +1,6 @@
 """Run a benchmark and keep its JSON line as the latest result, for docs/results.md.
 
-    python bench/record.py NAME -- python bench/train_throughput.py --steps 6000
+    python bench/record.py NAME [--note TEXT] -- python bench/train_throughput.py --steps 6000
 
 writes ``bench/results/NAME.json``: ``{"command", "date", "machine", "wall_seconds",
 "result"}``, the result being the last line the command printed (a JSON object). Then
@@ -38,8 +38,11 @@ def machine() -> str:
 
 
 def main(argv: list[str]) -> int:
+    note = None  # what the reader should know of the run (e.g. what else ran beside it)
+    if len(argv) > 2 and argv[1] == "--note":
+        note, argv = argv[2], [argv[0], *argv[3:]]
     if len(argv) < 3 or argv[1] != "--" or not argv[0].replace("_", "").isalnum():
-        print("usage: python bench/record.py NAME -- COMMAND ...", file=sys.stderr)
+        print("usage: python bench/record.py NAME [--note TEXT] -- COMMAND ...", file=sys.stderr)
         return 2
     name, command = argv[0], argv[2:]
     start = time.perf_counter()
@@ -55,7 +58,7 @@ def main(argv: list[str]) -> int:
     RESULTS.mkdir(exist_ok=True)
     record = {"command": shlex.join(command), "date": datetime.now(timezone.utc).isoformat(
         timespec="seconds"), "machine": machine(), "wall_seconds": round(wall, 1),
-        "result": result}
+        "result": result, **({"note": note} if note else {})}
     (RESULTS / f"{name}.json").write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
     print(json.dumps({"recorded": str(RESULTS / f"{name}.json")}))
     return 0

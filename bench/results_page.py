@@ -40,8 +40,9 @@ def _record(name: str) -> dict | None:
 
 
 def _provenance(record: dict) -> str:
+    note = f"; {record['note']}" if record.get("note") else ""
     return (f"`{record['command']}` on {record['machine']}, {record['date'][:10]} "
-            f"({record['wall_seconds']:.0f} s)")
+            f"({record['wall_seconds']:.0f} s{note})")
 
 
 def _f(value, digits: int = 3) -> str:
