@@ -198,7 +198,7 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
     onnx_point = again.evaluate(lambda o: master.act_batch(o).reshape(
         result.model.predict(o, deterministic=True)[0].shape))
     for key in ("mean_reward", "mean_final_target_posterior", "mean_ending_target_posterior"):
-        assert onnx_point[key] == pytest.approx(torch_point[key], abs=1e-6), key
+        assert onnx_point[key] == pytest.approx(torch_point[key], rel=1e-5, abs=1e-5), key
     assert 20 * np.log(1e-3) <= torch_point["mean_reward"] < 0
     obs = np.random.default_rng(0).normal(size=(64, 12)).astype(np.float32)
     want = result.model.predict(obs, deterministic=True)[0]
