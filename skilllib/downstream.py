@@ -254,9 +254,6 @@ class MountainCarWaypoints(SwitchingTask):
     def reached(x: float, target: float) -> bool:
         return x <= target if target < 0 else x >= target
 
-    def measure(self, obs, target):
-        return self.reached(float(obs[0]), target)
-
     def dense_reward(self, prev_obs, obs, target):
         shaping = (abs(float(prev_obs[0]) - target) - abs(float(obs[0]) - target)) / self.width
         return float(self.reached(float(obs[0]), target)) + shaping

@@ -165,8 +165,8 @@ class SkillSet:
 
     def _z(self, z: Any, batch: int) -> np.ndarray:
         cached = self._latent_rows.get((id(z), batch))
-        if cached is not None and cached[0] is z:
-            return cached[1]
+        if cached is not None and cached[0] is z and not z.flags.writeable:
+            return cached[1]  # made read-only by latent() and still so: its check holds
         array, _ = self._float_batch(z, "z", self.num_skills)
         if len(array) == 1 and batch != 1:
             array = np.repeat(array, batch, axis=0)

@@ -244,6 +244,10 @@ def test_a_latent_is_checked_once_and_a_writable_one_every_time(library):
     mine[0] = 2.0
     with pytest.raises(InvalidInputError, match="simplex"):
         skills.act(obs, mine)
+    z.setflags(write=True)  # made writable again: checked again, not taken from the cache
+    z[0] = 2.0
+    with pytest.raises(InvalidInputError, match="simplex"):
+        skills.act(obs, z)
 
 
 def test_missing_version_and_alias(library):
