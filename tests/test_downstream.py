@@ -316,3 +316,45 @@ def test_published_masters_reproduce_their_figures_without_training(tmp_path, ca
     with pytest.raises(ManifestError, match="was trained on skills"):
         load_downstream_master(other, "pendulum/lts-latent-mode-master", 1,
                                other.load("pendulum/diayn"))
+
+
+def test_a_stopped_run_resumes_and_earlier_reports_join(tmp_path, capsys):
+    from skilllib.cli import main
+
+    out = tmp_path / "report"
+    common = ["--tasks", "PendulumModeSchedule", "--seeds", "0", "--budget-scale", "0.01",
+              "--episodes", "2", "--executor", "serial"]
+    assert main(["downstream", *common, "--methods", "sac,lts-select", "--out", str(out)]) == 0
+    first = json.loads((out / "report.json").read_text())
+    assert sorted(p.name for p in (out / "jobs").iterdir()) == [
+        "pendulum-mode-lts-select-seed0.json", "pendulum-mode-sac-seed0.json"]
+    capsys.readouterr()
+    # the same run again trains nothing: both results are reused, the report is the same
+    assert main(["downstream", *common, "--methods", "sac,lts-select", "--out", str(out)]) == 0
+    assert "2 of 2 jobs already done" in capsys.readouterr().err
+    again = json.loads((out / "report.json").read_text())
+    assert again["tasks"] == first["tasks"]
+    (out / "jobs" / "pendulum-mode-sac-seed0.json").write_text("{not json")
+    assert main(["downstream", *common, "--methods", "sac,lts-select", "--out", str(out)]) == 0
+    assert "1 of 2 jobs already done" in capsys.readouterr().err
+    assert json.loads((out / "jobs" / "pendulum-mode-sac-seed0.json").read_text())["job"][
+        "method"] == "sac"  # the unreadable result was retrained (same seed: same figures)
+    sac = json.loads((out / "report.json").read_text())["tasks"][
+        "skilllib/PendulumModeSchedule-v0"]["methods"]["sac"]
+    was = first["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"]["sac"]
+    assert (sac["success"], sac["curve"]) == (was["success"], was["curve"])
+    # a run of one method joins an earlier report's other rows; its own rows replace theirs
+    other = tmp_path / "other"
+    assert main(["downstream", *common, "--methods", "lts-latent", "--quiet", "--include",
+                 str(out / "report.json"), "--out", str(other)]) == 0
+    joined = json.loads((other / "report.json").read_text())
+    methods = joined["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"]
+    assert sorted(methods) == ["lts-latent", "lts-select", "sac"]
+    old = first["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"]
+    for name in ("lts-select", "sac"):
+        assert (methods[name]["success"], methods[name]["curve"]) == (
+            old[name]["success"], old[name]["curve"]), name
+    assert joined["included"] == [str(out / "report.json")]
+    assert main(["downstream", *common, "--include", str(tmp_path / "nope.json"),
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "nope.json" in capsys.readouterr().err

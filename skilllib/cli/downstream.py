@@ -8,6 +8,7 @@ through the evaluation executors (serial, process, Ray); the report goes to ``--
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -73,6 +74,12 @@ def add_downstream_command(sub) -> None:
                         "manifests); SAC's rows come from --reference")
     p.add_argument("--reference", type=Path,
                    help="with --evaluate-only: a report.json whose SAC rows to show beside")
+    p.add_argument("--include", type=Path, action="append", default=[], metavar="REPORT",
+                   help="an earlier report.json whose (task, method, seed) rows this run does "
+                        "not train join the report (repeatable; the first holding a row wins)")
+    p.add_argument("--fresh", action="store_true",
+                   help="retrain every job (default: a job whose result OUT/jobs holds for the "
+                        "same settings is reused, so a stopped run resumes)")
     p.add_argument("--out", type=Path, default=Path("reports/downstream"))
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
@@ -197,7 +204,9 @@ def plan_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                        "train_steps": budget * extend, "checkpoints": checkpoints,
                        "hold": args.hold, "mode": mode, "library": str(lib.root),
                        "eval_seeds": [HELDOUT_SEED + e for e in range(args.episodes)],
-                       "skills": None, "pretrain_steps": None, "export_dir": None}
+                       "skills": None, "pretrain_steps": None, "export_dir": None,
+                       "result_path": str(args.out / "jobs" / f"{_short(task_id)}-{method}"
+                                                              f"-seed{seed}.json")}
                 if algorithm is not None:
                     name = f"{LIBRARY_ENV[_name(task_id)]}/{algorithm}"
                     version = _version_for(lib, name, seed, args.versions)
@@ -232,8 +241,45 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
                               job["checkpoints"], job["seed"], job["eval_seeds"],
                               hold=job["hold"], out_dir=job["export_dir"])
     keep = ("task", "method", "seed", "budget_steps", "pretrain_steps", "skills")
-    return {**{k: job[k] for k in keep}, "curve": result["curve"],
-            "trained_steps": result["trained_steps"], "wall_seconds": time.perf_counter() - start}
+    out = {**{k: job[k] for k in keep}, "curve": result["curve"],
+           "trained_steps": result["trained_steps"], "wall_seconds": time.perf_counter() - start}
+    _save_result(job, out)
+    return out
+
+
+#: the settings a finished job's saved result must share with a planned job to stand for it
+_SIGNATURE = ("task", "method", "seed", "budget_steps", "train_steps", "checkpoints", "hold",
+              "mode", "skills", "eval_seeds")
+
+
+def _save_result(job: dict[str, Any], result: dict[str, Any]) -> None:
+    """A finished job's result beside its settings, written whole or not at all."""
+    import json
+    import os
+
+    path = Path(job["result_path"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps({"job": {k: job[k] for k in _SIGNATURE}, "result": result}))
+    os.replace(tmp, path)
+
+
+def _saved_result(job: dict[str, Any]) -> dict[str, Any] | None:
+    """The result saved by an earlier run of the same job (same settings), else None."""
+    import json
+
+    path = Path(job["result_path"])
+    if not path.is_file():
+        return None
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None  # an unreadable result is retrained, never trusted
+    if saved.get("job") != {k: job[k] for k in _SIGNATURE}:
+        return None
+    if job["export_dir"] is not None and not (Path(job["export_dir"]) / "export.json").is_file():
+        return None  # a master whose export is gone cannot be published: train it again
+    return saved["result"]
 
 
 def run_downstream(args: argparse.Namespace) -> int:
@@ -252,19 +298,37 @@ def run_downstream(args: argparse.Namespace) -> int:
         for job in jobs:
             job["version"] = _published_version(lib, job)
         if args.reference is not None:
-            reference_rows = _sac_rows(args.reference, {j["task"] for j in jobs})
+            tasks = {j["task"] for j in jobs}
+            reference_rows = _report_rows(args.reference,
+                                          lambda task, method: task in tasks and method == "sac")
+    done = [] if args.evaluate_only or args.fresh else [(j, _saved_result(j)) for j in jobs]
+    done = [r for _, r in done if r is not None]
+    todo = [j for j in jobs
+            if not any((r["task"], r["method"], r["seed"]) == (j["task"], j["method"], j["seed"])
+                       for r in done)]
+    if done and not args.quiet:
+        print(f"downstream: {len(done)} of {len(jobs)} jobs already done in "
+              f"{args.out / 'jobs'}, reused (--fresh retrains them)", file=sys.stderr)
     start = time.perf_counter()
-    results = run_chunks(evaluate_job if args.evaluate_only else run_job, jobs,
-                         executor=args.executor, workers=args.jobs, address=args.ray_address,
-                         progress=None if args.quiet else "downstream")
+    results = done + run_chunks(evaluate_job if args.evaluate_only else run_job, todo,
+                                executor=args.executor, workers=args.jobs,
+                                address=args.ray_address,
+                                progress=None if args.quiet else "downstream")
     results += reference_rows
-    seeds = sorted({j["seed"] for j in jobs})
+    ran = {(r["task"], r["method"], r["seed"]) for r in results}
+    for path in args.include:
+        rows = [r for r in _report_rows(path, lambda task, method: True)
+                if (r["task"], r["method"], r["seed"]) not in ran]
+        ran |= {(r["task"], r["method"], r["seed"]) for r in rows}
+        results += rows
+    seeds = sorted({r["seed"] for r in results})
     report = build_report(results, {
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "wall_seconds": time.perf_counter() - start, "seeds": seeds, "hold": args.hold,
         "eval_episodes": args.episodes, "quick": bool(args.quick),
         "executor": args.executor, "jobs": args.jobs, "versions": args.versions,
-        "sac_extend": 1 if args.quick else args.sac_extend})
+        "sac_extend": 1 if args.quick else args.sac_extend,
+        "included": [str(p) for p in args.include]})
     if args.evaluate_only:
         # exact for masters whose published figures were measured through onnxruntime;
         # within rollout noise for those measured through torch (Box actions: ~1e-6 apart)
@@ -294,24 +358,29 @@ def _publish(args: argparse.Namespace, jobs: list[dict[str, Any]]) -> None:
             print(json.dumps({"published": f"{name}@{version}", "seed": job["seed"]}))
 
 
-def _sac_rows(path: Path, tasks: set[str]) -> list[dict[str, Any]]:
-    """SAC's per-seed results from an earlier report.json, as job results."""
+def _report_rows(path: Path, wanted) -> list[dict[str, Any]]:
+    """The per-seed results of an earlier report.json, as job results, for the (task, method)
+    pairs ``wanted(task, method)`` accepts (the report keeps the return at the budget only)."""
     import json
 
     if not path.is_file():
-        raise UsageError(f"--reference {str(path)!r}: no such report.json")
+        raise UsageError(f"{str(path)!r}: no such report.json")
+    try:
+        tasks = json.loads(path.read_text())["tasks"]
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise UsageError(f"{str(path)!r}: not a downstream report.json") from None
     rows = []
-    for task_id, task in json.loads(path.read_text())["tasks"].items():
-        m = task["methods"].get("sac")
-        if task_id not in tasks or m is None:
-            continue
-        for s, seed in enumerate(m["seeds"]):
-            rows.append({"task": task_id, "method": "sac", "seed": seed,
-                         "budget_steps": m["budget_steps"], "pretrain_steps": None,
-                         "skills": None, "trained_steps": m["trained_steps"][s],
-                         "wall_seconds": m["wall_seconds"][s],
-                         "curve": [{"steps": st, "success": row[s], "return": m["return"][s]
-                                    if st == m["budget_steps"] else None}
-                                   for st, row in zip(m["curve"]["steps"],
-                                                      m["curve"]["success"])]})
+    for task_id, task in tasks.items():
+        for method, m in task["methods"].items():
+            if not wanted(task_id, method):
+                continue
+            for s, seed in enumerate(m["seeds"]):
+                rows.append({
+                    "task": task_id, "method": method, "seed": seed,
+                    "budget_steps": m["budget_steps"], "pretrain_steps": m["pretrain_steps"],
+                    "skills": m["skills"][s], "trained_steps": m["trained_steps"][s],
+                    "wall_seconds": m["wall_seconds"][s],
+                    "curve": [{"steps": st, "success": row[s],
+                               "return": m["return"][s] if st == m["budget_steps"] else None}
+                              for st, row in zip(m["curve"]["steps"], m["curve"]["success"])]})
     return rows
