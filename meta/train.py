@@ -79,6 +79,14 @@ class MetaConfig:
     """episodes per evaluation"""
     pool_size: int = 64
     """warm-start pool states per start skill for a transition task (0: run every warmup)"""
+    residual: bool = False
+    """a transition task's master learns a correction to the smooth controller's choice, which
+    it starts from (``meta.residual``); False: PPO's plain ``MlpPolicy`` from scratch"""
+    prior_bias: float = 3.0
+    """residual path/latent mode: the smooth choice's logit at initialisation"""
+    keep_best: bool = False
+    """with ``eval_every``: the exported policy is the evaluation's best (by the ending-window
+    target posterior; the evaluation at step 0 included), not the last"""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -87,6 +95,10 @@ class MetaConfig:
                      "n_epochs", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.keep_best and not self.eval_every:
+            raise ValueError("keep_best selects among evaluations: it needs eval_every > 0")
+        if not self.prior_bias > 0:
+            raise ValueError(f"prior_bias must be > 0, got {self.prior_bias!r}")
         if self.pool_size < 0 or self.eval_every < 0:
             raise ValueError(f"pool_size and eval_every must be >= 0, got {self.pool_size!r} "
                              f"and {self.eval_every!r}")
@@ -130,6 +142,8 @@ class TransitionEvalCallback(BaseCallback):
         self.out_dir = out_dir
         self.curve: list[dict[str, float]] = []
         self._next = 0
+        self.keep_best = bool(config.keep_best)
+        self.best: dict[str, Any] | None = None  # the best evaluation and its policy weights
 
     def evaluate(self, act=None) -> dict[str, float]:
         """One evaluation of the model's deterministic policy, or of ``act(meta_obs_batch)``."""
@@ -170,6 +184,12 @@ class TransitionEvalCallback(BaseCallback):
     def _record(self) -> None:
         point = self.evaluate()
         self.curve.append(point)
+        score = point.get("mean_ending_target_posterior", point["mean_reward"])
+        if self.keep_best and (self.best is None or score > self.best["score"]):
+            import copy
+
+            self.best = {"score": score, "decisions": point["decisions"],
+                         "state": copy.deepcopy(self.model.policy.state_dict())}
         for key, value in point.items():
             if key != "decisions":
                 self.logger.record(f"eval/{key}", value)
@@ -197,6 +217,8 @@ class MetaResult:
     curve: list[dict[str, float]] = field(default_factory=list)
     """the evaluations of ``eval_every`` (decisions, mean reward, target posteriors)"""
     export: dict[str, Any] = field(default_factory=dict)
+    selected: dict[str, Any] | None = None
+    """with ``keep_best``: the evaluation whose policy was kept (decisions, score)"""
 
 
 def train_meta(
@@ -217,10 +239,21 @@ def train_meta(
     out = None if out_dir is None else Path(out_dir)
     pool = build_pool(skills, task, config)
     env = make_meta_vec_env(skills, task, config, pool)
+    policy, policy_kwargs = "MlpPolicy", {"net_arch": list(config.hidden)}
+    if config.residual:
+        from meta.residual import ResidualPolicy, residual_policy_kwargs
+
+        if not isinstance(task, TransitionTask):
+            raise ValueError("a residual master corrects the smooth transition: it needs a "
+                             f"TransitionTask, got {type(task).__name__}")
+        policy = ResidualPolicy
+        policy_kwargs.update(residual_policy_kwargs(
+            config.mode, skills.num_skills, config.K, config.hold, config.horizon, task.window,
+            config.prior_bias))
     model = PPO(
-        "MlpPolicy", env, learning_rate=config.learning_rate, n_steps=config.n_steps,
+        policy, env, learning_rate=config.learning_rate, n_steps=config.n_steps,
         batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
-        ent_coef=config.ent_coef, policy_kwargs={"net_arch": list(config.hidden)},
+        ent_coef=config.ent_coef, policy_kwargs=policy_kwargs,
         tensorboard_log=None if out is None else str(out / "tb"), seed=config.seed,
         verbose=verbose, device="cpu",
     )
@@ -231,7 +264,13 @@ def train_meta(
         callback = TransitionEvalCallback(skills, task, config, config.eval_every,
                                           config.eval_episodes, out)
     model.learn(config.steps, callback=callback, progress_bar=progress_bar, tb_log_name="ppo")
+    selected = None
+    if callback is not None and callback.best is not None:
+        model.policy.load_state_dict(callback.best["state"])
+        selected = {"decisions": callback.best["decisions"], "by": "mean_ending_target_posterior",
+                    "score": callback.best["score"]}
     result = MetaResult(model, out, curve=[] if callback is None else callback.curve)
+    result.selected = selected
     if out is not None:
         from export.meta import export_ppo
 
@@ -256,7 +295,7 @@ def train_meta(
             "training": {"algorithm": "ppo", "steps": int(model.num_timesteps),
                          "seed": config.seed, "config": config_json,
                          "pool_sizes": None if pool is None else pool.sizes(),
-                         "curve": result.curve},
+                         "curve": result.curve, "selected": selected},
             "metrics": {},
         })
     return result

@@ -51,6 +51,7 @@ def add_meta_commands(sub) -> None:
     train.add_argument("--pool", type=int, default=64, metavar="SIZE",
                        help="warm-start pool states per start skill (0: run every warmup)")
     train.add_argument("--progress", action="store_true", help="progress bar")
+    _master_options(train)
     _task_options(train)
 
     ship = actions.add_parser(
@@ -71,6 +72,7 @@ def add_meta_commands(sub) -> None:
     ship.add_argument("--jobs", type=int, default=2)
     ship.add_argument("--seed", type=int, default=0)
     ship.add_argument("--work", type=Path, help="folder for the run folders (default: temporary)")
+    _master_options(ship)
 
     run = actions.add_parser("run", help="roll a controller out and print per-episode results")
     run.add_argument("--library", type=Path, required=True, help="library root folder")
@@ -81,6 +83,15 @@ def add_meta_commands(sub) -> None:
                      help="for random and smooth controllers")
     run.add_argument("--episodes", type=int, default=3)
     _task_options(run)
+
+
+def _master_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--residual", action="store_true",
+                   help="learn a correction to the smooth controller's choice, starting from it "
+                        "(a transition task only; meta.residual)")
+    p.add_argument("--keep-best", action="store_true",
+                   help="export the best evaluation's policy (by the ending-window target "
+                        "posterior, step 0 included), not the last")
 
 
 def _task(args: argparse.Namespace):
@@ -103,7 +114,7 @@ def _train(args: argparse.Namespace) -> int:
     result = train_meta(skills, _task(args), mode=args.mode, steps=args.steps, seed=args.seed,
                         n_envs=args.n_envs, hold=args.hold, horizon=args.horizon, out_dir=out,
                         progress_bar=args.progress, eval_every=args.eval_every,
-                        pool_size=args.pool)
+                        pool_size=args.pool, residual=args.residual, keep_best=args.keep_best)
     published = lib.publish(out, target)
     print(json.dumps({"name": target, "version": published, "skills": skills.label,
                       "run_dir": str(out), "steps": int(result.model.num_timesteps)}))
@@ -151,7 +162,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str, steps: int,
-                             seed: int, trials: int, out: str) -> dict:
+                             seed: int, trials: int, out: str, residual: bool = False,
+                             keep_best: bool = False) -> dict:
     """Train one master and judge it (a top-level function, so a spawned process can run it)."""
     import time
 
@@ -166,7 +178,8 @@ def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str
     skills = lib.load(skills_ref[0], skills_ref[1])
     began = time.perf_counter()
     train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], steps=steps, seed=seed,
-               out_dir=out, eval_every=max(512, steps // 10), eval_episodes=16)
+               out_dir=out, eval_every=max(512, steps // 10), eval_episodes=16,
+               residual=residual, keep_best=keep_best)
     seconds = time.perf_counter() - began
     figures = master_figures(library_root, (skills.name, skills.version), algorithm, out,
                              n_trials=trials)
@@ -219,7 +232,8 @@ def ship_masters(args: argparse.Namespace) -> int:
         with ProcessPoolExecutor(max_workers=min(args.jobs, len(versions)),
                                  mp_context=context, initializer=die_with_parent) as pool:
             futures = [pool.submit(train_and_measure_master, str(args.library), [name, v],
-                                   args.algo, args.steps, args.seed, args.trials, str(outs[v]))
+                                   args.algo, args.steps, args.seed, args.trials, str(outs[v]),
+                                   args.residual, args.keep_best)
                        for v in versions]
             for future in futures:
                 done = future.result()

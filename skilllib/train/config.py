@@ -94,6 +94,10 @@ class SkillConfig:
     replay buffer, so the discriminator and the still test, then also holds what a skill does
     when it is run, as evaluation runs it (a large fixed entropy's samples can hide a held pose)
     (0: every env samples, SB3's)"""
+    latent_smoothness: float = 0.0
+    """weight λ of a term on the actor's loss, λ·‖tanh μ(s, z_{i,j,k}) − tanh μ(s, z_{i,j,k+1})‖²
+    for neighbouring latents of a transition path (skilllib.train.smoothness; LTS on a Box
+    action space with the fast SAC; a method beyond the paper; 0: off, the paper)"""
     ent_coef: str = "auto"
     """SAC entropy coefficient α_SAC: auto (learned to a target entropy, SB3's), auto_X (learned
     from X) or a fixed number such as 0.1"""
@@ -197,6 +201,12 @@ class SkillConfig:
             raise ValueError(f"deterministic_envs must be an integer in [0, n_envs - 1] (one env "
                              f"at least samples), got {self.deterministic_envs!r} with n_envs "
                              f"{self.n_envs}")
+        if not (self.latent_smoothness >= 0 and math.isfinite(self.latent_smoothness)):
+            raise ValueError(f"latent_smoothness must be a finite number >= 0, got "
+                             f"{self.latent_smoothness!r}")
+        if self.latent_smoothness and self.algorithm != "lts":
+            raise ValueError(f"latent_smoothness {self.latent_smoothness!r} smooths transition "
+                             f"paths: it needs algorithm lts, got {self.algorithm!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):

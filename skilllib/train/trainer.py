@@ -167,6 +167,16 @@ class SkillTrainer:
             fast=self.sac_impl == "fast",
         )
         self.model.replay_buffer.batch_hook = self.objective
+        if config.latent_smoothness:
+            from skilllib.train.smoothness import LatentSmoothness
+
+            if discrete or self.sac_impl != "fast":
+                raise ValueError(f"latent_smoothness runs on the fast SAC over a Box action "
+                                 f"space; this run has {'a discrete' if discrete else 'a Box'} "
+                                 f"action space and the {self.sac_impl} SAC")
+            self.model.actor_penalty = LatentSmoothness(config.latent_smoothness,
+                                                        config.n_skills, self.obs_dim,
+                                                        record=self.objective._defer)
         if tb is None:
             self.model.set_logger(folderless_logger(verbose))
 

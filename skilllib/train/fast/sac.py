@@ -123,6 +123,9 @@ class FastSAC(DeterministicRows, LogAtDump, SAC):
 
     policy_aliases = {"MlpPolicy": FastSACPolicy}  # noqa: RUF012
     policy: FastSACPolicy
+    #: a term added to the actor's loss (its gradient by hand), e.g.
+    #: :class:`skilllib.train.smoothness.LatentSmoothness`; None: SB3's SAC loss alone
+    actor_penalty = None
 
     def __init__(self, policy: str | type[FastSACPolicy] = "MlpPolicy", env=None,
                  **kwargs: Any):
@@ -221,8 +224,11 @@ class FastSAC(DeterministicRows, LogAtDump, SAC):
             _, grad_action = stacked_backward(*critic, inputs, grad_q, weight_grads=False,
                                               input_grad=True,
                                               weights_t=self._critic_action_t)
-            steps["actor"].step(actor.backward(n, grad_action, ent_coef / n,
-                                               out=steps["actor"].grads))
+            grads = actor.backward(n, grad_action, ent_coef / n, out=steps["actor"].grads)
+            if self.actor_penalty is not None:
+                self.actor_penalty.add_grads(self._actor_layers,
+                                             self.actor_penalty.pairs(data.observations), grads)
+            steps["actor"].step(grads)
             metrics.defer(_sac_metrics if learn_ent else _sac_metrics_fixed_ent,
                           ent_coef, ent_grad, error, log_prob, min_q)
 
