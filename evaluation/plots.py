@@ -35,15 +35,24 @@ def _feature_name(report: dict, alg: str) -> str:
 
 
 def skills_boxplot(report: dict, path: Path) -> None:
+    """Each primitive's visited feature values, a row per feature dim (the judge's features:
+    e.g. CartPole's primitives share the pole angle and differ in the cart position)."""
     plt = _pyplot()
     algs = list(report["diversity"])
-    fig, axes = plt.subplots(1, len(algs), figsize=(4.5 * len(algs), 3.5), squeeze=False)
-    for ax, alg in zip(axes[0], algs):
-        values = [np.asarray(v)[:, 0] for v in report["diversity"][alg]["feature_values"]]
-        ax.boxplot(values)
-        ax.set_xticks(range(1, len(values) + 1), [f"ω{i}" for i in range(len(values))])
-        ax.set_title(f"{alg.upper()} primitives")
-        ax.set_ylabel(_feature_name(report, alg))
+    dims = max(np.asarray(v).shape[1] for alg in algs
+               for v in report["diversity"][alg]["feature_values"])
+    fig, axes = plt.subplots(dims, len(algs), figsize=(4.5 * len(algs), 3.0 * dims),
+                             squeeze=False)
+    for col, alg in enumerate(algs):
+        names = report["libraries"][alg].get("feature_names") or []
+        for row in range(dims):
+            ax = axes[row][col]
+            values = [np.asarray(v)[:, row] for v in report["diversity"][alg]["feature_values"]
+                      if np.asarray(v).shape[1] > row]
+            ax.boxplot(values)
+            ax.set_xticks(range(1, len(values) + 1), [f"ω{i}" for i in range(len(values))])
+            ax.set_title(f"{alg.upper()} primitives")
+            ax.set_ylabel(names[row] if row < len(names) else f"feature {row}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
