@@ -168,6 +168,10 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     low, high = metrics["wilson95_pct"]
     assert low <= metrics["success_pct"] <= high and metrics["train_seconds"] > 0
     assert manifest["training"]["curve"][0]["decisions"] == 0
+    # the shipped recipe: a residual master, the best of its evaluations kept
+    training = manifest["training"]
+    assert training["config"]["residual"] and training["config"]["keep_best"]
+    assert training["selected"]["decisions"] in [p["decisions"] for p in training["curve"]]
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
                  str(lib.root), "--versions", "7"]) == 2
     assert "has no versions [7]" in capsys.readouterr().err

@@ -57,7 +57,8 @@ def add_meta_commands(sub) -> None:
     ship = actions.add_parser(
         "ship", help="train, measure and publish a master for every version of a skill set",
         description="For each version of ENV/ALGO: train its master (path mode for LTS, weights "
-                    "for DIAYN; --jobs at once, one torch thread each), judge it under the "
+                    "for DIAYN, a residual over the smooth controller with the best evaluation "
+                    "kept; --jobs at once, one torch thread each), judge it under the "
                     "Table 1 protocol on held-out seeds with the smooth controller beside it, "
                     "and publish it with those figures as ENV/ALGO-master. One JSON line each.")
     ship.add_argument("--env", required=True)
@@ -72,7 +73,7 @@ def add_meta_commands(sub) -> None:
     ship.add_argument("--jobs", type=int, default=2)
     ship.add_argument("--seed", type=int, default=0)
     ship.add_argument("--work", type=Path, help="folder for the run folders (default: temporary)")
-    _master_options(ship)
+    _master_options(ship, shipped=True)
 
     run = actions.add_parser("run", help="roll a controller out and print per-episode results")
     run.add_argument("--library", type=Path, required=True, help="library root folder")
@@ -85,11 +86,13 @@ def add_meta_commands(sub) -> None:
     _task_options(run)
 
 
-def _master_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--residual", action="store_true",
+def _master_options(p: argparse.ArgumentParser, shipped: bool = False) -> None:
+    """--residual and --keep-best: on by default for ``meta ship`` (the shipped masters'
+    recipe), off for ``meta train``."""
+    p.add_argument("--residual", action=argparse.BooleanOptionalAction, default=shipped,
                    help="learn a correction to the smooth controller's choice, starting from it "
                         "(a transition task only; meta.residual)")
-    p.add_argument("--keep-best", action="store_true",
+    p.add_argument("--keep-best", action=argparse.BooleanOptionalAction, default=shipped,
                    help="export the best evaluation's policy (by the ending-window target "
                         "posterior, step 0 included), not the last")
 
