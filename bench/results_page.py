@@ -110,21 +110,30 @@ def skills_section(lib: SkillLibrary) -> list[str]:
 def masters_section(lib: SkillLibrary) -> list[str]:
     lines = ["## Shipped masters", "",
              "Each master's held-out Table 1 success (its own trials, judged as Table 1 judges) "
-             "beside the scripted smooth controller on the same trials, pooled over the seeds.",
-             "", "| master | seeds | trials | master % | smooth % | master − smooth |",
-             "|---|---|---|---|---|---|"]
+             "beside the scripted smooth controller on the same trials, pooled over the seeds: "
+             "for each skill version its latest master (the one Table 1 runs). Recipe: plain "
+             "(PPO from scratch, the last policy) or residual (a correction to the smooth "
+             "controller's choice, the best evaluation kept; docs/design.md).",
+             "", "| master | seeds | recipe | trials | master % | smooth % | master − smooth |",
+             "|---|---|---|---|---|---|---|"]
     for name in lib.names():
         if not name.endswith("-master"):
             continue
-        rows = [lib.manifest(name, v)["metrics"] for v in lib.versions(name)]
-        rows = [m for m in rows if "success_pct" in m]
-        if not rows:
+        latest: dict[int, dict] = {}  # skills version -> its latest master's manifest
+        for v in lib.versions(name):
+            m = lib.manifest(name, v)
+            if "success_pct" in m["metrics"]:
+                latest[m["skills"]["version"]] = m
+        if not latest:
             continue
+        rows = [m["metrics"] for m in latest.values()]
+        recipes = sorted({"residual" if m["training"]["config"].get("residual") else "plain"
+                          for m in latest.values()})
         trials = sum(m["trials"] for m in rows)
         master = sum(m["success_pct"] * m["trials"] for m in rows) / trials
         smooth = sum(m["smooth_success_pct"] * m["trials"] for m in rows) / trials
-        lines.append(f"| {name} | {len(rows)} | {trials} | {master:.1f} | {smooth:.1f} | "
-                     f"{master - smooth:+.1f} |")
+        lines.append(f"| {name} | {len(rows)} | {', '.join(recipes)} | {trials} | "
+                     f"{master:.1f} | {smooth:.1f} | {master - smooth:+.1f} |")
     return [*lines, ""]
 
 
