@@ -1,15 +1,16 @@
 """Masters trained several ways on the same skill versions, each judged like a shipped one.
 
     python bench/master_variants.py --env halfcheetah --algo diayn [--versions 17,18]
-        [--variants plain,residual,residual-best] [--steps 20000] [--jobs 2]
+        [--variants plain,residual,select] [--steps 20000] [--jobs 2]
 
 Each (version, variant) trains a master as ``skilllib meta ship`` does (path mode for LTS,
 weights for DIAYN, ``--steps`` decisions, seed 0) and judges it under the Table 1 protocol on
 the held-out trials with the smooth controller beside it (``evaluation.master_quality``).
-Variants: ``plain`` (PPO from scratch, the shipped masters' recipe), ``best`` (the same, the
-best evaluation's policy kept), ``residual`` (a correction to the smooth choice,
-``meta.residual``), ``residual-best``. Prints one JSON line per master and, last, the pooled
-success of each variant against smooth's (pooled over the versions' trials).
+Variants: the recipes of ``meta ship --recipe`` (``skilllib.cli.meta.MASTER_RECIPES``):
+``plain`` (PPO from scratch, its last policy), ``residual`` (a correction to the smooth
+choice, ``meta.residual``, the best evaluation kept) and ``select`` (both, the one judged
+better on validation trials). Prints one JSON line per master and, last, the pooled success of
+each variant against smooth's (pooled over the versions' trials).
 """
 
 from __future__ import annotations
@@ -23,24 +24,23 @@ from pathlib import Path
 from skilllib import PRETRAINED_ROOT
 from skilllib.cli.usage import UsageError, existing_library, positive_int, report_errors
 
-VARIANTS = {"plain": (False, False), "best": (False, True), "residual": (True, False),
-            "residual-best": (True, True)}
+VARIANTS = ("plain", "residual", "select")
 
 
 def _one(job: dict) -> dict:
     from skilllib.cli.meta import train_and_measure_master
 
-    residual, keep_best = VARIANTS[job["variant"]]
     done = train_and_measure_master(job["library"], [job["name"], job["version"]], job["algo"],
                                     job["steps"], job["seed"], job["trials"], job["out"],
-                                    residual=residual, keep_best=keep_best)
+                                    recipe=job["variant"])
     fields = json.loads((Path(job["out"]) / "export.json").read_text())
     f = done["figures"]
     return {"skills": f"{job['name']}@{job['version']}", "variant": job["variant"],
             "success_pct": f["success_pct"], "smooth_success_pct": f["smooth_success_pct"],
             "trials": f["trials"], "wilson95_pct": f["wilson95_pct"],
             "mean_final_target_posterior": f["mean_final_target_posterior"],
-            "selected": fields["training"].get("selected"),
+            "selected": fields["training"].get("selected"), "recipe": done["recipe"],
+            "selection": done["selection"],
             "train_seconds": round(done["train_seconds"], 1)}
 
 
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--env", required=True)
     p.add_argument("--algo", required=True, choices=("lts", "diayn"))
     p.add_argument("--versions", default="all")
-    p.add_argument("--variants", default="plain,residual-best")
+    p.add_argument("--variants", default="plain,residual")
     p.add_argument("--steps", type=positive_int, default=20_000)
     p.add_argument("--trials", type=positive_int, default=20)
     p.add_argument("--seed", type=int, default=0)

@@ -18,21 +18,24 @@ from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.transition import TrialConfig, make_chunks, reference_segments, run_trial_chunk
 from skilllib.store import SkillLibrary
 
-__all__ = ["HELDOUT_SEED", "master_figures"]
+__all__ = ["HELDOUT_SEED", "VALIDATION_SEED", "master_figures"]
 
 HELDOUT_SEED = 3_000_000  # Table 1 trials use seeds below 1.3 million
+VALIDATION_SEED = 5_000_000  # the trials ``meta ship --recipe select`` chooses on
 
 
 def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algorithm: str,
                    master_folder: str | Path, n_trials: int = 20,
-                   config: TrialConfig | None = None) -> dict[str, Any]:
-    """Judge the master exported in ``master_folder`` (and smooth beside it) on ``skills_ref``."""
-    config = replace(config or TrialConfig(), n_trials=n_trials, seed=HELDOUT_SEED)
+                   config: TrialConfig | None = None, seed: int = HELDOUT_SEED,
+                   controllers: tuple[str, ...] = ("smooth", "master")) -> dict[str, Any]:
+    """Judge the master exported in ``master_folder`` (and, by default, smooth beside it) on
+    ``skills_ref``, on the trials of ``seed`` (the held-out ones by default)."""
+    config = replace(config or TrialConfig(), n_trials=n_trials, seed=seed)
     lib = SkillLibrary(library_root, read_only=True)
     skills = lib.load(*skills_ref)
     chunks = make_chunks(str(library_root), (skills.name, skills.version), algorithm,
                          {"folder": str(master_folder)}, skills.num_skills, config,
-                         controllers=("smooth", "master"))
+                         controllers=controllers)
     records = [r for chunk in chunks for r in run_trial_chunk(chunk)]
     refs = reference_segments(skills, config)
     label = f"{skills.name}@{skills.version}"
@@ -41,7 +44,7 @@ def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algori
     cells, purity = judged_cells(records, references, skills.num_skills,
                                  skills.manifest["env"]["key"])
     by_controller = {c["controller"]: c for c in cells}
-    master, smooth = by_controller["master"], by_controller["smooth"]
+    master, smooth = by_controller["master"], by_controller.get("smooth")
     per_pair = {}
     for r in records:
         if r["controller"] == "master":
@@ -54,8 +57,9 @@ def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algori
         "per_pair_success_pct": {k: 100.0 * sum(v) / len(v) for k, v in per_pair.items()},
         "mean_final_target_posterior": master["mean_final_target_posterior"],
         "terminated_pct": master["terminated_pct"],
-        "smooth_success_pct": smooth["success_pct"],
-        "smooth_mean_final_target_posterior": smooth["mean_final_target_posterior"],
+        "smooth_success_pct": None if smooth is None else smooth["success_pct"],
+        "smooth_mean_final_target_posterior": None if smooth is None
+        else smooth["mean_final_target_posterior"],
         "judge_purity": purity[label],
         "judge_protocol": JUDGE_PROTOCOL,
         "trial_seed": config.seed,

@@ -155,6 +155,7 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     rows = _json_lines(capsys.readouterr().out)
     assert [(r["name"], r["version"], r["skills"]) for r in rows] == [
         ("pendulum/lts-master", 1, "pendulum/lts@2")]
+    assert rows[0]["recipe"] in ("plain", "residual")
     manifest = lib.manifest("pendulum/lts-master", 1)
     assert manifest["mode"] == "path" and manifest["skills"]["version"] == 2
     metrics = manifest["metrics"]
@@ -168,10 +169,14 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     low, high = metrics["wilson95_pct"]
     assert low <= metrics["success_pct"] <= high and metrics["train_seconds"] > 0
     assert manifest["training"]["curve"][0]["decisions"] == 0
-    # the shipped recipe: a residual master, the best of its evaluations kept
-    training = manifest["training"]
-    assert training["config"]["residual"] and training["config"]["keep_best"]
-    assert training["selected"]["decisions"] in [p["decisions"] for p in training["curve"]]
+    # the shipped recipe: a plain and a residual master, the one better on validation trials
+    recipe = manifest["recipe"]
+    assert recipe["asked"] == "select" and recipe["name"] in ("plain", "residual")
+    validation = recipe["selection"]["candidates"]
+    assert set(validation) == {"plain", "residual"} and recipe["selection"]["trial_seed"] == (
+        5_000_000)
+    assert validation[recipe["name"]] == max(validation.values())
+    assert manifest["training"]["config"]["residual"] == (recipe["name"] == "residual")
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
                  str(lib.root), "--versions", "7"]) == 2
     assert "has no versions [7]" in capsys.readouterr().err

@@ -57,8 +57,9 @@ def add_meta_commands(sub) -> None:
     ship = actions.add_parser(
         "ship", help="train, measure and publish a master for every version of a skill set",
         description="For each version of ENV/ALGO: train its master (path mode for LTS, weights "
-                    "for DIAYN, a residual over the smooth controller with the best evaluation "
-                    "kept; --jobs at once, one torch thread each), judge it under the "
+                    "for DIAYN; --recipe: by default a plain and a residual master, the one "
+                    "judged better on validation trials; --jobs at once, one torch thread "
+                    "each), judge it under the "
                     "Table 1 protocol on held-out seeds with the smooth controller beside it, "
                     "and publish it with those figures as ENV/ALGO-master. One JSON line each.")
     ship.add_argument("--env", required=True)
@@ -73,7 +74,10 @@ def add_meta_commands(sub) -> None:
     ship.add_argument("--jobs", type=int, default=2)
     ship.add_argument("--seed", type=int, default=0)
     ship.add_argument("--work", type=Path, help="folder for the run folders (default: temporary)")
-    _master_options(ship, shipped=True)
+    ship.add_argument("--recipe", choices=("select", *MASTER_RECIPES), default="select",
+                      help="plain: PPO from scratch, its last policy; residual: a correction to "
+                           "the smooth controller's choice, the best evaluation kept; select "
+                           "(default): both, the one judged better on validation trials")
 
     run = actions.add_parser("run", help="roll a controller out and print per-episode results")
     run.add_argument("--library", type=Path, required=True, help="library root folder")
@@ -86,13 +90,11 @@ def add_meta_commands(sub) -> None:
     _task_options(run)
 
 
-def _master_options(p: argparse.ArgumentParser, shipped: bool = False) -> None:
-    """--residual and --keep-best: on by default for ``meta ship`` (the shipped masters'
-    recipe), off for ``meta train``."""
-    p.add_argument("--residual", action=argparse.BooleanOptionalAction, default=shipped,
+def _master_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--residual", action="store_true",
                    help="learn a correction to the smooth controller's choice, starting from it "
                         "(a transition task only; meta.residual)")
-    p.add_argument("--keep-best", action=argparse.BooleanOptionalAction, default=shipped,
+    p.add_argument("--keep-best", action="store_true",
                    help="export the best evaluation's policy (by the ending-window target "
                         "posterior, step 0 included), not the last")
 
@@ -164,30 +166,61 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``meta ship --recipe``: how a shipped master is trained (docs/design.md, "Residual masters")
+MASTER_RECIPES = {"plain": {"residual": False, "keep_best": False},
+                  "residual": {"residual": True, "keep_best": True}}
+VALIDATION_TRIALS = 10  # per ordered pair: the trials ``select`` chooses a recipe on
+
+
 def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str, steps: int,
-                             seed: int, trials: int, out: str, residual: bool = False,
-                             keep_best: bool = False) -> dict:
-    """Train one master and judge it (a top-level function, so a spawned process can run it)."""
+                             seed: int, trials: int, out: str, recipe: str = "select") -> dict:
+    """Train one master and judge it (a top-level function, so a spawned process can run it).
+
+    ``recipe`` is one of :data:`MASTER_RECIPES`, or ``select``: both are trained, each judged
+    on validation trials (``VALIDATION_SEED``, disjoint from the held-out and Table 1 trials),
+    and the better one (the residual on a tie) is the master, judged on the held-out trials.
+    """
+    import shutil
     import time
 
     import torch
 
-    from evaluation.master_quality import master_figures
+    from evaluation.master_quality import VALIDATION_SEED, master_figures
     from meta import TransitionTask
     from meta.train import train_meta
 
     torch.set_num_threads(1)
     lib = SkillLibrary(library_root, read_only=True)
     skills = lib.load(skills_ref[0], skills_ref[1])
+    ref = (skills.name, skills.version)
     began = time.perf_counter()
-    train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], steps=steps, seed=seed,
-               out_dir=out, eval_every=max(512, steps // 10), eval_episodes=16,
-               residual=residual, keep_best=keep_best)
+    names = list(MASTER_RECIPES) if recipe == "select" else [recipe]
+    folders = {name: Path(out) / "candidates" / name if recipe == "select" else Path(out)
+               for name in names}
+    for name in names:
+        train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], steps=steps,
+                   seed=seed, out_dir=folders[name], eval_every=max(512, steps // 10),
+                   eval_episodes=16, **MASTER_RECIPES[name])
+    selection = None
+    if recipe == "select":
+        validation = {name: master_figures(library_root, ref, algorithm, folders[name],
+                                           n_trials=VALIDATION_TRIALS, seed=VALIDATION_SEED,
+                                           controllers=("master",))["success_pct"]
+                      for name in names}
+        chosen = max(reversed(names), key=lambda name: validation[name])  # a tie: residual
+        selection = {"by": "validation success_pct", "trial_seed": VALIDATION_SEED,
+                     "trials_per_pair": VALIDATION_TRIALS, "candidates": validation,
+                     "chosen": chosen}
+        for item in folders[chosen].iterdir():  # the chosen master is the run folder's export
+            target = Path(out) / item.name
+            (shutil.copytree if item.is_dir() else shutil.copy2)(item, target)
     seconds = time.perf_counter() - began
-    figures = master_figures(library_root, (skills.name, skills.version), algorithm, out,
-                             n_trials=trials)
+    figures = master_figures(library_root, ref, algorithm, out, n_trials=trials)
+    if recipe == "select":
+        shutil.rmtree(Path(out) / "candidates")
     # the learning curve is in the export's training.curve already
-    return {"version": skills.version, "train_seconds": seconds, "figures": figures}
+    return {"version": skills.version, "train_seconds": seconds, "figures": figures,
+            "recipe": selection["chosen"] if selection else recipe, "selection": selection}
 
 
 def ship_masters(args: argparse.Namespace) -> int:
@@ -236,7 +269,7 @@ def ship_masters(args: argparse.Namespace) -> int:
                                  mp_context=context, initializer=die_with_parent) as pool:
             futures = [pool.submit(train_and_measure_master, str(args.library), [name, v],
                                    args.algo, args.steps, args.seed, args.trials, str(outs[v]),
-                                   args.residual, args.keep_best)
+                                   args.recipe)
                        for v in versions]
             for future in futures:
                 done = future.result()
@@ -244,12 +277,15 @@ def ship_masters(args: argparse.Namespace) -> int:
                 fields = json.loads((out / "export.json").read_text())
                 fields["metrics"] = {**done["figures"],
                                      "train_seconds": round(done["train_seconds"], 1)}
+                fields["recipe"] = {"name": done["recipe"], "asked": args.recipe,
+                                    "selection": done["selection"]}
                 (out / "export.json").write_text(json.dumps(fields, indent=2, sort_keys=True))
                 published = lib.publish(out, target)
                 print(json.dumps({"name": target, "version": published,
                                   "skills": f"{name}@{done['version']}",
                                   "train_seconds": round(done["train_seconds"], 1),
                                   "success_pct": done["figures"]["success_pct"],
+                                  "recipe": done["recipe"],
                                   "smooth_success_pct": done["figures"]["smooth_success_pct"],
                                   "mean_final_target_posterior":
                                       round(done["figures"]["mean_final_target_posterior"], 4)},
