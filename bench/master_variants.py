@@ -8,8 +8,9 @@ weights for DIAYN, ``--steps`` decisions, seed 0) and judges it under the Table 
 the held-out trials with the smooth controller beside it (``evaluation.master_quality``).
 Variants: the recipes of ``meta ship --recipe`` (``skilllib.cli.meta.MASTER_RECIPES``):
 ``plain`` (PPO from scratch, its last policy), ``residual`` (a correction to the smooth
-choice, ``meta.residual``, the best evaluation kept) and ``select`` (both, the one judged
-better on validation trials). Prints one JSON line per master and, last, the pooled success of
+choice, ``meta.residual``, the best evaluation kept), ``smooth`` (the smooth controller
+exported as a master, untrained) and ``select`` (all three, the one judged best on validation
+trials). Prints one JSON line per master and, last, the pooled success of
 each variant against smooth's (pooled over the versions' trials).
 """
 
@@ -24,7 +25,7 @@ from pathlib import Path
 from skilllib import PRETRAINED_ROOT
 from skilllib.cli.usage import UsageError, existing_library, positive_int, report_errors
 
-VARIANTS = ("plain", "residual", "select")
+VARIANTS = ("plain", "residual", "smooth", "select")
 
 
 def _one(job: dict) -> dict:

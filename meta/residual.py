@@ -10,7 +10,8 @@ where ``prior`` is the smooth controller's choice (:class:`meta.controllers.Smoo
 computed from the meta observation alone (its start and target one-hots and the share of the
 horizon elapsed give the decision index), and ``action_net`` is SB3's small-gain linear head
 (≈ 0 at initialisation). So the deterministic master at step 0 *is* the smooth controller, and
-training learns a correction:
+training learns a correction (``MetaConfig(residual=True, steps=0)`` exports the smooth
+controller itself, the correction zeroed: ``meta ship``'s third candidate):
 
 - weights mode: the Gaussian mean is ``log w_smooth + correction`` (the smooth weights as
   logits, floored at 1e-6 as the controller emits them);
@@ -85,6 +86,12 @@ class _Head(nn.Module):
         latent = latent_and_obs[..., :self.latent_dim]
         obs = latent_and_obs[..., self.latent_dim:]
         return self.prior(obs) + self.linear(latent)
+
+    @torch.no_grad()
+    def zero_correction(self) -> None:
+        """Zero the learned correction: the head then outputs the smooth controller's choice."""
+        for parameter in self.linear.parameters():
+            parameter.zero_()
 
 
 class _PassObs(MlpExtractor):

@@ -47,7 +47,8 @@ class MetaConfig:
     """latent ((i, j, k) -> z_{i,j,k}), path (k on the episode's start -> target path, the
     paper's LTS-master) or weights (softmax mixture of primitives, DIAYN-master)"""
     steps: int = 20_000
-    """meta-env steps (decisions) to train for; each runs ``hold`` base steps"""
+    """meta-env steps (decisions) to train for; each runs ``hold`` base steps (0, only with
+    ``residual``: no training, the exported master is the smooth controller itself)"""
     seed: int = 0
     """seed of PPO, the meta envs and task sampling"""
     n_envs: int = 8
@@ -91,10 +92,13 @@ class MetaConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"unknown mode {self.mode!r}; known: {', '.join(MODES)}")
-        for name in ("steps", "n_envs", "hold", "K", "horizon", "n_steps", "batch_size",
-                     "n_epochs", "eval_episodes"):
+        for name in ("n_envs", "hold", "K", "horizon", "n_steps", "batch_size", "n_epochs",
+                     "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.steps < 0 or (self.steps == 0 and not self.residual):
+            raise ValueError(f"steps must be > 0 (0 only with residual=True: the untrained "
+                             f"residual master is the smooth controller), got {self.steps!r}")
         if self.keep_best and not self.eval_every:
             raise ValueError("keep_best selects among evaluations: it needs eval_every > 0")
         if not self.prior_bias > 0:
@@ -263,7 +267,11 @@ def train_meta(
     if config.eval_every:
         callback = TransitionEvalCallback(skills, task, config, config.eval_every,
                                           config.eval_episodes, out)
-    model.learn(config.steps, callback=callback, progress_bar=progress_bar, tb_log_name="ppo")
+    if config.steps:
+        model.learn(config.steps, callback=callback, progress_bar=progress_bar,
+                    tb_log_name="ppo")
+    else:  # the smooth controller exactly: no correction at all
+        model.policy.action_net.zero_correction()
     selected = None
     if callback is not None and callback.best is not None:
         model.policy.load_state_dict(callback.best["state"])

@@ -155,7 +155,7 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     rows = _json_lines(capsys.readouterr().out)
     assert [(r["name"], r["version"], r["skills"]) for r in rows] == [
         ("pendulum/lts-master", 1, "pendulum/lts@2")]
-    assert rows[0]["recipe"] in ("plain", "residual")
+    assert rows[0]["recipe"] in ("plain", "residual", "smooth")
     manifest = lib.manifest("pendulum/lts-master", 1)
     assert manifest["mode"] == "path" and manifest["skills"]["version"] == 2
     metrics = manifest["metrics"]
@@ -169,14 +169,18 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     low, high = metrics["wilson95_pct"]
     assert low <= metrics["success_pct"] <= high and metrics["train_seconds"] > 0
     assert manifest["training"]["curve"][0]["decisions"] == 0
-    # the shipped recipe: a plain and a residual master, the one better on validation trials
+    # the shipped recipe: a plain, a residual and the smooth controller's master, the one best
+    # on validation trials (a tie goes to the residual, then the smooth controller)
     recipe = manifest["recipe"]
-    assert recipe["asked"] == "select" and recipe["name"] in ("plain", "residual")
+    assert recipe["asked"] == "select" and recipe["name"] in ("plain", "residual", "smooth")
     validation = recipe["selection"]["candidates"]
-    assert set(validation) == {"plain", "residual"} and recipe["selection"]["trial_seed"] == (
-        5_000_000)
+    assert set(validation) == {"plain", "residual", "smooth"} and (
+        recipe["selection"]["trial_seed"] == 5_000_000)
     assert validation[recipe["name"]] == max(validation.values())
-    assert manifest["training"]["config"]["residual"] == (recipe["name"] == "residual")
+    best = [n for n in ("residual", "smooth", "plain") if validation[n] == max(validation.values())]
+    assert recipe["name"] == best[0]
+    assert manifest["training"]["config"]["residual"] == (recipe["name"] != "plain")
+    assert (manifest["training"]["steps"] == 0) == (recipe["name"] == "smooth")
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
                  str(lib.root), "--versions", "7"]) == 2
     assert "has no versions [7]" in capsys.readouterr().err

@@ -69,9 +69,7 @@ def test_an_untrained_residual_master_acts_as_the_smooth_controller(published, m
         np.testing.assert_array_equal(got, actions[:, 0])
     else:  # SB3's 0.01-gain head moves the mixture weights by well under 1 %
         assert np.abs(softmax(got) - softmax(actions)).max() < 0.01
-        with torch.no_grad():
-            model.policy.action_net.linear.weight.zero_()
-            model.policy.action_net.linear.bias.zero_()
+        model.policy.action_net.zero_correction()
         np.testing.assert_allclose(model.predict(obs, deterministic=True)[0], actions,
                                    atol=1e-6)
     # and exploring around it: the smooth k is sampled with probability e^3 / (e^3 + 10)
@@ -112,6 +110,24 @@ def test_a_residual_master_trains_keeps_its_best_and_exports(published, tmp_path
     assert loaded.policy.prior_spec["window"] == WINDOW
 
 
+@pytest.mark.parametrize("mode", ["path", "weights"])
+def test_zero_steps_export_the_smooth_controller_as_a_master(published, tmp_path, mode):
+    lib, skills = published
+    s = skills["pendulum"]
+    task = TransitionTask(warmup=5, window=WINDOW)
+    result = train_meta(s, task, mode=mode, residual=True, steps=0, n_envs=2, hold=HOLD,
+                        horizon=HORIZON, pool_size=4, out_dir=tmp_path / "m")
+    assert result.model.num_timesteps == 0 and result.selected is None
+    version = lib.publish(tmp_path / "m", f"pendulum/smooth-{mode}")
+    master = load_master(lib, f"pendulum/smooth-{mode}", version, s)
+    obs, actions = _smooth_episode(s, mode, 3)
+    got = master.act_batch(obs)  # through ONNX: exactly the script's choices
+    if mode == "path":
+        np.testing.assert_array_equal(got[:, 0], actions[:, 0])
+    else:
+        np.testing.assert_allclose(got, actions, atol=1e-5)
+
+
 def test_residual_settings_are_checked(published):
     _, skills = published
     from meta import ExtrinsicTask
@@ -121,6 +137,10 @@ def test_residual_settings_are_checked(published):
                    steps=8, n_envs=1, n_steps=8, batch_size=8)
     with pytest.raises(ValueError, match=r"keep_best.*eval_every"):
         MetaConfig(keep_best=True)
+    with pytest.raises(ValueError, match=r"steps must be > 0 \(0 only with residual"):
+        MetaConfig(steps=0)
+    with pytest.raises(ValueError, match="got -1"):
+        MetaConfig(steps=-1, residual=True)
     with pytest.raises(ValueError, match="prior_bias"):
         MetaConfig(prior_bias=0.0)
     with pytest.raises(ValueError, match="unknown mode 'select'"):

@@ -76,8 +76,9 @@ def add_meta_commands(sub) -> None:
     ship.add_argument("--work", type=Path, help="folder for the run folders (default: temporary)")
     ship.add_argument("--recipe", choices=("select", *MASTER_RECIPES), default="select",
                       help="plain: PPO from scratch, its last policy; residual: a correction to "
-                           "the smooth controller's choice, the best evaluation kept; select "
-                           "(default): both, the one judged better on validation trials")
+                           "the smooth controller's choice, the best evaluation kept; smooth: "
+                           "the smooth controller itself, untrained; select (default): all "
+                           "three, the one judged best on validation trials")
 
     run = actions.add_parser("run", help="roll a controller out and print per-episode results")
     run.add_argument("--library", type=Path, required=True, help="library root folder")
@@ -168,7 +169,9 @@ def _run(args: argparse.Namespace) -> int:
 
 #: ``meta ship --recipe``: how a shipped master is trained (docs/design.md, "Residual masters")
 MASTER_RECIPES = {"plain": {"residual": False, "keep_best": False},
-                  "residual": {"residual": True, "keep_best": True}}
+                  "residual": {"residual": True, "keep_best": True},
+                  "smooth": {"residual": True, "keep_best": False, "steps": 0}}
+SELECT_PREFERENCE = ("residual", "smooth", "plain")  # ``select``'s order on a tie
 VALIDATION_TRIALS = 10  # per ordered pair: the trials ``select`` chooses a recipe on
 
 
@@ -176,9 +179,11 @@ def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str
                              seed: int, trials: int, out: str, recipe: str = "select") -> dict:
     """Train one master and judge it (a top-level function, so a spawned process can run it).
 
-    ``recipe`` is one of :data:`MASTER_RECIPES`, or ``select``: both are trained, each judged
-    on validation trials (``VALIDATION_SEED``, disjoint from the held-out and Table 1 trials),
-    and the better one (the residual on a tie) is the master, judged on the held-out trials.
+    ``recipe`` is one of :data:`MASTER_RECIPES` (``smooth``: the smooth controller exported as
+    a master, no training), or ``select``: every recipe's master, each judged on validation
+    trials (``VALIDATION_SEED``, disjoint from the held-out and Table 1 trials); the best one
+    (on a tie, in :data:`SELECT_PREFERENCE`'s order) is the master, judged on the held-out
+    trials. So a ``select`` master is never below the smooth controller on validation.
     """
     import shutil
     import time
@@ -198,16 +203,18 @@ def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str
     folders = {name: Path(out) / "candidates" / name if recipe == "select" else Path(out)
                for name in names}
     for name in names:
-        train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], steps=steps,
-                   seed=seed, out_dir=folders[name], eval_every=max(512, steps // 10),
-                   eval_episodes=16, **MASTER_RECIPES[name])
+        settings = {"steps": steps, "eval_every": max(512, steps // 10), **MASTER_RECIPES[name]}
+        if not settings["steps"]:
+            settings["eval_every"] = 0
+        train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], seed=seed,
+                   out_dir=folders[name], eval_episodes=16, **settings)
     selection = None
     if recipe == "select":
         validation = {name: master_figures(library_root, ref, algorithm, folders[name],
                                            n_trials=VALIDATION_TRIALS, seed=VALIDATION_SEED,
                                            controllers=("master",))["success_pct"]
                       for name in names}
-        chosen = max(reversed(names), key=lambda name: validation[name])  # a tie: residual
+        chosen = max(SELECT_PREFERENCE, key=lambda name: validation[name])  # first on a tie
         selection = {"by": "validation success_pct", "trial_seed": VALIDATION_SEED,
                      "trials_per_pair": VALIDATION_TRIALS, "candidates": validation,
                      "chosen": chosen}
