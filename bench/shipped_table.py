@@ -14,7 +14,10 @@ then every skill version judged by an older judge protocol than today's
 judge (the same references as ``skilllib ship``), shown beside the manifest's and used for the
 misses; and every skill version whose static primitives were decided by an older rule (the
 episodes pooled: ``static_rule`` absent) has them decided again by today's
-(``evaluation.library_quality.STATIC_RULE``, within each episode) on the same references.
+(``evaluation.library_quality.STATIC_RULE``, within each episode) on the same references;
+and where the judge's features depart from the paper's (``EnvInfo.paper_feature_dims``:
+CartPole's pole angle alone), every version's purity under the paper's features is measured
+too and shown beside (``paper features: P``; the misses use today's).
 With ``--curves ENV`` also draws the learning curves of that env's masters to ``--png``.
 """
 
@@ -28,16 +31,20 @@ from evaluation.library_quality import STATIC_RULE
 from evaluation.shipping_bar import skill_misses, smooth_pairs
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.cli.usage import report_errors
+from skilllib.envs import env_info
 
 
-def _measured_now(lib: SkillLibrary, name: str, version: int) -> tuple[float, list[int]]:
+def _measured_now(lib: SkillLibrary, name: str, version: int,
+                  feature_dims: tuple[int, ...] | None = None) -> tuple[float, list[int]]:
     """The reference purity and static primitives of a skill version under today's judge and
-    static rule, on the references ``skilllib ship`` draws."""
+    static rule, on the references ``skilllib ship`` draws (on ``feature_dims`` if given, else
+    the env's judge features)."""
     from evaluation.library_quality import reference_purity, static_primitives
     from evaluation.transition import TrialConfig, reference_segments
 
     skills = lib.load(name, version)
-    refs = reference_segments(skills, TrialConfig(reference_episodes=20))
+    refs = reference_segments(skills, TrialConfig(reference_episodes=20,
+                                                  feature_dims=feature_dims))
     return (reference_purity(refs, skills.num_skills),
             static_primitives(refs["episode_feature_std"]))
 
@@ -88,6 +95,9 @@ def main() -> None:
                     shown += f" → {purity:.3f} ({JUDGE_PROTOCOL})"
                 if old_rule:
                     static = measured_static
+            paper_dims = env_info(env).paper_feature_dims
+            if args.rejudge and paper_dims is not None:
+                shown += f"; paper features: {_measured_now(lib, name, version, paper_dims)[0]:.3f}"
             misses = skill_misses(env, algorithm, m, purity, static)
             print(f"| {name}@{version} | {manifest['training']['seed']} | {m['env_steps']} | "
                   f"{m['wall_seconds']:.0f} | {m['heldout_primitive_accuracy']:.3f} | "

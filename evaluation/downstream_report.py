@@ -8,7 +8,9 @@ one rollout (512 decisions), never over it. ``report.json`` holds
 ``"tasks"`` → task id → ``"methods"`` → method → ``"success"`` and ``"return"`` (per seed at
 the budget), ``"curve"`` (``{"steps": [...], "success": [[per seed] per checkpoint]}``),
 ``"steps_to_80"`` (per seed, the first checkpoint at which held-out success reached 0.8, None
-if none did), ``"budget_steps"``, ``"pretrain_steps"``.
+if none did), ``"budget_steps"``, ``"pretrain_steps"``; and ``"coverage"`` → library version →
+what it holds for the task (``meta.downstream.primitive_coverage``: each primitive held alone,
+its share of successful segments per target, the best primitive's per target).
 """
 
 from __future__ import annotations
@@ -20,9 +22,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SUCCESS_BAR", "build_report", "expectations", "write_downstream_report"]
+__all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "write_downstream_report"]
 
 SUCCESS_BAR = 0.8
+COVERED = 0.5  # a target is covered when some primitive alone succeeds on this share of them
 # Student's t, two-sided 95 %, by degrees of freedom (seeds - 1)
 _T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
         9: 2.262}
@@ -42,8 +45,10 @@ def _steps_to(curve: list[dict], bar: float) -> int | None:
     return next((p["steps"] for p in curve if p["success"] >= bar), None)
 
 
-def build_report(results: list[dict], meta: dict[str, Any]) -> dict[str, Any]:
-    """The report document from every job's result (see the module docstring)."""
+def build_report(results: list[dict], meta: dict[str, Any],
+                 coverage: list[dict] | None = None) -> dict[str, Any]:
+    """The report document from every job's result and the libraries' coverage (see the
+    module docstring)."""
     tasks: dict[str, Any] = {}
     for r in sorted(results, key=lambda r: (r["task"], r["method"], r["seed"])):
         task = tasks.setdefault(r["task"], {"budget_steps": r["budget_steps"], "methods": {}})
@@ -66,11 +71,23 @@ def build_report(results: list[dict], meta: dict[str, Any]) -> dict[str, Any]:
             m["curve"]["success"] = [[] for _ in steps]
         for row, point in zip(m["curve"]["success"], r["curve"]):
             row.append(point["success"])
-    for task in tasks.values():
+    for task_id, task in tasks.items():
         for m in task["methods"].values():
             m["success_mean"] = float(np.mean(m["success"]))
             m["success_interval95"] = list(interval95(m["success"]))
+        used = {ref for m in task["methods"].values() for ref in m["skills"] if ref}
+        family = task_id.replace("Sparse-v0", "-v0")  # a sparse task has its dense twin's rules
+        held = {c["skills"]: {k: v for k, v in c.items() if k not in ("task", "skills")}
+                for c in coverage or () if c["task"] == family and c["skills"] in used}
+        if held:
+            task["coverage"] = dict(sorted(held.items()))
     return {**meta, "tasks": tasks}
+
+
+def covered(entry: dict) -> list[str]:
+    """The targets some primitive of a library performs alone (best share ≥ ``COVERED``)."""
+    return [label for label, best in zip(entry["labels"], entry["best"])
+            if best is not None and best >= COVERED]
 
 
 def _best(methods: dict, prefix: str) -> tuple[str | None, dict | None]:
@@ -97,7 +114,14 @@ def expectations(report: dict) -> list[str]:
         if lts is None:
             continue
         head = f"- `{task_id}`:"
-        if sac is not None:
+        if sac is not None and math.isinf(_median_steps(lts)) and math.isinf(
+                _median_steps(sac)):
+            lines.append(f"{head} neither the best LTS master `{lts_name}` nor SAC from "
+                         f"scratch reaches {SUCCESS_BAR:.0%} (median over seeds); at the "
+                         f"budget {lts['success_mean']:.2f} against SAC's "
+                         f"{sac['success_mean']:.2f} "
+                         f"({lts['success_mean'] - sac['success_mean']:+.2f})")
+        elif sac is not None:
             a, b = _median_steps(lts), _median_steps(sac)
             faster = not math.isinf(a) and a <= b / 2
             lines.append(f"{head} best LTS master `{lts_name}` reaches {SUCCESS_BAR:.0%} at "
@@ -111,6 +135,15 @@ def expectations(report: dict) -> list[str]:
             lines.append(f"{head} best LTS master {lts['success_mean']:.2f} vs best DIAYN "
                          f"master `{diayn_name}` {diayn['success_mean']:.2f} "
                          f"({'met' if ok else 'missed'}: LTS ≥ DIAYN)")
+        for algorithm in ("lts", "diayn"):
+            held = {ref: c for ref, c in task.get("coverage", {}).items()
+                    if ref.split("@")[0].endswith(f"/{algorithm}")}
+            if held:
+                n = len(next(iter(held.values()))["labels"])
+                counts = ", ".join(f"{len(covered(c))}" for c in held.values())
+                lines.append(f"{head} targets a {algorithm.upper()} primitive performs alone "
+                             f"(≥ {COVERED:.0%} of its segments), of {n}: {counts} (per "
+                             f"library: {', '.join(held)})")
         if "lts-latent" in methods and "lts-select" in methods:
             a, b = methods["lts-latent"]["success_mean"], methods["lts-select"]["success_mean"]
             lines.append(f"{head} `lts-latent` {a:.2f} vs `lts-select` {b:.2f} "
@@ -153,6 +186,16 @@ def markdown(report: dict) -> str:
                 f"{np.mean(m['return']):.1f} | "
                 f"{', '.join(_fmt_steps(s) for s in m['steps_to_80'])} | " + " | ".join(cells)
                 + " |")
+        if task.get("coverage"):
+            first = next(iter(task["coverage"].values()))
+            lines += ["", "Each library's primitives held alone (a master that never switches): "
+                      "the best primitive's share of successful segments per target, "
+                      f"{sum(first['segments'])} segments a primitive:", "",
+                      "| library | " + " | ".join(first["labels"]) + " |",
+                      "|---|" + "---|" * len(first["labels"])]
+            for ref, c in task["coverage"].items():
+                lines.append(f"| {ref} | " + " | ".join(
+                    "—" if b is None else f"{b:.2f}" for b in c["best"]) + " |")
         lines += ["", f"![learning curves]({_curve_file(task_id)})", ""]
     lines += ["## What the numbers say", "", *expectations(report), "",
               "![final success](final_success.png)", ""]

@@ -37,8 +37,8 @@ from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
 from skilllib.downstream import run_episodes
 from skilllib.seeding import seed_everything
 
-__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "load_downstream_master", "top_two_latent",
-           "train_master"]
+__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "load_downstream_master",
+           "primitive_coverage", "top_two_latent", "train_master"]
 
 DOWNSTREAM_MODES = ("select", "weights", "latent", "latent-flat")
 
@@ -110,18 +110,50 @@ class DownstreamMetaEnv(gym.Env):
     def step(self, action):
         kind, values = self.latent(action)
         total, terminated, truncated, info = 0.0, False, False, {}
+        ended = []  # [target, succeeded] of each task segment that ended inside this decision
         for _ in range(self.hold):
             base = self._obs[None, : self.base_dim]
             env_action = mixture_actions(self.skills, base, kind, values, [self._rng],
                                          discrete_mixture="argmax")[0]
             self._obs, reward, terminated, truncated, info = self.task.step(env_action)
             total += reward
+            if "segment_success" in info:
+                ended.append([info["target"], info["segment_success"]])
             if terminated or truncated:
                 break
-        return self._obs, float(total), terminated, truncated, info
+        return self._obs, float(total), terminated, truncated, {**info, "segments_ended": ended}
 
     def close(self) -> None:
         self.task.close()
+
+
+def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 10
+                       ) -> dict[str, Any]:
+    """What a library holds for a task: each primitive run alone (a ``select`` master that
+    always picks it) on the episodes of ``seeds``, and the share of the segments of each
+    target it succeeds on. ``{"targets": [str], "per_primitive": [[share per target] per
+    primitive], "best": [max over primitives per target], "segments": [count per target],
+    "labels": [a readable name per target]}``;
+    a target no primitive ever met in a segment has share None. A target whose best share is
+    low is one no skill of the library performs by itself (only a mixture, a transitional
+    skill or a sequence could)."""
+    task = gym.make(task_id).unwrapped
+    targets = [str(t) for t in task.targets]
+    names = getattr(task, "MODES", None)  # a target that indexes named modes
+    per_primitive, counts = [], None
+    for i in range(skills.num_skills):
+        result = run_episodes(lambda: DownstreamMetaEnv(skills, task_id, "select", hold),
+                              lambda obs, i=i: np.full(len(obs), i), seeds)
+        won = {t: [] for t in targets}
+        for episode in result["segments"]:
+            for target, succeeded in episode:
+                won[str(target)].append(bool(succeeded))
+        per_primitive.append([float(np.mean(won[t])) if won[t] else None for t in targets])
+        counts = [len(won[t]) for t in targets] if counts is None else counts
+    best = [max((row[k] for row in per_primitive if row[k] is not None), default=None)
+            for k in range(len(targets))]
+    return {"targets": targets, "per_primitive": per_primitive, "best": best,
+            "segments": counts, "labels": [names[int(t)] if names else t for t in targets]}
 
 
 class _Checkpoints(BaseCallback):

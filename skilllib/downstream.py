@@ -7,7 +7,9 @@ the task features (the current target, then the share of the current segment lef
 ``obs[:base_dim]`` is exactly what a skill policy takes. An episode is a schedule of segments,
 each with its own target, drawn from the reset seed and never the same twice in a row. Every
 step's ``info`` has ``"target"`` (the target in force during that step) and ``"segment"`` (its
-index); the last step's ``info`` has ``"success"``, the share of the segments that succeeded.
+index); the step that ends a segment has ``"segment_success"`` (whether that segment, of target
+``info["target"]``, succeeded; a fall ends the segment in force as a failure); the last step's
+``info`` has ``"success"``, the share of the segments that succeeded.
 
 The dense variant pays a per-step shaping of the task's rule (a gradient a flat learner can
 climb); the sparse one pays +1 at the end of each segment that succeeds and 0 otherwise (a
@@ -131,9 +133,13 @@ class SwitchingTask(gym.Env):
         self._measures.append(self.measure(self._base_obs, target))
         terminated = self.fell(base_terminated)
         reward = 0.0 if self.sparse else self.dense_reward(prev, self._base_obs, target)
-        if not terminated and self._seg_t >= self.segment_steps:
+        info = {"target": target, "segment": segment}
+        if terminated:
+            info["segment_success"] = False
+        elif self._seg_t >= self.segment_steps:
             success = self.segment_succeeded(self._measures, target)
             self._successes.append(success)
+            info["segment_success"] = bool(success)
             if self.sparse:
                 reward += float(success)
             self._segment += 1
@@ -141,7 +147,6 @@ class SwitchingTask(gym.Env):
             self._measures = []
         truncated = not terminated and self._t >= self.horizon
         terminated = terminated or (self._segment >= self.n_segments and not truncated)
-        info = {"target": target, "segment": segment}
         if terminated or truncated:
             info["success"] = sum(self._successes) / self.n_segments
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
@@ -275,6 +280,8 @@ class MountainCarWaypoints(SwitchingTask):
         terminated = self._segment >= self.n_waypoints
         truncated = not terminated and self._t >= self.horizon
         info = {"target": target, "segment": segment}
+        if reached or truncated:  # the waypoint sought when time ran out was missed
+            info["segment_success"] = bool(reached)
         if terminated or truncated:
             info["success"] = sum(self._successes) / self.n_waypoints
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
@@ -307,14 +314,16 @@ def register_tasks() -> None:
 def run_episodes(make: Callable[[], gym.Env], act: Callable[[np.ndarray], np.ndarray],
                  seeds: Sequence[int]) -> dict[str, list[float]]:
     """One episode from each seed, all in lockstep with one ``act(obs_batch)`` per step:
-    each episode's ``success`` (its last ``info``'s) and return. ``make()`` builds one env (a
-    task, or a meta env over one)."""
+    each episode's ``success`` (its last ``info``'s), return and ``segments`` (``[target,
+    succeeded]`` for each segment that ended). ``make()`` builds one env (a task, or a meta env
+    over one, whose step returns the info of the task's last step)."""
     envs = [make() for _ in seeds]
     try:
         obs = np.stack([env.reset(seed=int(s))[0] for env, s in zip(envs, seeds)])
         live = np.ones(len(envs), dtype=bool)
         returns = np.zeros(len(envs))
         success = np.zeros(len(envs))
+        segments: list[list] = [[] for _ in envs]
         while live.any():
             rows = np.flatnonzero(live)
             actions = act(obs[rows])
@@ -322,10 +331,14 @@ def run_episodes(make: Callable[[], gym.Env], act: Callable[[np.ndarray], np.nda
                 o, r, terminated, truncated, info = envs[row].step(action)
                 obs[row] = o
                 returns[row] += r
+                for ended in info.get("segments_ended", ()):
+                    segments[row].append(list(ended))
+                if "segment_success" in info and "segments_ended" not in info:
+                    segments[row].append([info["target"], info["segment_success"]])
                 if terminated or truncated:
                     live[row] = False
                     success[row] = info["success"]
     finally:
         for env in envs:
             env.close()
-    return {"success": success.tolist(), "return": returns.tolist()}
+    return {"success": success.tolist(), "return": returns.tolist(), "segments": segments}

@@ -37,6 +37,9 @@ class EnvInfo:
     """default episode length"""
     model_file: str | None = None
     """a MuJoCo model in ``skilllib/assets`` that replaces the env's own (``xml_file``)"""
+    paper_feature_dims: tuple[int, ...] | None = None
+    """the paper's judge features, where ``feature_dims`` departs from them (a stated
+    deviation: ``bench/shipped_table.py --rejudge`` shows both purities)"""
 
 
 ENVS: dict[str, EnvInfo] = {
@@ -44,7 +47,8 @@ ENVS: dict[str, EnvInfo] = {
     for info in (
         # the pole angle is the paper's feature; primitives that survive hold the pole upright
         # at different places on the track, so the cart position stands beside it
-        EnvInfo("cartpole", "CartPole-v1", (2, 0), ("pole angle", "cart position")),
+        EnvInfo("cartpole", "CartPole-v1", (2, 0), ("pole angle", "cart position"),
+                paper_feature_dims=(2,)),
         EnvInfo("mountaincar", "MountainCar-v0", (0,), ("position",)),
         EnvInfo("mountaincar-continuous", "MountainCarContinuous-v0", (0,), ("position",)),
         # sin(angle) is the paper's feature; the angular velocity beside it lets the judge tell

@@ -84,6 +84,10 @@ def test_halfcheetah_velocity_schedule_by_hand():
     assert [i["target"] for i in infos] == list(targets)
     assert [i["segment"] for i in infos] == list(np.repeat(range(4), 250))
     assert infos[-1]["success"] == 0.75 and "success" not in infos[-2]
+    # the step that ends a segment says how it went, with that segment's target
+    ended = [(t, i["target"], i["segment_success"]) for t, i in enumerate(infos)
+             if "segment_success" in i]
+    assert ended == [(249, -1.0, True), (499, 0.5, True), (749, 1.0, False), (999, -0.5, True)]
     sparse = HalfCheetahVelocitySchedule(sparse=True)
     rewards, infos, *_ = _play(sparse, _cheetah(v), schedule=schedule)
     assert rewards.sum() == 3 and list(np.flatnonzero(rewards)) == [249, 499, 999]
@@ -106,6 +110,9 @@ def test_cartpole_position_schedule_by_hand():
     targets = np.repeat(schedule, 250)[:600]
     np.testing.assert_allclose(rewards, 1 - np.abs(x[1:601] - targets) / 2.4)
     assert infos[-1]["success"] == 0.25  # the segments left after the fall fail
+    assert [(t, i["target"], i["segment_success"]) for t, i in enumerate(infos)
+            if "segment_success" in i] == [(249, 1.0, True), (499, -0.5, False),
+                                           (599, 0.0, False)]  # the fall ends segment 2
     sparse = CartPolePositionSchedule(sparse=True)
     rewards, infos, *_ = _play(sparse, obs, fell, schedule=schedule)
     assert list(np.flatnonzero(rewards)) == [249] and infos[-1]["success"] == 0.25
@@ -139,6 +146,10 @@ def test_mountaincar_waypoints_by_hand():
     assert (term, trunc, len(rewards)) == (False, True, 1000)
     reached = [t for t, r in enumerate(rewards) if r >= 0.5]
     assert len(reached) == 2 and infos[-1]["success"] == 0.5
+    # two waypoints reached, the third missed when time ran out
+    assert [(t, i["target"], i["segment_success"]) for t, i in enumerate(infos)
+            if "segment_success" in i] == [(reached[0], -1.0, True), (reached[1], 0.45, True),
+                                           (999, -1.0, False)]
     sparse = MountainCarWaypoints(sparse=True)
     rewards, infos, *_ = _play(sparse, obs)
     assert rewards.sum() == 2 and infos[-1]["success"] == 0.5
@@ -220,6 +231,43 @@ def test_run_episodes_reports_each_episodes_success():
     env_id = "skilllib/CartPolePositionSchedule-v0"
     result = run_episodes(lambda: gym.make(env_id), lambda obs: np.zeros(len(obs), int), [1, 2])
     assert result["success"] == [0.0, 0.0] and all(0 < r < 30 for r in result["return"])
+    # pushing left, the pole falls inside the first segment: one failed segment each
+    assert [len(e) for e in result["segments"]] == [1, 1]
+    assert all(e[0][1] is False for e in result["segments"])
+
+
+def test_a_master_env_reports_the_segments_that_end_inside_a_decision():
+    skills = skilllib.pretrained().load("pendulum/lts")
+    # hold 7 does not divide the 200-step segments: segments end inside decisions
+    result = run_episodes(
+        lambda: DownstreamMetaEnv(skills, "skilllib/PendulumModeSchedule-v0", "select", 7),
+        lambda obs: np.full(len(obs), 2), [3])
+    twin = run_episodes(lambda: gym.make("skilllib/PendulumModeSchedule-v0"),
+                        lambda obs: skills.act(obs[:, :3], skills.latent(2)), [3])
+    assert len(result["segments"][0]) == 3
+    assert result["segments"] == twin["segments"]
+    assert np.mean([ok for _, ok in result["segments"][0]]) == result["success"][0]
+
+
+def test_coverage_holds_each_primitive_alone_per_target():
+    from meta.downstream import primitive_coverage
+
+    skills = skilllib.pretrained().load("pendulum/lts")
+    seeds = [1_000_000, 1_000_001, 1_000_002]
+    cover = primitive_coverage(skills, "skilllib/PendulumModeSchedule-v0", seeds)
+    assert cover["labels"] == ["spin counter-clockwise", "spin clockwise", "hang still"]
+    assert cover["targets"] == ["0", "1", "2"] and len(cover["per_primitive"]) == 4
+    assert sum(cover["segments"]) == 9  # 3 episodes of 3 segments
+    # each primitive's shares, by hand from the same episodes run with it alone
+    for i, row in enumerate(cover["per_primitive"]):
+        alone = run_episodes(
+            lambda: DownstreamMetaEnv(skills, "skilllib/PendulumModeSchedule-v0", "select"),
+            lambda obs, i=i: np.full(len(obs), i), seeds)
+        won = {t: [ok for e in alone["segments"] for target, ok in e if str(target) == t]
+               for t in cover["targets"]}
+        assert row == [np.mean(won[t]) if won[t] else None for t in cover["targets"]]
+    assert cover["best"] == [max((r[k] for r in cover["per_primitive"] if r[k] is not None),
+                                 default=None) for k in range(3)]
 
 
 def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
@@ -243,6 +291,13 @@ def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
         assert m["pretrain_steps"] == (None if name == "sac" else 100_000)
     for name in ("report.md", "final_success.png", "curves_PendulumModeScheduleSparse.png"):
         assert (out / name).stat().st_size > 0
+    # what each library the masters drove holds for the task (the dense twin's rules)
+    refs = {ref for m in task["methods"].values() for ref in m["skills"] if ref}
+    assert set(task["coverage"]) == refs and len(refs) == 2
+    for cover in task["coverage"].values():
+        assert len(cover["best"]) == 3 and sum(cover["segments"]) == 2 * 3
+    assert "primitives held alone" in (out / "report.md").read_text()
+    assert len(list((out / "jobs").glob("coverage-*.json"))) == 2
 
 
 def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):
@@ -326,7 +381,10 @@ def test_a_stopped_run_resumes_and_earlier_reports_join(tmp_path, capsys):
               "--episodes", "2", "--executor", "serial"]
     assert main(["downstream", *common, "--methods", "sac,lts-select", "--out", str(out)]) == 0
     first = json.loads((out / "report.json").read_text())
+    lib = skilllib.pretrained()
+    version = lib.resolve("pendulum/lts")
     assert sorted(p.name for p in (out / "jobs").iterdir()) == [
+        f"coverage-pendulum-mode-pendulum-lts-v{version}.json",
         "pendulum-mode-lts-select-seed0.json", "pendulum-mode-sac-seed0.json"]
     capsys.readouterr()
     # the same run again trains nothing: both results are reused, the report is the same

@@ -17,8 +17,8 @@ from typing import Any
 from skilllib.cli.usage import UsageError, existing_library, positive_int
 from skilllib.downstream import TASKS, task_ids
 
-__all__ = ["BUDGETS", "CHECKPOINTS", "METHODS", "add_downstream_command", "plan_jobs",
-           "run_downstream", "run_job"]
+__all__ = ["BUDGETS", "CHECKPOINTS", "METHODS", "add_downstream_command", "coverage_job",
+           "plan_coverage", "plan_jobs", "run_downstream", "run_job"]
 
 #: base env steps per method, by task (dense and sparse alike)
 BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
@@ -247,6 +247,48 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def coverage_job(job: dict[str, Any]) -> dict[str, Any]:
+    """What one library holds for one task (``meta.downstream.primitive_coverage``), saved
+    under ``job["result_path"]`` and reused by a later run with the same settings."""
+    import json
+
+    from meta.downstream import primitive_coverage
+    from skilllib.store import SkillLibrary, parse_reference
+
+    path = Path(job["result_path"])
+    signature = {k: job[k] for k in ("task", "skills", "seeds", "hold")}
+    if path.is_file() and not job["fresh"]:
+        try:
+            saved = json.loads(path.read_text())
+            if saved.get("job") == signature:
+                return saved["result"]
+        except (OSError, json.JSONDecodeError):
+            pass  # recomputed, never trusted
+    skills = SkillLibrary(job["library"], read_only=True).load(*parse_reference(job["skills"]))
+    result = {"task": job["task"], "skills": job["skills"],
+              **primitive_coverage(skills, job["task"], job["seeds"], job["hold"])}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"job": signature, "result": result}))
+    tmp.replace(path)
+    return result
+
+
+def plan_coverage(args: argparse.Namespace, results: list[dict[str, Any]],
+                  library: str) -> list[dict[str, Any]]:
+    """One coverage job per (task family, library version) the results' masters drove (a
+    sparse task has its dense twin's rules, so one measurement serves both)."""
+    wanted = sorted({(r["task"].replace("Sparse-v0", "-v0"), r["skills"]) for r in results
+                     if r.get("skills")})
+    episodes = 5 if args.quick else args.episodes
+    return [{"task": task, "skills": skills, "hold": args.hold, "library": library,
+             "seeds": [HELDOUT_SEED + e for e in range(episodes)], "fresh": bool(args.fresh),
+             "result_path": str(args.out / "jobs" / f"coverage-{_short(task)}-"
+                                                    f"{skills.replace('/', '-').replace('@', '-v')}"
+                                                    f".json")}
+            for task, skills in wanted]
+
+
 #: the settings a finished job's saved result must share with a planned job to stand for it
 _SIGNATURE = ("task", "method", "seed", "budget_steps", "train_steps", "checkpoints", "hold",
               "mode", "skills", "eval_seeds")
@@ -322,13 +364,17 @@ def run_downstream(args: argparse.Namespace) -> int:
         ran |= {(r["task"], r["method"], r["seed"]) for r in rows}
         results += rows
     seeds = sorted({r["seed"] for r in results})
+    library = str(existing_library(args.library, read_only=True).root)
+    coverage = run_chunks(coverage_job, plan_coverage(args, results, library),
+                          executor=args.executor, workers=args.jobs, address=args.ray_address,
+                          progress=None if args.quiet else "coverage")
     report = build_report(results, {
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "wall_seconds": time.perf_counter() - start, "seeds": seeds, "hold": args.hold,
         "eval_episodes": args.episodes, "quick": bool(args.quick),
         "executor": args.executor, "jobs": args.jobs, "versions": args.versions,
         "sac_extend": 1 if args.quick else args.sac_extend,
-        "included": [str(p) for p in args.include]})
+        "included": [str(p) for p in args.include]}, coverage)
     if args.evaluate_only:
         # exact for masters whose published figures were measured through onnxruntime;
         # within rollout noise for those measured through torch (Box actions: ~1e-6 apart)
