@@ -189,8 +189,8 @@ def markdown(report: dict) -> str:
         if task.get("coverage"):
             first = next(iter(task["coverage"].values()))
             lines += ["", "Each library's primitives held alone (a master that never switches): "
-                      "the best primitive's share of successful segments per target, "
-                      f"{sum(first['segments'])} segments a primitive:", "",
+                      "the best primitive's share of successful segments per target, over "
+                      f"{first.get('episodes', '?')} held-out episodes:", "",
                       "| library | " + " | ".join(first["labels"]) + " |",
                       "|---|" + "---|" * len(first["labels"])]
             for ref, c in task["coverage"].items():

@@ -133,7 +133,7 @@ def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 1
     always picks it) on the episodes of ``seeds``, and the share of the segments of each
     target it succeeds on. ``{"targets": [str], "per_primitive": [[share per target] per
     primitive], "best": [max over primitives per target], "segments": [count per target],
-    "labels": [a readable name per target]}``;
+    "labels": [a readable name per target], "episodes"}``;
     a target no primitive ever met in a segment has share None. A target whose best share is
     low is one no skill of the library performs by itself (only a mixture, a transitional
     skill or a sequence could)."""
@@ -153,7 +153,8 @@ def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 1
     best = [max((row[k] for row in per_primitive if row[k] is not None), default=None)
             for k in range(len(targets))]
     return {"targets": targets, "per_primitive": per_primitive, "best": best,
-            "segments": counts, "labels": [names[int(t)] if names else t for t in targets]}
+            "segments": counts, "labels": [names[int(t)] if names else t for t in targets],
+            "episodes": len(seeds)}
 
 
 class _Checkpoints(BaseCallback):

@@ -257,7 +257,7 @@ def test_coverage_holds_each_primitive_alone_per_target():
     cover = primitive_coverage(skills, "skilllib/PendulumModeSchedule-v0", seeds)
     assert cover["labels"] == ["spin counter-clockwise", "spin clockwise", "hang still"]
     assert cover["targets"] == ["0", "1", "2"] and len(cover["per_primitive"]) == 4
-    assert sum(cover["segments"]) == 9  # 3 episodes of 3 segments
+    assert sum(cover["segments"]) == 9 and cover["episodes"] == 3  # 3 episodes, 3 segments
     # each primitive's shares, by hand from the same episodes run with it alone
     for i, row in enumerate(cover["per_primitive"]):
         alone = run_episodes(
