@@ -149,11 +149,12 @@ def downstream_lines() -> list[str]:
     methods = [m for m in ("sac", "diayn-select", "diayn-weights", "lts-select", "lts-weights",
                            "lts-latent", "lts-latent-flat")
                if any(m in t["methods"] for t in report["tasks"].values())]
+    jobs_seconds = sum(sum(m["wall_seconds"]) for t in report["tasks"].values()
+                       for m in t["methods"].values())
     lines = [f"Held-out success at the budget, mean over seeds {report['seeds']} (steps to 80 % "
              f"success, median over seeds; — never), from `docs/downstream/report.json` "
-             f"({report['created'][:10]}, {report['wall_seconds'] / 60:.0f} min with "
-             f"`--jobs {report['jobs']}`; SAC on the sparse HalfCheetah task trained "
-             f"{report.get('sac_extend', 1)}× its budget):", "",
+             f"({report['created'][:10]}; every job's wall time summed "
+             f"{jobs_seconds / 3600:.1f} h, run two at a time on 2 cores):", "",
              "| task | budget | " + " | ".join(methods) + " |",
              "|---|---|" + "---|" * len(methods)]
     for task_id, task in report["tasks"].items():
@@ -169,6 +170,25 @@ def downstream_lines() -> list[str]:
             cells.append(f"{m['success_mean']:.2f} ({reach})")
         lines.append(f"| {task_id.split('/')[-1].removesuffix('-v0')} | "
                      f"{task['budget_steps'] // 1000}k | " + " | ".join(cells) + " |")
+    lines.append("")
+    for task_id, task in report["tasks"].items():
+        sac = task["methods"].get("sac")
+        later = [] if sac is None else [
+            (steps, row) for steps, row in zip(sac["curve"]["steps"], sac["curve"]["success"])
+            if steps > task["budget_steps"]]
+        if later:
+            lines.append(f"SAC from scratch on {task_id.split('/')[-1].removesuffix('-v0')}, "
+                         "trained on past the budget: " + ", ".join(
+                             f"{sum(row) / len(row):.2f} at {steps // 1000}k"
+                             for steps, row in later) + ".")
+    seconds = {kind: [s for t in report["tasks"].values() for name, m in t["methods"].items()
+                      for s in m["wall_seconds"] if (name == "sac") == (kind == "sac")]
+               for kind in ("sac", "master")}
+    if all(seconds.values()):
+        lines.append(f"One seed's training and held-out evaluation took "
+                     f"{min(seconds['master']):.0f}–{max(seconds['master']):.0f} s for a "
+                     f"master, {min(seconds['sac']):.0f}–{max(seconds['sac']):.0f} s for SAC "
+                     "(two jobs at once on 2 cores; the libraries' pretraining not counted).")
     return lines
 
 

@@ -160,8 +160,10 @@ def _fmt_steps(steps: float | None) -> str:
 
 def markdown(report: dict) -> str:
     lines = ["# Downstream tasks: a skill library against learning from scratch", "",
-             f"- created: {report.get('created', '?')}; run time {report.get('wall_seconds', 0):.0f}"
-             f" s; seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
+             f"- created: {report.get('created', '?')}; this run's time "
+             f"{report.get('wall_seconds', 0):.0f} s (jobs reused or joined from earlier runs "
+             f"cost it nothing), every job's own wall time summed {_jobs_seconds(report):.0f} s;"
+             f" seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
              f"per checkpoint (seeds disjoint from training); masters decide every "
              f"{report.get('hold')} base steps; SAC on the sparse HalfCheetah task trained "
              f"{report.get('sac_extend', 1)}× its budget" + (
@@ -171,9 +173,9 @@ def markdown(report: dict) -> str:
         lines += [f"## {task_id}", "", f"Budget: {task['budget_steps']} base env steps per "
                   f"method.", "",
                   "| method | library pretraining steps | trained steps | success at budget "
-                  "[95% CI] | per seed | return | steps to 80% (per seed) | " +
+                  "[95% CI] | per seed | return | steps to 80% (per seed) | wall s a seed | " +
                   " | ".join(f"@{s / 1000:g}k" for s in _all_steps(task)) + " |",
-                  "|---|---|---|---|---|---|---|" + "---|" * len(_all_steps(task))]
+                  "|---|---|---|---|---|---|---|---|" + "---|" * len(_all_steps(task))]
         for name, m in task["methods"].items():
             low, high = m["success_interval95"]
             curve = dict(zip(m["curve"]["steps"], m["curve"]["success"]))
@@ -184,7 +186,8 @@ def markdown(report: dict) -> str:
                 f"{m['success_mean']:.2f} "
                 f"[{low:.2f}, {high:.2f}] | {', '.join(f'{v:.2f}' for v in m['success'])} | "
                 f"{np.mean(m['return']):.1f} | "
-                f"{', '.join(_fmt_steps(s) for s in m['steps_to_80'])} | " + " | ".join(cells)
+                f"{', '.join(_fmt_steps(s) for s in m['steps_to_80'])} | "
+                f"{np.mean(m['wall_seconds']):.0f} | " + " | ".join(cells)
                 + " |")
         if task.get("coverage"):
             first = next(iter(task["coverage"].values()))
@@ -200,6 +203,11 @@ def markdown(report: dict) -> str:
     lines += ["## What the numbers say", "", *expectations(report), "",
               "![final success](final_success.png)", ""]
     return "\n".join(lines)
+
+
+def _jobs_seconds(report: dict) -> float:
+    return float(sum(sum(m["wall_seconds"]) for task in report["tasks"].values()
+                     for m in task["methods"].values()))
 
 
 def _all_steps(task: dict) -> list[int]:
