@@ -8,7 +8,7 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "downstream.md"
 
 def test_the_downstream_tutorial_runs(tmp_path, monkeypatch, capsys):
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
-    assert len(blocks) == 3
+    assert len(blocks) == 4
     task_lines = blocks[0].split("class PendulumSpeedSchedule")[1].split("gym.register")[0]
     assert len(task_lines.strip().splitlines()) < 40  # a new task in under 40 lines
     monkeypatch.chdir(tmp_path)
@@ -22,3 +22,7 @@ def test_the_downstream_tutorial_runs(tmp_path, monkeypatch, capsys):
     assert all(0.0 <= p["success"] <= 1.0 for p in curve)
     # the evaluation of section 3 is the curve's last point: the same policy, the same seeds
     assert abs(sum(namespace["trained"]["success"]) / 10 - curve[-1]["success"]) < 1e-9
+    # section 4: each target's best primitive alone, one line per target
+    held = namespace["held"]
+    assert held["labels"] == ["-4.0", "-2.0", "2.0", "4.0"] and held["episodes"] == 10
+    assert out.count("the best primitive alone succeeds") == 4
