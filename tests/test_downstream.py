@@ -346,7 +346,9 @@ def test_published_masters_reproduce_their_figures_without_training(tmp_path, ca
     lib = tmp_path / "lib"
     import shutil
 
-    shutil.copytree(skilllib.pretrained().root / "pendulum", lib / "pendulum")
+    # the skills (and their Table 1 masters), not the shipped downstream masters
+    shutil.copytree(skilllib.pretrained().root / "pendulum", lib / "pendulum",
+                    ignore=shutil.ignore_patterns("*-mode-master", "*-mode-sparse-master"))
     common = ["--tasks", "PendulumModeSchedule", "--methods", "sac,lts-latent,diayn-select",
               "--seeds", "0", "--budget-scale", "0.01", "--episodes", "3", "--executor",
               "serial", "--quiet", "--library", str(lib)]
