@@ -73,7 +73,8 @@ def main() -> None:
     masters = []
     for name in lib.names():
         if name.endswith("-master"):
-            masters.append(name)
+            if "downstream" not in lib.manifest(name, lib.versions(name)[-1]):
+                masters.append(name)  # a Table 1 master (downstream ones: docs/downstream/)
             continue
         env, algorithm = name.split("/")
         for version in lib.versions(name):
