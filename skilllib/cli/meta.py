@@ -269,7 +269,9 @@ def ship_masters(args: argparse.Namespace) -> int:
         for out in outs.values():
             if out.exists() and any(out.iterdir()):
                 raise UsageError(f"run folder {out} exists and is not empty")
-        print(f"skilllib meta ship: {target} for versions {versions}, {args.steps} decisions "
+        steps = ("untrained (the smooth controller)" if args.recipe == "smooth"
+                 else f"{args.steps} decisions")
+        print(f"skilllib meta ship: {target} for versions {versions}, {steps} "
               f"each, {args.jobs} at a time", file=sys.stderr, flush=True)
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(args.jobs, len(versions)),
