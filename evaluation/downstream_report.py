@@ -165,8 +165,7 @@ def markdown(report: dict) -> str:
              f"cost it nothing), every job's own wall time summed {_jobs_seconds(report):.0f} s;"
              f" seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
              f"per checkpoint (seeds disjoint from training); masters decide every "
-             f"{report.get('hold')} base steps; SAC on the sparse HalfCheetah task trained "
-             f"{report.get('sac_extend', 1)}× its budget" + (
+             f"{report.get('hold')} base steps" + _extended(report) + (
                  "; --quick (one seed, a quarter of the budgets)" if report.get("quick") else ""),
              ""]
     for task_id, task in report["tasks"].items():
@@ -203,6 +202,17 @@ def markdown(report: dict) -> str:
     lines += ["## What the numbers say", "", *expectations(report), "",
               "![final success](final_success.png)", ""]
     return "\n".join(lines)
+
+
+def _extended(report: dict) -> str:
+    """Where SAC trained on past the budget (its curve's last checkpoint), as the header says."""
+    out = []
+    for task_id, task in report["tasks"].items():
+        sac = task["methods"].get("sac")
+        if sac and sac["curve"]["steps"] and max(sac["curve"]["steps"]) > task["budget_steps"]:
+            out.append(f"{task_id.split('/')[-1].removesuffix('-v0')} "
+                       f"{max(sac['curve']['steps']) / task['budget_steps']:g}×")
+    return ("; SAC from scratch trained on past the budget: " + ", ".join(out)) if out else ""
 
 
 def _jobs_seconds(report: dict) -> float:
