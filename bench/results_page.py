@@ -17,6 +17,7 @@ import json
 import sys
 from pathlib import Path
 
+from evaluation.downstream_report import jobs_seconds, short_name
 from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.report import table1_lines
 from evaluation.shipping_bar import CALIBRATION_BAR, JUMP_BAR, skill_misses
@@ -149,12 +150,10 @@ def downstream_lines() -> list[str]:
     methods = [m for m in ("sac", "diayn-select", "diayn-weights", "lts-select", "lts-weights",
                            "lts-latent", "lts-latent-flat")
                if any(m in t["methods"] for t in report["tasks"].values())]
-    jobs_seconds = sum(sum(m["wall_seconds"]) for t in report["tasks"].values()
-                       for m in t["methods"].values())
     lines = [f"Held-out success at the budget, mean over seeds {report['seeds']} (steps to 80 % "
              f"success, median over seeds; — never), from `docs/downstream/report.json` "
              f"({report['created'][:10]}; every job's wall time summed "
-             f"{jobs_seconds / 3600:.1f} h, run two at a time on 2 cores):", "",
+             f"{jobs_seconds(report) / 3600:.1f} h, run two at a time on 2 cores):", "",
              "| task | budget | " + " | ".join(methods) + " |",
              "|---|---|" + "---|" * len(methods)]
     for task_id, task in report["tasks"].items():
@@ -168,7 +167,7 @@ def downstream_lines() -> list[str]:
             median = steps[len(steps) // 2]
             reach = "—" if median == float("inf") else f"{median / 1000:g}k"
             cells.append(f"{m['success_mean']:.2f} ({reach})")
-        lines.append(f"| {task_id.split('/')[-1].removesuffix('-v0')} | "
+        lines.append(f"| {short_name(task_id)} | "
                      f"{task['budget_steps'] // 1000}k | " + " | ".join(cells) + " |")
     lines.append("")
     for task_id, task in report["tasks"].items():
@@ -177,7 +176,7 @@ def downstream_lines() -> list[str]:
             (steps, row) for steps, row in zip(sac["curve"]["steps"], sac["curve"]["success"])
             if steps > task["budget_steps"]]
         if later:
-            lines.append(f"SAC from scratch on {task_id.split('/')[-1].removesuffix('-v0')}, "
+            lines.append(f"SAC from scratch on {short_name(task_id)}, "
                          "trained on past the budget: " + ", ".join(
                              f"{sum(row) / len(row):.2f} at {steps // 1000}k"
                              for steps, row in later) + ".")

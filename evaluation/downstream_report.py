@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "write_downstream_report"]
+__all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds", "short_name",
+           "write_downstream_report"]
 
 SUCCESS_BAR = 0.8
 COVERED = 0.5  # a target is covered when some primitive alone succeeds on this share of them
@@ -162,7 +163,7 @@ def markdown(report: dict) -> str:
     lines = ["# Downstream tasks: a skill library against learning from scratch", "",
              f"- created: {report.get('created', '?')}; this run's time "
              f"{report.get('wall_seconds', 0):.0f} s (jobs reused or joined from earlier runs "
-             f"cost it nothing), every job's own wall time summed {_jobs_seconds(report):.0f} s;"
+             f"cost it nothing), every job's own wall time summed {jobs_seconds(report):.0f} s;"
              f" seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
              f"per checkpoint (seeds disjoint from training); masters decide every "
              f"{report.get('hold')} base steps" + _extended(report) + (
@@ -210,12 +211,18 @@ def _extended(report: dict) -> str:
     for task_id, task in report["tasks"].items():
         sac = task["methods"].get("sac")
         if sac and sac["curve"]["steps"] and max(sac["curve"]["steps"]) > task["budget_steps"]:
-            out.append(f"{task_id.split('/')[-1].removesuffix('-v0')} "
+            out.append(f"{short_name(task_id)} "
                        f"{max(sac['curve']['steps']) / task['budget_steps']:g}×")
     return ("; SAC from scratch trained on past the budget: " + ", ".join(out)) if out else ""
 
 
-def _jobs_seconds(report: dict) -> float:
+def short_name(task_id: str) -> str:
+    """``skilllib/CartPolePositionSchedule-v0`` -> ``CartPolePositionSchedule``."""
+    return task_id.split("/")[-1].removesuffix("-v0")
+
+
+def jobs_seconds(report: dict) -> float:
+    """Every job's own wall time, summed (a job reused or joined counts what it cost then)."""
     return float(sum(sum(m["wall_seconds"]) for task in report["tasks"].values()
                      for m in task["methods"].values()))
 
@@ -225,7 +232,7 @@ def _all_steps(task: dict) -> list[int]:
 
 
 def _curve_file(task_id: str) -> str:
-    return "curves_" + task_id.split("/")[-1].removesuffix("-v0") + ".png"
+    return "curves_" + short_name(task_id) + ".png"
 
 
 def draw_figures(report: dict, out: Path) -> list[str]:
@@ -269,7 +276,7 @@ def draw_figures(report: dict, out: Path) -> list[str]:
             errs[1].append(high - m["success_mean"])
         ax.bar(xs, ys, width, yerr=errs, capsize=2, label=name)
     ax.set_xticks(range(len(tasks)))
-    ax.set_xticklabels([t.split("/")[-1].removesuffix("-v0") for t in tasks], rotation=20,
+    ax.set_xticklabels([short_name(t) for t in tasks], rotation=20,
                        ha="right", fontsize=7)
     ax.set(ylabel="held-out success at the budget", ylim=(0, 1.05))
     ax.legend(fontsize=7, ncol=2)
