@@ -391,6 +391,35 @@ class SkillLibrary:
             blobs[filename] = data
         return self._publish(name, fields, blobs, aliases)
 
+    def copy_from(self, source: SkillLibrary, reference: str, aliases: Iterable[str] = ()) -> int:
+        """Publish a skills version of another library as the next version of the same name
+        here; returns its number. Its files are read verified and its manifest keeps every
+        figure, with ``copied_from`` (the source root, version and file hashes) added: so a
+        version trained and checked in a scratch library is promoted without retraining.
+
+        Meta entries are refused: a master names the skills version it drives, which is a
+        version of its own library.
+        """
+        self._writable()
+        aliases = [self._check_alias(a) for a in aliases]
+        name, version = parse_reference(reference)
+        manifest, blobs = source.read_files(name, version)
+        if manifest["kind"] != "skills":
+            raise ManifestError(
+                f"{name}@{manifest['version']} in {source.root} is a {manifest['kind']} "
+                f"entry: only skills versions are copied (a master names a skills version of "
+                f"its own library; train it again there with skilllib meta ship)")
+        if Path(source.root).resolve() == Path(self.root).resolve():
+            raise SkillLibraryError(f"{name}@{manifest['version']}: source and target are the "
+                                    f"same library {self.root}")
+        fields = {k: v for k, v in manifest.items()
+                  if k not in ("schema_version", "name", "version", "created", "files")}
+        fields["copied_from"] = {
+            "library": str(Path(source.root).resolve()), "name": name,
+            "version": manifest["version"], "created": manifest["created"],
+            "files": {f: e["sha256"] for f, e in manifest["files"].items()}}
+        return self._publish(name, fields, blobs, aliases)
+
     def _publish(self, name: str, fields: dict, blobs: dict[str, bytes], aliases: list[str]) -> int:
         with self._locked():
             staging = self.root / STAGING

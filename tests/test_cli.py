@@ -3,6 +3,7 @@ import json
 import pytest
 
 from skilllib.cli import main
+from skilllib.store import SkillLibrary
 
 TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "4",
         "--buffer-size", "1000", "--tensorboard", "false", "--progress", "false"]
@@ -109,6 +110,15 @@ def test_export_library_and_run_commands(tmp_path, capsys):
     episodes = _json_lines(capsys.readouterr().out)
     assert [e["episode"] for e in episodes] == [0, 1]
     assert episodes[0]["steps"] == 250 and "sin(angle)" in episodes[0]["features"]
+    # a version checked in a scratch library promoted into another one (made on demand)
+    assert main(["library", "copy", "pendulum/lts@stable", "--from", str(lib),
+                 "--library", str(tmp_path / "main"), "--alias", "best"]) == 0
+    copied = json.loads(capsys.readouterr().out)
+    assert (copied["version"], copied["copied_from"]["version"]) == (1, 2)
+    assert SkillLibrary(tmp_path / "main").aliases("pendulum/lts") == {"latest": 1, "best": 1}
+    assert main(["library", "copy", "pendulum/lts", "--from", str(tmp_path / "nope"),
+                 "--library", str(tmp_path / "main")]) == 2
+    assert "nope" in capsys.readouterr().err
 
     # a corrupted file: verify reports it and exits 1; bad references exit 2 with one line
     policy = lib / "pendulum" / "lts" / "2" / "policy.onnx"

@@ -287,6 +287,50 @@ def test_pretrained_is_read_only(library):
     assert all(n.endswith("-master") for n in downstream)
 
 
+def test_copy_from_promotes_a_version_with_its_figures(library, tmp_path):
+    lib, _ = library
+    target = SkillLibrary(tmp_path / "main")
+    assert target.copy_from(lib, "pendulum/lts@stable", aliases=["promoted"]) == 1
+    assert target.copy_from(lib, "pendulum/lts") == 2  # latest
+    copied, source = target.manifest("pendulum/lts", 1), lib.manifest("pendulum/lts", 1)
+    drop = {"created", "files", "copied_from"}
+    assert {k: v for k, v in copied.items() if k not in drop} == \
+        {k: v for k, v in source.items() if k not in drop}
+    assert copied["copied_from"] == {
+        "library": str(lib.root.resolve()), "name": "pendulum/lts", "version": 1,
+        "created": source["created"],
+        "files": {f: e["sha256"] for f, e in source["files"].items()}}
+    assert target.aliases("pendulum/lts") == {"latest": 2, "promoted": 1}
+    assert target.verify("pendulum/lts", 1)["ok"]
+    obs = np.zeros((3, lib.load("pendulum/lts").obs_dim), np.float32)
+    z = lib.load("pendulum/lts").latent(1)
+    np.testing.assert_array_equal(target.load("pendulum/lts", 1).act(obs, z),
+                                  lib.load("pendulum/lts", 1).act(obs, z))
+
+
+def test_copy_from_refuses_and_writes_nothing(library, tmp_path):
+    lib, _ = library
+    target = SkillLibrary(tmp_path / "main")
+    with pytest.raises(SkillLibraryError, match="same library"):
+        lib.copy_from(SkillLibrary(lib.root), "pendulum/lts")
+    with pytest.raises(VersionNotFoundError):
+        target.copy_from(lib, "pendulum/lts@9")
+    with pytest.raises(ReadOnlyLibraryError):
+        pretrained().copy_from(lib, "pendulum/lts")
+    path = _version_dir(lib, "pendulum/lts", 2) / "policy.onnx"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(IntegrityError, match="pendulum/lts@2"):
+        target.copy_from(lib, "pendulum/lts@2")
+    assert not target.root.exists() and lib.versions("pendulum/lts") == [1, 2]
+    shipped = pretrained()
+    master = next(n for n in shipped.names() if n.endswith("-master"))
+    with pytest.raises(ManifestError, match="only skills versions"):
+        target.copy_from(shipped, master)
+    assert not target.root.exists()
+
+
 PUBLISH = """
 import sys
 from skilllib import SkillLibrary

@@ -1,4 +1,4 @@
-"""``skilllib export``, ``skilllib library list|show|verify|alias`` and ``skilllib run``."""
+"""``skilllib export``, ``skilllib library list|show|verify|alias|copy`` and ``skilllib run``."""
 
 from __future__ import annotations
 
@@ -26,21 +26,27 @@ def add_library_commands(sub) -> None:
     export.add_argument("--name", required=True, help="library name, e.g. pendulum/lts")
     export.add_argument("--alias", action="append", default=[], help="alias for the new version")
 
-    library = sub.add_parser("library", help="list, show, verify or alias library versions")
+    library = sub.add_parser("library", help="list, show, verify, alias or copy library versions")
     actions = library.add_subparsers(dest="action", required=True, parser_class=type(library))
     for action, text in (("list", "names, versions and aliases"),
                          ("show", "the manifest of NAME[@VERSION]"),
                          ("verify", "check hashes, ONNX and shapes of NAME[@VERSION] (all if none)"),
-                         ("alias", "point ALIAS of NAME at VERSION")):
+                         ("alias", "point ALIAS of NAME at VERSION"),
+                         ("copy", "publish a skills version of another library (--from) here")):
         p = actions.add_parser(action, help=text)
         p.add_argument("--library", type=Path, help=lib_help)
-        if action in ("show", "verify"):
+        if action in ("show", "verify", "copy"):
             p.add_argument("reference", nargs="?" if action == "verify" else None,
                            help="NAME or NAME@VERSION or NAME@ALIAS")
         if action == "alias":
             p.add_argument("name")
             p.add_argument("alias")
             p.add_argument("version")
+        if action == "copy":
+            p.add_argument("--from", dest="source", type=Path, required=True,
+                           help="the library root to copy from")
+            p.add_argument("--alias", action="append", default=[],
+                           help="alias for the new version")
 
     run = sub.add_parser("run", help="roll out one skill and print per-episode feature statistics")
     run.add_argument("reference", help="NAME[@VERSION]")
@@ -133,6 +139,19 @@ def run_library_command(args: argparse.Namespace) -> int:
             export_run(args.run_dir, exported)
             version = lib.publish(exported, args.name, aliases=args.alias)
         print(json.dumps({"name": args.name, "version": version, "library": str(args.library)}))
+        return 0
+    if args.command == "library" and args.action == "copy":
+        if args.library is None:  # as ship: the package's own folder, written in place
+            from skilllib import PRETRAINED_ROOT
+
+            lib = SkillLibrary(PRETRAINED_ROOT)
+        else:
+            lib = existing_library(args.library, create=True)
+        source = existing_library(args.source, read_only=True)
+        name, _ = parse_reference(args.reference)
+        version = lib.copy_from(source, args.reference, aliases=args.alias)
+        print(json.dumps({"name": name, "version": version, "library": str(lib.root),
+                          "copied_from": lib.manifest(name, version)["copied_from"]}))
         return 0
     lib = existing_library(args.library)
     if args.command == "run":
