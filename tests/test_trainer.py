@@ -163,7 +163,9 @@ def test_warmup_normalisation_is_fitted_on_the_first_gradient_step(tiny):
     ("disc_still_steps", 0, "disc_still_steps"), ("disc_still_steps", 1.5, "disc_still_steps"),
     ("deterministic_envs", 2, "deterministic_envs"), ("deterministic_envs", -1, "deterministic_envs"),
     ("deterministic_envs", True, "deterministic_envs"), ("disc_mixup", -0.2, "disc_mixup"),
-    ("disc_mixup", float("inf"), "disc_mixup"),
+    ("disc_mixup", float("inf"), "disc_mixup"), ("disc_noise_ramp", 1.5, "disc_noise_ramp"),
+    ("disc_noise_ramp", -0.1, "disc_noise_ramp"), ("disc_noise_ramp", float("nan"),
+                                                   "disc_noise_ramp"),
 ])
 def test_bad_new_config_fields(tiny, field, value, needle):
     with pytest.raises(ValueError, match=needle):
@@ -195,6 +197,23 @@ def _resumes_exactly_and_changes_training(tiny, tmp_path, **option) -> SkillTrai
 
 def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tmp_path):
     _resumes_exactly_and_changes_training(tiny, tmp_path, disc_noise=0.3)
+
+
+def test_noise_ramp_rises_linearly_resumes_exactly_and_differs_from_constant_noise(tiny, tmp_path):
+    with pytest.raises(ValueError, match="disc_noise_ramp 0.5 ramps disc_noise, which is 0"):
+        tiny(disc_noise_ramp=0.5)
+    resumed = _resumes_exactly_and_changes_training(tiny, tmp_path, disc_noise=0.3,
+                                                    disc_noise_ramp=0.5)
+    assert resumed.num_timesteps == 400 and resumed._noise_ramp() == 1.0
+    ramped = SkillTrainer(tiny(env="pendulum", total_steps=400, disc_noise=0.3,
+                               disc_noise_ramp=0.5))
+    assert ramped._noise_ramp() == 0.0
+    ramped.train(steps=100)
+    assert ramped._noise_ramp() == pytest.approx(0.5)
+    ramped.train()
+    constant = SkillTrainer(tiny(env="pendulum", total_steps=400, disc_noise=0.3))
+    constant.train()
+    assert not all(torch.equal(a, b) for a, b in zip(_params(ramped), _params(constant)))
 
 
 def test_discriminator_mixup_resumes_exactly_and_changes_training(tiny, tmp_path):

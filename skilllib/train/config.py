@@ -69,6 +69,10 @@ class SkillConfig:
     """std of Gaussian noise added to the discriminator's (normalised) input in training, in its
     update and in the reward, never in an exported graph: states closer than about this far
     cannot be told apart, so the skills must spread further (0: none, the paper)"""
+    disc_noise_ramp: float = 0.0
+    """share of total_steps over which that noise rises linearly from 0 to disc_noise (0: the
+    whole noise from the first step): the skills part while the discriminator still tells them
+    apart, then the growing noise pushes them apart further"""
     disc_mixup: float = 0.0
     """mixup on the discriminator's update: it learns from convex combinations
     ``λ s'_a + (1 - λ) s'_b`` of two rows of the batch, labelled ``λ z_a + (1 - λ) z_b``, with
@@ -178,6 +182,12 @@ class SkillConfig:
             raise ValueError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
         if not (self.disc_noise >= 0 and math.isfinite(self.disc_noise)):
             raise ValueError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
+        if not 0 <= self.disc_noise_ramp <= 1:
+            raise ValueError(f"disc_noise_ramp must be a share of total_steps in [0, 1], got "
+                             f"{self.disc_noise_ramp!r}")
+        if self.disc_noise_ramp and not self.disc_noise:
+            raise ValueError(f"disc_noise_ramp {self.disc_noise_ramp!r} ramps disc_noise, which "
+                             f"is 0: set disc_noise too")
         if not (self.disc_mixup >= 0 and math.isfinite(self.disc_mixup)):
             raise ValueError(f"disc_mixup must be a finite number >= 0 (a Beta concentration; "
                              f"0: off), got {self.disc_mixup!r}")

@@ -10,7 +10,8 @@ discriminator's forward on the batch's next states serves both its update and th
 (relabelling changes z, not s'); its gradient is written out (:mod:`skilllib.train.fast.passes`)
 unless ``fast`` is False (autograd and ``torch.optim.Adam``, the reference path).
 With ``input_noise`` that forward sees the normalised states plus Gaussian noise (training
-only: the module itself, what export traces, never adds it). With ``mixup`` c the discriminator
+only: the module itself, what export traces, never adds it), its std scaled by
+``noise_scale()`` where one is given (the trainer's linear ramp over training). With ``mixup`` c the discriminator
 learns from convex combinations ``λ s'_a + (1 - λ) s'_b`` of the batch's rows labelled
 ``λ z_a + (1 - λ) z_b``, ``λ ~ Beta(c, c)`` (mixup, Zhang et al. 2018; its metrics stay those
 of the rows as sampled): the posterior between two skills' states is their mix, what a
@@ -26,6 +27,7 @@ s'), for envs whose states change little in one step.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -164,6 +166,7 @@ class SkillObjective:
         fit_normalisation: bool = False,
         reward_shift: float = 0.0,
         input_noise: float = 0.0,
+        noise_scale: Callable[[], float] | None = None,
         reward_scale: float = 1.0,
         mixup: float = 0.0,
         still_below: float = 0.0,
@@ -182,6 +185,8 @@ class SkillObjective:
         self.input_noise = float(input_noise)
         if not (self.input_noise >= 0 and np.isfinite(self.input_noise)):
             raise ValueError(f"input_noise must be a finite number >= 0, got {input_noise!r}")
+        # a factor in [0, 1] on that std, asked at each forward (None: 1)
+        self.noise_scale = noise_scale
         # mixup's Beta concentration (0: off)
         self.mixup = float(mixup)
         if not (self.mixup >= 0 and np.isfinite(self.mixup)):
@@ -274,7 +279,8 @@ class SkillObjective:
         if self.input_noise:
             # drawn from the objective's generator, which checkpoints keep (exact resume)
             noise = self.rng.standard_normal(tuple(x.shape), dtype=np.float32)
-            x = x + torch.from_numpy(noise).mul_(self.input_noise)
+            scale = 1.0 if self.noise_scale is None else float(self.noise_scale())
+            x = x + torch.from_numpy(noise).mul_(self.input_noise * scale)
         logits, inputs = linear_stack_forward(self._layers, x, relu_last=False)
         return torch.log_softmax(logits, dim=-1), logits, inputs
 

@@ -160,6 +160,7 @@ class SkillTrainer:
             reward_shift=config.reward_shift,
             reward_scale=config.reward_scale,
             input_noise=config.disc_noise,
+            noise_scale=self._noise_ramp if config.disc_noise_ramp else None,
             mixup=config.disc_mixup,
             still_below=config.disc_still,
             still_penalty=config.disc_still_penalty,
@@ -179,6 +180,11 @@ class SkillTrainer:
                                                         record=self.objective._defer)
         if tb is None:
             self.model.set_logger(folderless_logger(verbose))
+
+    def _noise_ramp(self) -> float:
+        """The discriminator noise's share of disc_noise now: linear over the ramp's steps."""
+        ramp = self.config.disc_noise_ramp * self.config.total_steps
+        return min(1.0, self.model.num_timesteps / ramp)
 
     @property
     def disc_dims(self) -> list[int]:
