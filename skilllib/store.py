@@ -391,11 +391,15 @@ class SkillLibrary:
             blobs[filename] = data
         return self._publish(name, fields, blobs, aliases)
 
-    def copy_from(self, source: SkillLibrary, reference: str, aliases: Iterable[str] = ()) -> int:
+    def copy_from(self, source: SkillLibrary, reference: str, aliases: Iterable[str] = (),
+                  recipe: dict | None = None) -> int:
         """Publish a skills version of another library as the next version of the same name
         here; returns its number. Its files are read verified and its manifest keeps every
         figure, with ``copied_from`` (the source root, version and file hashes) added: so a
         version trained and checked in a scratch library is promoted without retraining.
+        ``recipe`` replaces the manifest's recipe record (the one it was trained under moves to
+        ``copied_from``): for a probe made the recipe, whose training config the caller has
+        checked equal to the new recipe's (``skilllib library copy --as-recipe``).
 
         Meta entries are refused: a master names the skills version it drives, which is a
         version of its own library.
@@ -418,6 +422,9 @@ class SkillLibrary:
             "library": str(Path(source.root).resolve()), "name": name,
             "version": manifest["version"], "created": manifest["created"],
             "files": {f: e["sha256"] for f, e in manifest["files"].items()}}
+        if recipe is not None:
+            fields["copied_from"]["recipe"] = manifest.get("recipe")
+            fields["recipe"] = recipe
         return self._publish(name, fields, blobs, aliases)
 
     def _publish(self, name: str, fields: dict, blobs: dict[str, bytes], aliases: list[str]) -> int:

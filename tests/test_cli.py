@@ -194,3 +194,38 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
                  str(lib.root), "--versions", "7"]) == 2
     assert "has no versions [7]" in capsys.readouterr().err
+
+
+def test_library_copy_as_recipe_checks_the_config_and_restates_the_recipe(tmp_path, capsys,
+                                                                           trained):
+    import shutil
+
+    from skilllib.train.recipes import config_from_recipe, recipe
+
+    _, exported = trained("pendulum")
+    scratch = SkillLibrary(tmp_path / "scratch")
+    scratch.publish(exported, "pendulum/lts")  # a tiny run: not the recipe
+    target = ["--library", str(tmp_path / "main")]
+    assert main(["library", "copy", "pendulum/lts@1", "--from", str(scratch.root),
+                 "--as-recipe", *target]) == 2
+    err = capsys.readouterr().err
+    assert "not trained as the pendulum/lts recipe stands" in err and "total_steps 300" in err
+    assert not (tmp_path / "main").exists()
+    # the same files with the recipe's own config (as a run of the recipe would record)
+    shutil.copytree(exported, tmp_path / "as-recipe")
+    fields = json.loads((tmp_path / "as-recipe" / "export.json").read_text())
+    seed = fields["training"]["config"]["seed"]
+    fields["training"]["config"] = config_from_recipe("pendulum", "lts", seed=seed,
+                                                      tensorboard=False).to_dict()
+    fields["recipe"] = {"name": "pendulum/lts", "why": "a probe", "prior": None, "settings": {},
+                        "overrides": {"tensorboard": False, "total_steps": 100_000}}
+    (tmp_path / "as-recipe" / "export.json").write_text(json.dumps(fields))
+    scratch.publish(tmp_path / "as-recipe", "pendulum/lts")
+    assert main(["library", "copy", "pendulum/lts@2", "--from", str(scratch.root),
+                 "--as-recipe", *target]) == 0
+    capsys.readouterr()
+    manifest = SkillLibrary(tmp_path / "main").manifest("pendulum/lts", 1)
+    found = recipe("pendulum", "lts")
+    assert (manifest["recipe"]["why"], manifest["recipe"]["prior"]) == (found.why, found.prior)
+    assert manifest["recipe"]["overrides"] == {"tensorboard": False}  # total_steps is the recipe's
+    assert manifest["copied_from"]["recipe"]["why"] == "a probe"

@@ -200,7 +200,7 @@ def test_discriminator_input_noise_resumes_exactly_and_changes_training(tiny, tm
 
 
 def test_noise_ramp_rises_linearly_resumes_exactly_and_differs_from_constant_noise(tiny, tmp_path):
-    with pytest.raises(ValueError, match="disc_noise_ramp 0.5 ramps disc_noise, which is 0"):
+    with pytest.raises(ValueError, match=r"disc_noise_ramp 0\.5 ramps disc_noise, which is 0"):
         tiny(disc_noise_ramp=0.5)
     resumed = _resumes_exactly_and_changes_training(tiny, tmp_path, disc_noise=0.3,
                                                     disc_noise_ramp=0.5)

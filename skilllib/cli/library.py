@@ -47,6 +47,10 @@ def add_library_commands(sub) -> None:
                            help="the library root to copy from")
             p.add_argument("--alias", action="append", default=[],
                            help="alias for the new version")
+            p.add_argument("--as-recipe", action="store_true",
+                           help="the version was trained as its recipe now stands (checked: "
+                                "the training config must equal the recipe's for its seed); "
+                                "record that recipe in the copy")
 
     run = sub.add_parser("run", help="roll out one skill and print per-episode feature statistics")
     run.add_argument("reference", help="NAME[@VERSION]")
@@ -80,6 +84,35 @@ def _verify(lib: SkillLibrary, reference: str | None) -> int:
             failures += 1
             print(json.dumps({"name": name, "version": version, "ok": False, "error": str(err)}))
     return 1 if failures else 0
+
+
+def _current_recipe(source: SkillLibrary, reference: str) -> dict:
+    """The recipe record ``skilllib ship`` would write today for this version, after checking
+    that its training config is the recipe's for its seed; a UsageError names the fields that
+    differ."""
+    from skilllib.train.config import SkillConfig
+    from skilllib.train.recipes import config_from_recipe, recipe
+
+    manifest = source.manifest(*parse_reference(reference))
+    name = manifest["name"]
+    env, _, algorithm = name.partition("/")
+    trained = SkillConfig.from_dict(manifest["training"]["config"])
+    try:
+        found = recipe(env, algorithm)
+    except ValueError as err:
+        raise UsageError(f"--as-recipe: {name} has no recipe ({err})") from None
+    wanted = config_from_recipe(env, algorithm, seed=trained.seed, tensorboard=trained.tensorboard)
+    differ = {k: (getattr(trained, k), getattr(wanted, k)) for k in trained.to_dict()
+              if getattr(trained, k) != getattr(wanted, k)}
+    if differ:
+        raise UsageError(f"--as-recipe: {name}@{manifest['version']} was not trained as the "
+                         f"{env}/{algorithm} recipe stands: " + ", ".join(
+                             f"{k} {a!r} (recipe {b!r})" for k, (a, b) in differ.items()))
+    settings = {**found.settings, **found.extra}
+    overrides = {k: v for k, v in manifest.get("recipe", {}).get("overrides", {}).items()
+                 if k not in settings or settings[k] != v}
+    return {"name": name, "why": found.why, "prior": found.prior, "settings": settings,
+            "overrides": overrides}
 
 
 def _run(lib: SkillLibrary, args: argparse.Namespace) -> int:
@@ -149,7 +182,8 @@ def run_library_command(args: argparse.Namespace) -> int:
             lib = existing_library(args.library, create=True)
         source = existing_library(args.source, read_only=True)
         name, _ = parse_reference(args.reference)
-        version = lib.copy_from(source, args.reference, aliases=args.alias)
+        recipe = _current_recipe(source, args.reference) if args.as_recipe else None
+        version = lib.copy_from(source, args.reference, aliases=args.alias, recipe=recipe)
         print(json.dumps({"name": name, "version": version, "library": str(lib.root),
                           "copied_from": lib.manifest(name, version)["copied_from"]}))
         return 0
