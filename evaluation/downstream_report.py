@@ -131,6 +131,14 @@ def expectations(report: dict) -> list[str]:
                          f"env steps ({'met' if faster else 'missed'}); at the budget "
                          f"{lts['success_mean']:.2f} against SAC's {sac['success_mean']:.2f} "
                          f"({lts['success_mean'] - sac['success_mean']:+.2f})")
+        last = max(sac["curve"]["steps"], default=0) if sac is not None else 0
+        if last > task["budget_steps"]:
+            final = float(np.mean(sac["curve"]["success"][sac["curve"]["steps"].index(last)]))
+            caught = final >= lts["success_mean"]
+            lines.append(f"{head} SAC from scratch at {last / task['budget_steps']:g}× the "
+                         f"budget ({_fmt_steps(last)}): {final:.2f} against the best LTS "
+                         f"master's {lts['success_mean']:.2f} at 1× "
+                         f"({'caught up' if caught else 'not caught up'})")
         if diayn is not None:
             ok = lts["success_mean"] >= diayn["success_mean"]
             lines.append(f"{head} best LTS master {lts['success_mean']:.2f} vs best DIAYN "

@@ -418,3 +418,23 @@ def test_a_stopped_run_resumes_and_earlier_reports_join(tmp_path, capsys):
     assert main(["downstream", *common, "--include", str(tmp_path / "nope.json"),
                  "--out", str(tmp_path / "x")]) == 2
     assert "nope.json" in capsys.readouterr().err
+
+
+def test_the_report_answers_whether_sac_past_the_budget_catches_up():
+    from evaluation.downstream_report import expectations
+
+    def method(success, steps, curve):
+        return {"success_mean": success, "steps_to_80": [None],
+                "curve": {"steps": steps, "success": curve}}
+
+    task = {"budget_steps": 1000, "methods": {
+        "lts-select": method(0.5, [500, 1000], [[0.2], [0.5]]),
+        "sac": method(0.1, [500, 1000, 2000, 4000], [[0.0], [0.1], [0.3], [0.6]])}}
+    (line,) = [x for x in expectations({"tasks": {"t": task}}) if "the budget (" in x]
+    assert line == ("- `t`: SAC from scratch at 4× the budget (4k): 0.60 against the best LTS "
+                    "master's 0.50 at 1× (caught up)")
+    task["methods"]["sac"]["curve"]["success"][-1] = [0.2]
+    assert "0.20 against the best LTS master's 0.50 at 1× (not caught up)" in " ".join(
+        expectations({"tasks": {"t": task}}))
+    task["methods"]["sac"]["curve"] = {"steps": [500, 1000], "success": [[0.0], [0.1]]}
+    assert not [x for x in expectations({"tasks": {"t": task}}) if "the budget (" in x]
