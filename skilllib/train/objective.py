@@ -11,9 +11,9 @@ discriminator's forward on the batch's next states serves both its update and th
 unless ``fast`` is False (autograd and ``torch.optim.Adam``, the reference path).
 With ``input_noise`` that forward sees the normalised states plus Gaussian noise (training
 only: the module itself, what export traces, never adds it), its std scaled by
-``noise_scale()`` where one is given (the trainer's linear ramp over training). With ``mixup`` c the discriminator
-learns from convex combinations ``λ s'_a + (1 - λ) s'_b`` of the batch's rows labelled
-``λ z_a + (1 - λ) z_b``, ``λ ~ Beta(c, c)`` (mixup, Zhang et al. 2018; its metrics stay those
+``noise_scale()`` where one is given (the trainer's linear ramp over training). With
+``mixup`` c the discriminator learns from convex combinations ``λ s'_a + (1 - λ) s'_b`` of the
+batch's rows labelled ``λ z_a + (1 - λ) z_b``, ``λ ~ Beta(c, c)`` (mixup, Zhang et al. 2018; its metrics stay those
 of the rows as sampled): the posterior between two skills' states is their mix, what a
 transitional latent is paid for (a stated deviation from the paper). With ``still_below`` a
 transition whose discriminator input changes by less than that in every dim (s -> s',
