@@ -180,14 +180,23 @@ def downstream_lines() -> list[str]:
                          "trained on past the budget: " + ", ".join(
                              f"{sum(row) / len(row):.2f} at {steps // 1000}k"
                              for steps, row in later) + ".")
+    def extended(task, method) -> bool:  # trained on past the budget (its curve says so)
+        return method == "sac" and max(task["methods"]["sac"]["curve"]["steps"],
+                                       default=0) > task["budget_steps"]
+
     seconds = {kind: [s for t in report["tasks"].values() for name, m in t["methods"].items()
-                      for s in m["wall_seconds"] if (name == "sac") == (kind == "sac")]
-               for kind in ("sac", "master")}
-    if all(seconds.values()):
+                      for s in m["wall_seconds"] if (name == "sac") == (kind != "master")
+                      and extended(t, name) == (kind == "sac past the budget")]
+               for kind in ("sac", "master", "sac past the budget")}
+    if seconds["sac"] and seconds["master"]:
+        past = seconds["sac past the budget"]
         lines.append(f"One seed's training and held-out evaluation took "
                      f"{min(seconds['master']):.0f}–{max(seconds['master']):.0f} s for a "
-                     f"master, {min(seconds['sac']):.0f}–{max(seconds['sac']):.0f} s for SAC "
-                     "(two jobs at once on 2 cores; the libraries' pretraining not counted).")
+                     f"master, {min(seconds['sac']):.0f}–{max(seconds['sac']):.0f} s for SAC"
+                     + (f", {min(past):.0f}–{max(past):.0f} s for SAC trained on past the "
+                        "budget" if past else "")
+                     + " (two or three jobs at once on 2 cores; the libraries' pretraining "
+                     "not counted).")
     return lines
 
 
