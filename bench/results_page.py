@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from evaluation.downstream_report import jobs_seconds, short_name
+from evaluation.downstream_report import jobs_seconds, sac_past_budget, short_name
 from evaluation.judge import JUDGE_PROTOCOL
 from evaluation.report import table1_lines
 from evaluation.shipping_bar import CALIBRATION_BAR, JUMP_BAR, skill_misses
@@ -153,7 +153,7 @@ def downstream_lines() -> list[str]:
     lines = [f"Held-out success at the budget, mean over seeds {report['seeds']} (steps to 80 % "
              f"success, median over seeds; — never), from `docs/downstream/report.json` "
              f"({report['created'][:10]}; every job's wall time summed "
-             f"{jobs_seconds(report) / 3600:.1f} h, run two at a time on 2 cores):", "",
+             f"{jobs_seconds(report) / 3600:.1f} h, two or three jobs at once on 2 cores):", "",
              "| task | budget | " + " | ".join(methods) + " |",
              "|---|---|" + "---|" * len(methods)]
     for task_id, task in report["tasks"].items():
@@ -171,25 +171,20 @@ def downstream_lines() -> list[str]:
                      f"{task['budget_steps'] // 1000}k | " + " | ".join(cells) + " |")
     lines.append("")
     for task_id, task in report["tasks"].items():
-        sac = task["methods"].get("sac")
-        later = [] if sac is None else [
-            (steps, row) for steps, row in zip(sac["curve"]["steps"], sac["curve"]["success"])
-            if steps > task["budget_steps"]]
-        if later:
+        if sac_past_budget(task):
+            curve = task["methods"]["sac"]["curve"]
             lines.append(f"SAC from scratch on {short_name(task_id)}, "
                          "trained on past the budget: " + ", ".join(
                              f"{sum(row) / len(row):.2f} at {steps // 1000}k"
-                             for steps, row in later) + ".")
-    def extended(task, method) -> bool:  # trained on past the budget (its curve says so)
-        return method == "sac" and max(task["methods"]["sac"]["curve"]["steps"],
-                                       default=0) > task["budget_steps"]
-
-    seconds = {kind: [s for t in report["tasks"].values() for name, m in t["methods"].items()
-                      for s in m["wall_seconds"] if (name == "sac") == (kind != "master")
-                      and extended(t, name) == (kind == "sac past the budget")]
-               for kind in ("sac", "master", "sac past the budget")}
+                             for steps, row in zip(curve["steps"], curve["success"])
+                             if steps > task["budget_steps"]) + ".")
+    seconds = {"master": [], "sac": [], "past": []}
+    for task in report["tasks"].values():
+        for name, m in task["methods"].items():
+            kind = "master" if name != "sac" else "past" if sac_past_budget(task) else "sac"
+            seconds[kind] += m["wall_seconds"]
     if seconds["sac"] and seconds["master"]:
-        past = seconds["sac past the budget"]
+        past = seconds["past"]
         lines.append(f"One seed's training and held-out evaluation took "
                      f"{min(seconds['master']):.0f}–{max(seconds['master']):.0f} s for a "
                      f"master, {min(seconds['sac']):.0f}–{max(seconds['sac']):.0f} s for SAC"

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds", "short_name",
-           "write_downstream_report"]
+__all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds",
+           "sac_past_budget", "short_name", "write_downstream_report"]
 
 SUCCESS_BAR = 0.8
 COVERED = 0.5  # a target is covered when some primitive alone succeeds on this share of them
@@ -131,8 +131,8 @@ def expectations(report: dict) -> list[str]:
                          f"env steps ({'met' if faster else 'missed'}); at the budget "
                          f"{lts['success_mean']:.2f} against SAC's {sac['success_mean']:.2f} "
                          f"({lts['success_mean'] - sac['success_mean']:+.2f})")
-        last = max(sac["curve"]["steps"], default=0) if sac is not None else 0
-        if last > task["budget_steps"]:
+        last = sac_past_budget(task)
+        if last:
             final = float(np.mean(sac["curve"]["success"][sac["curve"]["steps"].index(last)]))
             caught = final >= lts["success_mean"]
             lines.append(f"{head} SAC from scratch at {last / task['budget_steps']:g}× the "
@@ -213,14 +213,18 @@ def markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
+def sac_past_budget(task: dict) -> int:
+    """The base env steps of SAC's last checkpoint where it trained on past the task's budget
+    (``--sac-extend``), else 0."""
+    sac = task["methods"].get("sac")
+    last = max(sac["curve"]["steps"], default=0) if sac is not None else 0
+    return last if last > task["budget_steps"] else 0
+
+
 def _extended(report: dict) -> str:
-    """Where SAC trained on past the budget (its curve's last checkpoint), as the header says."""
-    out = []
-    for task_id, task in report["tasks"].items():
-        sac = task["methods"].get("sac")
-        if sac and sac["curve"]["steps"] and max(sac["curve"]["steps"]) > task["budget_steps"]:
-            out.append(f"{short_name(task_id)} "
-                       f"{max(sac['curve']['steps']) / task['budget_steps']:g}×")
+    """Where SAC trained on past the budget, as the header says."""
+    out = [f"{short_name(task_id)} {sac_past_budget(task) / task['budget_steps']:g}×"
+           for task_id, task in report["tasks"].items() if sac_past_budget(task)]
     return ("; SAC from scratch trained on past the budget: " + ", ".join(out)) if out else ""
 
 
