@@ -28,7 +28,7 @@ from evaluation.transition import TrialConfig, make_chunks, reference_segments, 
 from meta.tasks import TransitionTask
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.cli.usage import report_errors
-from skilllib.library_checks import parse_reference
+from skilllib.store import parse_reference
 
 
 def _with_lead(lead: int) -> type[TransitionTask]:

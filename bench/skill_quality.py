@@ -62,8 +62,8 @@ def main() -> None:
     train_s = time.perf_counter() - start
     config = trainer.config
     act, disc = trainer.predict, trainer.discriminate
-    acc = primitive_accuracy(act, disc, config.env, config.n_skills, horizon=config.horizon)
-    trans = transition_quality(act, disc, config.env, config.n_skills, horizon=config.horizon)
+    acc = primitive_accuracy(act, disc, config.env_spec, config.n_skills, horizon=config.horizon)
+    trans = transition_quality(act, disc, config.env_spec, config.n_skills, horizon=config.horizon)
     print(json.dumps({
         "bench": "skill_quality",
         "env": config.env,

@@ -31,7 +31,7 @@ from skilllib.quality import non_crossing, transition_quality
 
 def pairs_of(skills) -> dict:
     """The per-pair shares and figures of one SkillSet, JSON-ready."""
-    env, n = skills.manifest["env"]["key"], skills.num_skills
+    env, n = skills.env_spec, skills.num_skills
     found = transition_quality(skills.act, skills.discriminate, env, n,
                                horizon=episode_horizon(skills))
     dims = list(skills.manifest["feature_dims"])

@@ -39,7 +39,7 @@ def transition_curve(skills, i: int, j: int, K: int = 10, episodes: int = 2, see
     (per feature dim; 1 means one jump does all the change, 1/K an even staircase).
     """
     latents = path(i, j, K, skills.num_skills)
-    rollouts = rollout_latents(skills.act, skills.manifest["env"]["key"], latents, episodes,
+    rollouts = rollout_latents(skills.act, skills.env_spec, latents, episodes,
                                seed, horizon)
     dims = list(skills.manifest["feature_dims"] if feature_dims is None else feature_dims)
     curve = np.stack([rollouts.states(k, burn_in)[:, dims].mean(axis=0) for k in range(K + 1)])

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -229,8 +230,9 @@ def _extended(report: dict) -> str:
 
 
 def short_name(task_id: str) -> str:
-    """``skilllib/CartPolePositionSchedule-v0`` -> ``CartPolePositionSchedule``."""
-    return task_id.split("/")[-1].removesuffix("-v0")
+    """``skilllib/CartPolePositionSchedule-v0`` -> ``CartPolePositionSchedule`` (a user's
+    ``my_pkg.tasks:MyTask-v0`` -> ``MyTask``)."""
+    return re.sub(r"-v\d+$", "", task_id.rpartition(":")[2].split("/")[-1])
 
 
 def jobs_seconds(report: dict) -> float:

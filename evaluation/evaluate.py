@@ -26,7 +26,6 @@ from evaluation.transition import (
     reference_segments,
     run_trial_chunk,
 )
-from skilllib.envs import env_info
 from skilllib.quality import transition_quality
 from skilllib.store import SkillLibrary
 
@@ -44,9 +43,10 @@ def _check_sets(sets: list) -> None:
         if other.num_skills != first.num_skills:
             raise ValueError(f"skill set {first.label} has N={first.num_skills} but its "
                              f"baseline {other.label} has N={other.num_skills}")
-        if other.manifest["env"]["key"] != first.manifest["env"]["key"]:
-            raise ValueError(f"skill set {first.label} is for {first.manifest['env']['key']} "
-                             f"but {other.label} is for {other.manifest['env']['key']}")
+        mine, theirs = first.env_spec, other.env_spec
+        if (mine.key, mine.gym_id) != (theirs.key, theirs.gym_id):
+            raise ValueError(f"skill set {first.label} is for {mine.key} ({mine.gym_id}) but "
+                             f"{other.label} is for {theirs.key} ({theirs.gym_id})")
 
 
 def _library_label(skills) -> str:
@@ -147,10 +147,9 @@ def ablation_cells(records: list[dict], references: dict[str, dict], n_skills: i
     return cells
 
 
-def _feature_names(env: str, dims: list[int]) -> list[str]:
-    """Readable names of feature dims: the registry's where it names them, else obs[d]."""
-    info = env_info(env)
-    known = dict(zip(info.feature_dims, info.feature_names))
+def _feature_names(spec, dims: list[int]) -> list[str]:
+    """Readable names of feature dims: the env spec's where it names them, else obs[d]."""
+    known = dict(zip(spec.feature_dims, spec.feature_names))
     return [known.get(d, f"obs[{d}]") for d in dims]
 
 
@@ -213,7 +212,7 @@ def evaluate(
     _check_sets([s for seeds in sets.values() for s in seeds])
     masters = masters or {}
     first = next(iter(sets.values()))[0]
-    n, env = first.num_skills, first.manifest["env"]["key"]
+    n, env = first.num_skills, first.env_spec.key
     chunks, master_refs = [], {}
     for alg, seeds in sets.items():
         for s in seeds:
@@ -242,7 +241,7 @@ def evaluate(
                                            for v in ref["feature_values"]]}
             curves[alg] = [transition_curve(s, i, j, config.K, seed=config.seed + 31,
                                             feature_dims=config.dims(s)) for i, j in pairs]
-            shares[alg] = transition_quality(s.act, s.discriminate, env, n, K=config.K,
+            shares[alg] = transition_quality(s.act, s.discriminate, s.env_spec, n, K=config.K,
                                              seed=config.seed + 20_000)
             tsne[alg] = _tsne_sample(ref["states"], rng)
     other = "transductive" if judge == "inductive" else "inductive"
@@ -260,7 +259,8 @@ def evaluate(
                             "algorithm": seeds[0].manifest["algorithm"],
                             "training_steps": seeds[0].manifest["training"]["steps"],
                             "feature_dims": config.dims(seeds[0]),
-                            "feature_names": _feature_names(env, config.dims(seeds[0])),
+                            "feature_names": _feature_names(seeds[0].env_spec,
+                                                             config.dims(seeds[0])),
                             "masters": {_library_label(s): None
                                         if master_refs[_library_label(s)] is None else
                                         "{}@{}".format(*master_refs[_library_label(s)])

@@ -64,7 +64,7 @@ def _reached_window(stds) -> np.ndarray:
 
 def episode_horizon(skills) -> int:
     """The episode length a library was trained with (its env's time limit; 250, the paper's)."""
-    return int(skills.manifest["env"]["kwargs"].get("max_episode_steps", 250))
+    return skills.env_spec.horizon
 
 
 def reference_purity(refs: dict[str, Any], n_skills: int) -> float:
@@ -79,7 +79,7 @@ def library_figures(skills, config: TrialConfig | None = None,
                     heldout_episodes: int = 4) -> dict[str, Any]:
     """Every figure of the module docstring for ``skills``, JSON-ready."""
     config = config or TrialConfig(reference_episodes=20)
-    env, n = skills.manifest["env"]["key"], skills.num_skills
+    env, n = skills.env_spec, skills.num_skills
     horizon = episode_horizon(skills)
     accuracy = primitive_accuracy(skills.act, skills.discriminate, env, n,
                                   episodes=heldout_episodes, horizon=horizon)

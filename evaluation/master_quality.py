@@ -42,7 +42,7 @@ def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algori
     references = {label: {"features": refs["features"].tolist(),
                           "labels": refs["labels"].tolist()}}
     cells, purity = judged_cells(records, references, skills.num_skills,
-                                 skills.manifest["env"]["key"])
+                                 skills.env_spec.key)
     by_controller = {c["controller"]: c for c in cells}
     master, smooth = by_controller["master"], by_controller.get("smooth")
     per_pair = {}

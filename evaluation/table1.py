@@ -2,10 +2,13 @@
 run every cell, and write one report.
 
 Entries are looked up as ``<env>/lts``, ``<env>/diayn``, ``<env>/lts-master`` and
-``<env>/diayn-master`` in the library (the shipped pretrained one by default). Where an env has
-none of them, the caller's ``train_missing(library, env, budget, seed, work)`` trains and
-publishes them into ``<out>/library`` with a stated budget (``QUICK_BUDGET`` under ``--quick``,
-``FULL_BUDGET`` otherwise), and the report says so. Training lives in the command line
+``<env>/diayn-master`` in the library (the shipped pretrained one by default); ``env`` is any
+library prefix (a preset's key, or a user's ``pointmass``), each library carrying the env spec
+it is judged on. Where an env's masters are missing, the caller's ``train_missing(library, env,
+budget, seed, work, skills=...)`` trains them into ``<out>/library``: over copies of the skills
+found (``skills=False``), or skills and masters both for a preset with no skills at all, with a
+stated budget (``QUICK_BUDGET`` under ``--quick``, ``FULL_BUDGET`` otherwise), and the report
+says so. Training lives in the command line
 (:mod:`skilllib.cli`), never here: evaluation imports only the runtime.
 """
 
@@ -21,7 +24,7 @@ from evaluation.report import write_report
 from evaluation.transition import TrialConfig
 from skilllib.envs import ENVS
 from skilllib.errors import VersionNotFoundError
-from skilllib.store import SkillLibrary
+from skilllib.store import SkillLibrary, validate_name
 
 __all__ = ["FULL_BUDGET", "QUICK_BUDGET", "TABLE1_ENVS", "table1"]
 
@@ -33,8 +36,8 @@ ENTRIES = {"lts": "{env}/lts", "diayn": "{env}/diayn", "lts_master": "{env}/lts-
            "diayn_master": "{env}/diayn-master"}
 
 
-def _present(lib: SkillLibrary, env: str) -> bool:
-    return all(lib.versions(pattern.format(env=env)) for pattern in ENTRIES.values())
+def _present(lib: SkillLibrary, env: str, entries=tuple(ENTRIES)) -> bool:
+    return all(lib.versions(ENTRIES[k].format(env=env)) for k in entries)
 
 
 def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=None,
@@ -50,8 +53,9 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
     start = time.perf_counter()
     envs = list(envs or TABLE1_ENVS)
     for env in envs:
-        if env not in ENVS:
-            raise ValueError(f"unknown env {env!r}; known: {', '.join(ENVS)}")
+        if not isinstance(env, str) or "/" in env:
+            raise ValueError(f"env {env!r}: a library prefix such as pendulum or pointmass")
+        validate_name(f"{env}/lts")
     budget = QUICK_BUDGET if quick else FULL_BUDGET
     n_trials = budget["trials"] if trials is None else trials
     if n_trials <= 0:
@@ -73,17 +77,39 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
     for env in envs:
         lib = source
         if not _present(source, env):
+            has_skills = _present(source, env, ("lts", "diayn"))
+            missing = [ENTRIES[k].format(env=env) for k in ENTRIES
+                       if not source.versions(ENTRIES[k].format(env=env))]
             if train_missing is None:
                 raise VersionNotFoundError(
                     f"{env}: the library {str(source.root)!r} has no entries "
-                    f"{', '.join(p.format(env=env) for p in ENTRIES.values())} (train them "
-                    f"with --train-missing)")
-            train_missing(work, env, budget, seed, out / "runs")
+                    f"{', '.join(missing)} (train them with --train-missing)")
+            if not has_skills and env not in ENVS:
+                raise VersionNotFoundError(
+                    f"{env}: the library {str(source.root)!r} has no skills {env}/lts and "
+                    f"{env}/diayn, and {env!r} is no preset whose recipe could train them: "
+                    f"train them with skilllib train --env GYM_ID and publish them with "
+                    f"skilllib export")
+            if has_skills:  # the masters only, beside copies of the skills they drive
+                for k in ("lts", "diayn"):
+                    name = ENTRIES[k].format(env=env)
+                    numbers = (source.versions(name) if versions == "all"
+                               else [source.resolve(name)])
+                    for number in numbers:
+                        work.copy_from(source, f"{name}@{number}")
+            train_missing(work, env, budget, seed, out / "runs", skills=not has_skills)
             lib = work
-            notes.append(
-                f"{env}: no trained skills in {source.root}; trained here with "
-                f"{budget['skill_steps']} env steps per skill set and {budget['meta_steps']} "
-                f"meta decisions per master (the paper trains far longer)")
+            if has_skills:
+                notes.append(
+                    f"{env}: no masters in {source.root}; trained here over its skills with "
+                    f"{budget['meta_steps']} meta decisions per master (the paper trains far "
+                    f"longer)")
+            else:
+                notes.append(
+                    f"{env}: no trained skills in {source.root}; trained here with "
+                    f"{budget['skill_steps']} env steps per skill set and "
+                    f"{budget['meta_steps']} meta decisions per master (the paper trains far "
+                    f"longer)")
         version = "all" if versions == "all" else None
         refs = {k: (pattern.format(env=env), version if k in ("lts", "diayn") else None)
                 for k, pattern in ENTRIES.items()}

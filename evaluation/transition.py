@@ -30,7 +30,6 @@ from meta import (
     load_master,
 )
 from meta.library import load_master_export
-from skilllib.envs import env_info
 from skilllib.rollout import rollout_latents
 from skilllib.store import SkillLibrary
 
@@ -85,10 +84,10 @@ class TrialConfig:
         return self.window // self.sub_windows
 
     def dims(self, skills) -> list[int]:
-        """The feature dims used for ``skills``: this config's, else the env registry's."""
+        """The feature dims used for ``skills``: this config's, else its env spec's."""
         if self.feature_dims is not None:
             return list(self.feature_dims)
-        return list(env_info(skills.manifest["env"]["key"]).feature_dims)
+        return list(skills.env_spec.feature_dims)
 
     def trial_seed(self, pair_index: int, trial: int) -> int:
         return self.seed + 100_003 * pair_index + trial
@@ -207,7 +206,7 @@ def reference_segments(skills, config: TrialConfig) -> dict[str, Any]:
     """
     n = skills.num_skills
     length = config.warmup + config.horizon
-    rollouts = rollout_latents(skills.act, skills.manifest["env"]["key"],
+    rollouts = rollout_latents(skills.act, skills.env_spec,
                                np.eye(n, dtype=np.float32), config.reference_episodes,
                                seed=config.seed + 7_000_000, horizon=length)
     dims = config.dims(skills)

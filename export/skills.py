@@ -17,6 +17,7 @@ import torch
 from gymnasium import spaces
 
 from export.onnx_graphs import BoxPolicyGraph, DiscretePolicyGraph, DiscriminatorGraph, to_onnx
+from skilllib.envs import env_versions
 from skilllib.provenance import package_versions
 
 __all__ = [
@@ -107,7 +108,6 @@ def check_parity(
 
 def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[str, Any]:
     """Write the trainer's policy, discriminator and ``export.json`` into ``out_dir``."""
-    from skilllib.envs import env_info
     from skilllib.quality import primitive_accuracy
 
     config = trainer.config
@@ -125,12 +125,12 @@ def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[
     (out / POLICY_FILE).write_bytes(policy_bytes)
     (out / DISCRIMINATOR_FILE).write_bytes(disc_bytes)
 
-    info = env_info(config.env)
+    spec = config.env_spec
     base_space = trainer.env.envs[0].unwrapped.observation_space
     metrics = {k: float(v) for k, v in trainer.metrics.items()}
     if evaluate:
         held_out = primitive_accuracy(
-            trainer.predict, trainer.discriminate, config.env, config.n_skills,
+            trainer.predict, trainer.discriminate, spec, config.n_skills,
             episodes=HELDOUT_EPISODES, horizon=config.horizon,
         )
         metrics["heldout_discriminator_accuracy"] = held_out["accuracy"]
@@ -139,11 +139,13 @@ def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[
         "kind": "skills",
         "algorithm": config.algorithm,
         "env": {
-            "key": config.env,
-            "gym_id": info.gym_id,
-            "kwargs": {"max_episode_steps": config.horizon},
+            "key": spec.key,
+            "gym_id": spec.gym_id,
+            "kwargs": {"max_episode_steps": spec.horizon},
             "observation_space": space_to_json(base_space),
             "action_space": space_to_json(trainer.env.action_space),
+            "spec": spec.to_json(),
+            "versions": env_versions(trainer.env.envs[0]),
         },
         "N": config.n_skills,
         "K": DEFAULT_K,
@@ -158,8 +160,8 @@ def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[
             "shift": trainer.discriminator.shift.tolist(),
             "scale": trainer.discriminator.scale.tolist(),
         },
-        "feature_dims": list(info.feature_dims),
-        "feature_names": list(info.feature_names),
+        "feature_dims": list(spec.feature_dims),
+        "feature_names": list(spec.feature_names),
         "training": {
             "steps": trainer.num_timesteps,
             "seed": config.seed,
@@ -174,7 +176,14 @@ def export_trainer(trainer, out_dir: str | Path, evaluate: bool = True) -> dict[
 
 
 def export_run(run_dir: str | Path, out_dir: str | Path, evaluate: bool = True) -> dict[str, Any]:
-    """Export the latest checkpoint of the run folder ``run_dir`` into ``out_dir``."""
+    """Export the latest checkpoint of the run folder ``run_dir`` into ``out_dir``, with the
+    run's recipe record (``recipe.json``, written by ``skilllib train``) where it has one."""
+    from skilllib.train.recipes import RECIPE_FILE
     from skilllib.train.trainer import SkillTrainer
 
-    return export_trainer(SkillTrainer.resume(run_dir), out_dir, evaluate=evaluate)
+    fields = export_trainer(SkillTrainer.resume(run_dir), out_dir, evaluate=evaluate)
+    recipe_file = Path(run_dir) / RECIPE_FILE
+    if recipe_file.is_file():
+        fields["recipe"] = json.loads(recipe_file.read_text())
+        (Path(out_dir) / EXPORT_FILE).write_text(json.dumps(fields, indent=2, sort_keys=True))
+    return fields

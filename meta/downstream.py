@@ -37,10 +37,26 @@ from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
 from skilllib.downstream import run_episodes
 from skilllib.seeding import seed_everything
 
-__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "load_downstream_master",
+__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "load_downstream_master", "make_task",
            "primitive_coverage", "top_two_latent", "train_master"]
 
 DOWNSTREAM_MODES = ("select", "weights", "latent", "latent-flat")
+
+
+def make_task(task_id: str, skills):
+    """The task ``task_id`` (unwrapped) over the env ``skills`` were trained on, made from their
+    manifest's env spec; a library of another env than the task's is a ``ValueError``."""
+    from skilllib.envs import env_spec
+
+    task = gym.make(task_id, env=skills.env_spec.to_json()).unwrapped
+    own = type(task).env or getattr(type(task), "env_key", "")
+    if own:
+        wanted = env_spec(own, check=False).gym_id
+        if wanted != skills.env_spec.gym_id:
+            task.close()
+            raise ValueError(f"{task_id} runs on {wanted}, {skills.label} was trained on "
+                             f"{skills.env_spec.gym_id}: a library of another env")
+    return task
 
 
 def top_two_latent(weights: np.ndarray) -> np.ndarray:
@@ -70,7 +86,8 @@ class DownstreamMetaEnv(gym.Env):
         if int(hold) != hold or hold < 1:
             raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
         self.skills, self.task_id, self.mode, self.hold = skills, task_id, mode, int(hold)
-        self.task = gym.make(task_id).unwrapped
+        # the task runs the env the skills were trained on: the library's own spec
+        self.task = make_task(task_id, skills)
         self.base_dim = self.task.base_dim
         if self.base_dim != skills.obs_dim:
             raise ValueError(f"{task_id} observes {self.base_dim} base dims, {skills.label} "
@@ -137,7 +154,7 @@ def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 1
     a target no primitive ever met in a segment has share None. A target whose best share is
     low is one no skill of the library performs by itself (only a mixture, a transitional
     skill or a sequence could)."""
-    task = gym.make(task_id).unwrapped
+    task = make_task(task_id, skills)
     targets = [str(t) for t in task.targets]
     names = getattr(task, "MODES", None)  # a target that indexes named modes
     per_primitive, counts = [], None

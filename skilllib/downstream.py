@@ -45,7 +45,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from skilllib.envs import make_env
+from skilllib.envs import EnvSpec, env_spec
 
 __all__ = ["TASKS", "CartPolePositionSchedule", "HalfCheetahVelocitySchedule",
            "MountainCarWaypoints", "PendulumModeSchedule", "SwitchingTask", "register_tasks",
@@ -53,19 +53,31 @@ __all__ = ["TASKS", "CartPolePositionSchedule", "HalfCheetahVelocitySchedule",
 
 
 class SwitchingTask(gym.Env):
-    """A schedule of segments over a base env; subclasses set the rules (module docstring)."""
+    """A schedule of segments over a base env; subclasses set the rules (module docstring).
+
+    ``env`` names the base env: a preset key, any gymnasium id (``my_pkg.envs:PointMass-v0``)
+    or an :class:`skilllib.envs.EnvSpec`. A master over a library passes the library's own
+    spec (``env=skills.env_spec``), so the task runs the env the skills were trained on.
+    """
 
     metadata = {"render_modes": []}  # noqa: RUF012
-    env_key: str = ""
+    env: str | EnvSpec = ""
     horizon: int = 1000
     segment_steps: int = 250
     targets: tuple = ()
     feature_low: tuple = ()
     feature_high: tuple = ()
 
-    def __init__(self, sparse: bool = False):
+    def __init__(self, sparse: bool = False, env: str | EnvSpec | dict | None = None):
         self.sparse = bool(sparse)
-        self._env = make_env(self.env_key, max_episode_steps=self.horizon).unwrapped
+        if isinstance(env, dict):  # a spec as JSON, e.g. from gymnasium.make's kwargs
+            env = EnvSpec.from_json(env)
+        own = self.env or getattr(self, "env_key", "")
+        if not own and env is None:
+            raise TypeError(f"{type(self).__name__} names no base env: set the class attribute "
+                            f"env (a preset key, a gymnasium id or an EnvSpec)")
+        self.env_spec = env_spec(own if env is None else env, check=False)
+        self._env = self.env_spec.make(max_episode_steps=self.horizon).unwrapped
         base = self._env.observation_space
         self.base_dim = int(base.shape[0])
         low = np.concatenate([base.low, self.feature_low, [0.0]]).astype(np.float32)
@@ -158,7 +170,7 @@ class SwitchingTask(gym.Env):
 class HalfCheetahVelocitySchedule(SwitchingTask):
     """Run at a scheduled forward velocity, four segments of 250 steps (module docstring)."""
 
-    env_key = "halfcheetah"
+    env = "halfcheetah"
     targets = (-1.0, -0.5, 0.5, 1.0)
     feature_low, feature_high = (-1.0,), (1.0,)
     window, tolerance = 100, 0.3
@@ -179,7 +191,7 @@ class HalfCheetahVelocitySchedule(SwitchingTask):
 class CartPolePositionSchedule(SwitchingTask):
     """Hold the pole up with the cart at a scheduled position (module docstring)."""
 
-    env_key = "cartpole"
+    env = "cartpole"
     targets = (-1.0, -0.5, 0.0, 0.5, 1.0)
     feature_low, feature_high = (-1.0,), (1.0,)
     window, tolerance, track = 50, 0.2, 2.4
@@ -197,7 +209,7 @@ class CartPolePositionSchedule(SwitchingTask):
 class PendulumModeSchedule(SwitchingTask):
     """Spin one way, the other way, or hang still, three segments of 200 (module docstring)."""
 
-    env_key = "pendulum"
+    env = "pendulum"
     horizon, segment_steps = 600, 200
     MODES = ("spin counter-clockwise", "spin clockwise", "hang still")
     targets = (0, 1, 2)
@@ -231,15 +243,15 @@ class PendulumModeSchedule(SwitchingTask):
 class MountainCarWaypoints(SwitchingTask):
     """Left hill, flag, left hill, flag, in order, within 1000 steps (module docstring)."""
 
-    env_key = "mountaincar-continuous"
+    env = "mountaincar-continuous"
     segment_steps = 1000  # a segment lasts until its waypoint is reached
     WAYPOINTS = (-1.0, 0.45, -1.0, 0.45)
     targets = (-1.0, 0.45)
     feature_low, feature_high = (-1.0,), (1.0,)
     n_waypoints, width = 4, 1.8
 
-    def __init__(self, sparse: bool = False):
-        super().__init__(sparse)
+    def __init__(self, sparse: bool = False, env: str | EnvSpec | dict | None = None):
+        super().__init__(sparse, env)
         self.n_segments = self.n_waypoints
 
     def draw_schedule(self):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 __all__ = [
+    "EnvSpecError",
     "IntegrityError",
     "InvalidInputError",
     "InvalidNameError",
@@ -59,3 +60,8 @@ class LibraryNotFoundError(SkillLibraryError, FileNotFoundError):
 
 class MissingDependencyError(SkillLibraryError, ImportError):
     """An optional package a chosen feature needs (e.g. Ray for the ray executor) is missing."""
+
+
+class EnvSpecError(SkillLibraryError, ValueError):
+    """An env that cannot be made from its record: an id gymnasium does not know, a module that
+    does not import, a changed model file, a dim out of range or a space the trainers refuse."""

@@ -35,7 +35,7 @@ Discriminate = Callable[[np.ndarray], np.ndarray]
 def primitive_accuracy(
     act,
     discriminate: Discriminate,
-    env_key: str,
+    env,
     n_skills: int,
     episodes: int = 4,
     seed: int = 10_000,
@@ -44,7 +44,7 @@ def primitive_accuracy(
 ) -> dict:
     """Held-out discriminator accuracy per primitive skill and their mean."""
     rollouts = rollout_latents(
-        act, env_key, np.eye(n_skills, dtype=np.float32), episodes, seed, horizon
+        act, env, np.eye(n_skills, dtype=np.float32), episodes, seed, horizon
     )
     per_skill = []
     for i in range(n_skills):
@@ -107,7 +107,7 @@ def _means(pairs: list[dict]) -> dict:
 def transition_quality(
     act,
     discriminate: Discriminate,
-    env_key: str,
+    env,
     n_skills: int,
     K: int = 10,
     episodes: int = 2,
@@ -122,7 +122,7 @@ def transition_quality(
     """
     pairs = list(combinations(range(n_skills), 2))
     latents = np.concatenate([path(i, j, K, n_skills) for i, j in pairs])
-    rollouts = rollout_latents(act, env_key, latents, episodes, seed, horizon)
+    rollouts = rollout_latents(act, env, latents, episodes, seed, horizon)
     out = {}
     for p, (i, j) in enumerate(pairs):
         posteriors = [np.exp(discriminate(rollouts.states(p * (K + 1) + k, burn_in)))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from skilllib.envs import make_env
+from skilllib.envs import EnvSpec, make_env
 
 __all__ = ["Rollouts", "rollout_latents"]
 
@@ -41,7 +41,7 @@ class Rollouts:
 
 def rollout_latents(
     act: Policy,
-    env_key: str,
+    env: EnvSpec | str,
     latents: np.ndarray,
     episodes: int = 1,
     seed: int = 0,
@@ -50,14 +50,15 @@ def rollout_latents(
 ) -> Rollouts:
     """Run every latent of ``latents`` (L, N) for ``episodes`` episodes of ``horizon`` steps.
 
-    All L·E episodes step together in one vector env; episode ``e`` of latent ``l`` is reset
+    ``env`` is the spec that makes the env (a library's ``SkillSet.env_spec``, a config's
+    ``env_spec``; a preset key is taken too). All L·E episodes step together in one vector env; episode ``e`` of latent ``l`` is reset
     with seed ``seed + l·episodes + e``.
     """
     latents = np.asarray(latents, dtype=np.float32)
     n_latents = len(latents)
     batch = n_latents * episodes
     envs = gym.vector.SyncVectorEnv(
-        [lambda: make_env(env_key, max_episode_steps=horizon, **(env_kwargs or {}))] * batch,
+        [lambda: make_env(env, max_episode_steps=horizon, **(env_kwargs or {}))] * batch,
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
     )
     try:

@@ -73,6 +73,7 @@ class SkillSet:
         self._tiny: dict[int, np.ndarray] = {}  # size -> _TINY weights, for the finiteness test
         self._own_latents: dict[int, np.ndarray] = {}  # id -> a latent this set made
         self._latent_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._env_spec = None
         self._check_models()
 
     def __repr__(self) -> str:
@@ -239,10 +240,18 @@ class SkillSet:
         self._own_latents[id(z)] = z  # kept alive, so its id names no other array
         return z
 
-    def make_env(self, **kwargs: Any):
-        """The gymnasium env the skills were trained on (its horizon unless overridden)."""
-        from skilllib.envs import make_env
+    @property
+    def env_spec(self):
+        """The :class:`skilllib.envs.EnvSpec` the skills were trained on, from the manifest."""
+        if self._env_spec is None:
+            from skilllib.envs import EnvSpec
 
-        env = self.manifest["env"]
-        options = {**env.get("kwargs", {}), **kwargs}
-        return make_env(env["key"], **options)
+            self._env_spec = EnvSpec.from_manifest(self.manifest)
+        return self._env_spec
+
+    def make_env(self, **kwargs: Any):
+        """The gymnasium env the skills were trained on, made from the manifest's env spec
+        (its horizon unless ``max_episode_steps`` is given; ``kwargs`` go to
+        ``gymnasium.make``). A spec whose module does not import, or whose model file changed,
+        raises :class:`skilllib.EnvSpecError` naming it."""
+        return self.env_spec.make(**kwargs)

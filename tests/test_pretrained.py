@@ -78,17 +78,17 @@ def test_every_shipped_skill_version_has_its_master():
 def test_loading_mujoco_skills_under_another_mujoco_warns(monkeypatch):
     import warnings
 
-    import skilllib.store
+    import skilllib.store.manifests
 
     lib = pretrained()
     trained = lib.manifest("halfcheetah/lts", "latest")["package_versions"]["mujoco"]
-    monkeypatch.setattr(skilllib.store, "package_version", lambda name: "0.0.1")
+    monkeypatch.setattr(skilllib.store.manifests, "package_version", lambda name: "0.0.1")
     with pytest.warns(RuntimeWarning, match=f"trained with mujoco {trained}.*0.0.1"):
         lib.load("halfcheetah/lts")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         lib.load("pendulum/lts")  # a classic-control env: no simulator version to match
-    monkeypatch.setattr(skilllib.store, "package_version", lambda name: trained)
+    monkeypatch.setattr(skilllib.store.manifests, "package_version", lambda name: trained)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         lib.load("halfcheetah/lts")

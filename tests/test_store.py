@@ -70,7 +70,7 @@ def test_versions_aliases_manifest(library):
     lib.set_alias("pendulum/lts", "stable", 2)
     assert lib.resolve("pendulum/lts", "stable") == 2
     manifest = lib.manifest("pendulum/lts", 1)
-    assert manifest["schema_version"] == 1 and manifest["version"] == 1
+    assert manifest["schema_version"] == 2 and manifest["version"] == 1
     for entry in manifest["files"].values():
         assert len(entry["sha256"]) == 64 and entry["size"] > 0
     props = {p.key: p.value for p in onnx.load(_version_dir(lib, "pendulum/lts", 1) / "policy.onnx").metadata_props}
@@ -159,7 +159,10 @@ def test_external_data_is_refused(library, tmp_path):
     "edit, match",
     [
         (lambda m: m.pop("feature_dims"), "missing feature_dims"),
-        (lambda m: m.update(schema_version=2), "schema_version 2"),
+        (lambda m: m.update(schema_version=3), "schema_version 3"),
+        (lambda m: m["env"].pop("spec"), "records no spec"),
+        (lambda m: m["env"]["spec"].update(horizon=0), "horizon must be"),
+        (lambda m: m["env"]["spec"].update(colour="red"), "unknown fields colour"),
         (lambda m: m.update(N=5), "N=5"),
         (lambda m: m["env"]["observation_space"].update(shape=[4]), "obs_dim=4"),
         (lambda m: m["env"]["action_space"].update(shape=[2]), "action space"),

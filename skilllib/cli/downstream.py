@@ -8,6 +8,7 @@ through the evaluation executors (serial, process, Ray); the report goes to ``--
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from datetime import datetime, timezone
@@ -18,7 +19,8 @@ from skilllib.cli.usage import UsageError, existing_library, positive_int
 from skilllib.downstream import TASKS, task_ids
 
 __all__ = ["BUDGETS", "CHECKPOINTS", "METHODS", "add_downstream_command", "coverage_job",
-           "plan_coverage", "plan_jobs", "run_downstream", "run_job"]
+           "library_env", "master_name", "plan_coverage", "plan_jobs", "run_downstream",
+           "run_job"]
 
 #: base env steps per method, by task (dense and sparse alike)
 BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
@@ -45,7 +47,14 @@ def add_downstream_command(sub) -> None:
     p = sub.add_parser("downstream", help="masters over skill libraries against SAC from "
                                           "scratch on switching tasks, with a report")
     p.add_argument("--tasks", default="all",
-                   help=f"comma-separated task ids or names, or all ({', '.join(task_ids())})")
+                   help=f"comma-separated task ids or names, or all ({', '.join(task_ids())}); "
+                        f"any gymnasium id of a SwitchingTask too, e.g. my_pkg.tasks:MyTask-v0 "
+                        f"(imports my_pkg.tasks), over the libraries ENV/lts and ENV/diayn of "
+                        f"its env in --library")
+    p.add_argument("--budget", type=positive_int,
+                   help=f"base env steps per job on every task (default: "
+                        f"{', '.join(f'{k} {v}' for k, v in BUDGETS.items())}; "
+                        f"{DEFAULT_BUDGET} for any other task)")
     p.add_argument("--methods", default="all", help=f"comma-separated, or all "
                                                     f"({', '.join(METHODS)})")
     p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
@@ -66,8 +75,9 @@ def add_downstream_command(sub) -> None:
                    help="one seed (the first), a quarter of every budget, SAC not extended")
     p.add_argument("--budget-scale", type=float, default=1.0, help=argparse.SUPPRESS)
     p.add_argument("--publish", action="store_true",
-                   help="publish every trained master into --library (default: the shipped "
-                        "one) as ENV/METHOD-TASK-master, one version per seed")
+                   help="publish every trained master into --library (named: the shipped one "
+                        "is only written as --library skilllib/pretrained) as "
+                        "ENV/METHOD-TASK-master, one version per seed")
     p.add_argument("--evaluate-only", action="store_true",
                    help="train nothing: evaluate the published masters of every (task, method, "
                         "seed) at the budget on the held-out episodes (their curves from their "
@@ -95,41 +105,92 @@ def _pick(text: str, known: list[str], what: str) -> list[str]:
     return picked
 
 
+DEFAULT_BUDGET = 100_000  # base env steps for a task outside BUDGETS (``--budget`` sets it)
+#: the built-in tasks' short names (a user's task: its id's own name, lower case)
+SHORT = {"HalfCheetahVelocitySchedule": "halfcheetah-velocity",
+         "CartPolePositionSchedule": "cartpole-position",
+         "PendulumModeSchedule": "pendulum-mode",
+         "MountainCarWaypoints": "mountaincar-waypoints"}
+
+
 def _task_id(text: str) -> str:
+    """A built-in task's id (from its id or bare name), or any gymnasium id of a
+    :class:`skilllib.downstream.SwitchingTask` (``my_pkg.tasks:MyTask-v0`` imports
+    ``my_pkg.tasks`` first)."""
     if text in task_ids():
         return text
     for name in TASKS:  # a bare name like HalfCheetahVelocitySchedule or ...Sparse
         for variant in ("", "Sparse"):
             if text == f"{name}{variant}":
                 return f"skilllib/{name}{variant}-v0"
-    raise UsageError(f"--tasks: unknown task {text!r}; known: {', '.join(task_ids())}")
+    import gymnasium as gym
+
+    from skilllib.downstream import SwitchingTask
+
+    try:
+        task = gym.make(text)
+    except Exception as err:  # an unknown id, a module that does not import: name it
+        raise UsageError(f"--tasks: unknown task {text!r} ({type(err).__name__}: {err}); "
+                         f"known: {', '.join(task_ids())}, or the gymnasium id of a "
+                         f"SwitchingTask (MODULE:Name-vN imports MODULE)") from None
+    inner = task.unwrapped
+    task.close()
+    if not isinstance(inner, SwitchingTask):
+        raise UsageError(f"--tasks: {text!r} is a {type(inner).__name__}, not a "
+                         f"skilllib.downstream.SwitchingTask")
+    return text
 
 
 def _name(task_id: str) -> str:
-    return task_id.split("/")[-1].removesuffix("-v0").removesuffix("Sparse")
+    """``skilllib/CartPolePositionScheduleSparse-v0`` -> ``CartPolePositionSchedule``;
+    ``my_pkg.tasks:MyTask-v0`` -> ``MyTask``."""
+    bare = task_id.rpartition(":")[2].split("/")[-1]
+    return re.sub(r"-v\d+$", "", bare).removesuffix("Sparse")
+
+
+def _sparse(task_id: str) -> bool:
+    return bool(re.search(r"Sparse-v\d+$", task_id)) and task_id in task_ids()
 
 
 def _short(task_id: str) -> str:
-    """``skilllib/HalfCheetahVelocityScheduleSparse-v0`` -> ``halfcheetah-velocity-sparse``."""
+    """``skilllib/HalfCheetahVelocityScheduleSparse-v0`` -> ``halfcheetah-velocity-sparse``; a
+    user's task: its name in lower case, e.g. ``mytask``."""
     name = _name(task_id)
-    words = {"HalfCheetahVelocitySchedule": "halfcheetah-velocity",
-             "CartPolePositionSchedule": "cartpole-position",
-             "PendulumModeSchedule": "pendulum-mode",
-             "MountainCarWaypoints": "mountaincar-waypoints"}[name]
-    return words + ("-sparse" if "Sparse-v0" in task_id else "")
+    if task_id in task_ids():
+        return SHORT[name] + ("-sparse" if _sparse(task_id) else "")
+    bare = re.sub(r"-v\d+$", "", task_id.rpartition(":")[2].split("/")[-1])
+    return re.sub(r"[^a-z0-9._-]", "", bare.lower())
 
 
-def master_name(task_id: str, method: str) -> str:
+def library_env(task_id: str) -> str:
+    """The env name of the skill libraries a task uses (``ENV/lts``, ``ENV/diayn``): the
+    built-in table's, else the short name of the task's own env spec."""
+    name = _name(task_id)
+    if task_id in task_ids():
+        return LIBRARY_ENV[name]
+    import gymnasium as gym
+
+    task = gym.make(task_id)
+    try:
+        return task.unwrapped.env_spec.key
+    finally:
+        task.close()
+
+
+def master_name(task_id: str, method: str, env: str | None = None) -> str:
     """The library name of a downstream master, e.g. ``halfcheetah/lts-latent-velocity-sparse-
-    master`` for ``lts-latent`` on the sparse HalfCheetah task."""
-    env = LIBRARY_ENV[_name(task_id)]
-    return f"{env}/{method}-{_short(task_id).split('-', 1)[1]}-master"
+    master`` for ``lts-latent`` on the sparse HalfCheetah task; ``pointmass/lts-select-mytask-
+    master`` for a user's task over ``pointmass`` libraries."""
+    env = env or library_env(task_id)
+    short = _short(task_id)
+    task = short.split("-", 1)[1] if task_id in task_ids() else short
+    return f"{env}/{method}-{task}-master"
 
 
 def _published_version(lib, job: dict) -> int:
     """The published master of one job: its name's version trained with the job's seed on the
     job's skills."""
-    name = master_name(job["task"], job["method"])
+    name = job["master"]
     skills_name, skills_version = job["skills"].split("@")
     for version in lib.versions(name):
         m = lib.manifest(name, version)
@@ -149,8 +210,7 @@ def evaluate_job(job: dict[str, Any]) -> dict[str, Any]:
     start = time.perf_counter()
     lib = SkillLibrary(job["library"], read_only=True)
     skills = lib.load(*parse_reference(job["skills"]))
-    manifest, act = load_downstream_master(lib, master_name(job["task"], job["method"]),
-                                           job["version"], skills)
+    manifest, act = load_downstream_master(lib, job["master"], job["version"], skills)
     result = run_episodes(lambda: DownstreamMetaEnv(skills, job["task"], job["mode"],
                                                     job["hold"]), act, job["eval_seeds"])
     curve = [dict(p) for p in manifest["training"]["curve"]]
@@ -191,8 +251,12 @@ def plan_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
         raise UsageError(f"--budget-scale must be > 0, got {args.budget_scale}")
     lib = existing_library(args.library, read_only=True)
     jobs = []
+    if args.budget is not None and args.budget < 1000:
+        raise UsageError(f"--budget must be >= 1000 base env steps, got {args.budget}")
     for task_id in tasks:
-        budget = max(1000, int(BUDGETS[_name(task_id)] * scale))
+        given = args.budget or BUDGETS.get(_name(task_id), DEFAULT_BUDGET)
+        budget = max(1000, int(given * scale))
+        env = library_env(task_id)
         for method in methods:
             algorithm, mode = METHODS[method]
             extend = (args.sac_extend if method == "sac" and task_id in EXTENDED
@@ -205,10 +269,12 @@ def plan_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                        "hold": args.hold, "mode": mode, "library": str(lib.root),
                        "eval_seeds": [HELDOUT_SEED + e for e in range(args.episodes)],
                        "skills": None, "pretrain_steps": None, "export_dir": None,
+                       "master": None,
                        "result_path": str(args.out / "jobs" / f"{_short(task_id)}-{method}"
                                                               f"-seed{seed}.json")}
                 if algorithm is not None:
-                    name = f"{LIBRARY_ENV[_name(task_id)]}/{algorithm}"
+                    name = f"{env}/{algorithm}"
+                    job["master"] = master_name(task_id, method, env)
                     version = _version_for(lib, name, seed, args.versions)
                     job["skills"] = f"{name}@{version}"
                     job["pretrain_steps"] = int(lib.manifest(name, version)["training"]["steps"])
@@ -332,6 +398,10 @@ def run_downstream(args: argparse.Namespace) -> int:
     check_executor(args.executor)
     if args.publish and args.evaluate_only:
         raise UsageError("--publish and --evaluate-only exclude each other")
+    if args.publish and args.library is None:  # the shipped library is only read unless named
+        raise UsageError("--publish writes each master beside the skills it drives: name their "
+                         "library with --library (the shipped one: --library "
+                         "skilllib/pretrained)")
     jobs = plan_jobs(args)
     reference_rows = []
     if args.evaluate_only:
@@ -394,12 +464,10 @@ def run_downstream(args: argparse.Namespace) -> int:
 def _publish(args: argparse.Namespace, jobs: list[dict[str, Any]]) -> None:
     import json
 
-    from skilllib import PRETRAINED_ROOT
-
-    lib = existing_library(args.library or PRETRAINED_ROOT, create=True)
+    lib = existing_library(args.library, create=True)
     for job in jobs:
         if job["export_dir"] is not None:
-            name = master_name(job["task"], job["method"])
+            name = job["master"]
             version = lib.publish(job["export_dir"], name)
             print(json.dumps({"published": f"{name}@{version}", "seed": job["seed"]}))
 

@@ -67,8 +67,9 @@ def add_eval_commands(sub) -> None:
 
 
 def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed: int,
-                      work: Path) -> None:
-    """Train and publish the four Table 1 entries of one env (LTS, DIAYN and their masters)."""
+                      work: Path, skills: bool = True) -> None:
+    """Train and publish the Table 1 entries of one env: LTS, DIAYN (from the preset's recipe,
+    where ``skills``) and their masters (over every version of the skills in ``lib``)."""
     from export import export_trainer
     from meta import TransitionTask
     from meta.train import train_meta
@@ -76,18 +77,20 @@ def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed:
     from skilllib.train.trainer import SkillTrainer
 
     for algorithm, mode in (("lts", "path"), ("diayn", "weights")):  # the paper's masters
-        # the env's recipe, on the stated budget
-        config = config_from_recipe(env, algorithm, total_steps=budget["skill_steps"],
-                                    seed=seed, tensorboard=False,
-                                    learning_starts=min(1000, budget["skill_steps"] // 4))
-        trainer = SkillTrainer(config)
-        trainer.train()
-        export_trainer(trainer, work / f"{env}-{algorithm}")
         name = f"{env}/{algorithm}"
-        skills = lib.load(name, lib.publish(work / f"{env}-{algorithm}", name))
-        train_meta(skills, TransitionTask(), mode=mode, steps=budget["meta_steps"], seed=seed,
-                   out_dir=work / f"{env}-{algorithm}-master")
-        lib.publish(work / f"{env}-{algorithm}-master", f"{name}-master")
+        if skills:  # the env's recipe, on the stated budget
+            config = config_from_recipe(env, algorithm, total_steps=budget["skill_steps"],
+                                        seed=seed, tensorboard=False,
+                                        learning_starts=min(1000, budget["skill_steps"] // 4))
+            trainer = SkillTrainer(config)
+            trainer.train()
+            export_trainer(trainer, work / f"{env}-{algorithm}")
+            lib.publish(work / f"{env}-{algorithm}", name)
+        for version in lib.versions(name):
+            folder = work / f"{env}-{algorithm}-v{version}-master"
+            train_meta(lib.load(name, version), TransitionTask(), mode=mode,
+                       steps=budget["meta_steps"], seed=seed, out_dir=folder)
+            lib.publish(folder, f"{name}-master")
 
 
 def run_eval_command(args: argparse.Namespace) -> int:

@@ -1,4 +1,5 @@
-"""``skilllib export``, ``skilllib library list|show|verify|alias|copy`` and ``skilllib run``."""
+"""``skilllib export``, ``skilllib library list|show|verify|alias|copy|migrate`` and ``skilllib
+run``."""
 
 from __future__ import annotations
 
@@ -8,7 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from skilllib.cli.usage import UsageError, existing_library, positive_int
+from skilllib.cli.usage import (
+    USER_LIBRARY_HELP,
+    UsageError,
+    existing_library,
+    positive_int,
+    writable_library,
+)
 from skilllib.errors import SkillLibraryError
 from skilllib.store import SkillLibrary, parse_reference, validate_name
 
@@ -32,9 +39,12 @@ def add_library_commands(sub) -> None:
                          ("show", "the manifest of NAME[@VERSION]"),
                          ("verify", "check hashes, ONNX and shapes of NAME[@VERSION] (all if none)"),
                          ("alias", "point ALIAS of NAME at VERSION"),
-                         ("copy", "publish a skills version of another library (--from) here")):
+                         ("copy", "publish a skills version of another library (--from) here"),
+                         ("migrate", "rewrite older manifests in the current schema (schema 1 "
+                                     "gains its env spec; no model file or figure changes)")):
         p = actions.add_parser(action, help=text)
-        p.add_argument("--library", type=Path, help=lib_help)
+        p.add_argument("--library", type=Path, required=action == "migrate",
+                       help=USER_LIBRARY_HELP if action == "copy" else lib_help)
         if action in ("show", "verify", "copy"):
             p.add_argument("reference", nargs="?" if action == "verify" else None,
                            help="NAME or NAME@VERSION or NAME@ALIAS")
@@ -124,7 +134,7 @@ def _run(lib: SkillLibrary, args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     try:
-        env = skills.make_env(render_mode="human" if args.render else None)
+        env = skills.make_env(**({"render_mode": "human"} if args.render else {}))
         if args.render:
             env.reset(seed=args.seed)
             env.render()
@@ -174,12 +184,7 @@ def run_library_command(args: argparse.Namespace) -> int:
         print(json.dumps({"name": args.name, "version": version, "library": str(args.library)}))
         return 0
     if args.command == "library" and args.action == "copy":
-        if args.library is None:  # as ship: the package's own folder, written in place
-            from skilllib import PRETRAINED_ROOT
-
-            lib = SkillLibrary(PRETRAINED_ROOT)
-        else:
-            lib = existing_library(args.library, create=True)
+        lib = writable_library(args.library)  # as ship: a user data folder by default
         source = existing_library(args.source, read_only=True)
         name, _ = parse_reference(args.reference)
         recipe = _current_recipe(source, args.reference) if args.as_recipe else None
@@ -188,6 +193,10 @@ def run_library_command(args: argparse.Namespace) -> int:
                           "copied_from": lib.manifest(name, version)["copied_from"]}))
         return 0
     lib = existing_library(args.library)
+    if args.command == "library" and args.action == "migrate":
+        done = lib.migrate()
+        print(json.dumps({"library": str(lib.root), "migrated": done}))
+        return 0
     if args.command == "run":
         return _run(lib, args)
     if args.action == "list":

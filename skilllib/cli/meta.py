@@ -67,7 +67,10 @@ def add_meta_commands(sub) -> None:
     ship.add_argument("--versions", default="all",
                       help="skill versions, comma separated, or all (default)")
     ship.add_argument("--library", type=Path,
-                      help="library root (default: the package's pretrained folder)")
+                      help="library root holding the skills, the masters published beside "
+                           "them (default: $SKILLLIB_LIBRARY, else $XDG_DATA_HOME/skilllib/"
+                           "library, where ship publishes; the shipped library is written only "
+                           "when named: --library skilllib/pretrained)")
     ship.add_argument("--steps", type=int, default=MASTER_STEPS, help="decisions per master")
     ship.add_argument("--trials", type=positive_int, default=20,
                       help="held-out trials per ordered pair")
@@ -243,10 +246,10 @@ def ship_masters(args: argparse.Namespace) -> int:
     if args.jobs < 1 or args.steps < 1 or args.trials < 1:
         raise UsageError(f"--jobs, --steps and --trials must be >= 1, got {args.jobs}, "
                          f"{args.steps}, {args.trials}")
-    if args.library is None:
-        from skilllib import PRETRAINED_ROOT
+    if args.library is None:  # never the installed package's folder unless named
+        from skilllib.cli.usage import user_library_root
 
-        args.library = PRETRAINED_ROOT
+        args.library = user_library_root()
     lib = existing_library(args.library)
     name = f"{args.env}/{args.algo}"
     present = lib.versions(name)

@@ -3,8 +3,8 @@
 For each seed: train the env's recipe (``--jobs`` at once, one torch thread each), export to
 ONNX (parity-checked), load the export as a :class:`skilllib.SkillSet`, measure every figure
 of :func:`evaluation.library_quality.library_figures`, and publish it, figures and recipe in the
-manifest, as the next version of ``ENV/ALGO`` in the library (the package's pretrained folder
-by default). One JSON line per published version.
+manifest, as the next version of ``ENV/ALGO`` in the library (a user data folder by
+default, never the installed package). One JSON line per published version.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 
 from skilllib.cli.train import _parse_seeds, _parse_sets
-from skilllib.cli.usage import UsageError, existing_library
+from skilllib.cli.usage import USER_LIBRARY_HELP, UsageError, writable_library
 from skilllib.store import SkillLibrary
 
 __all__ = ["add_ship_command", "ship"]
@@ -27,12 +27,15 @@ def add_ship_command(sub) -> None:
     ship_parser = sub.add_parser(
         "ship", help="train, measure and publish a recipe's libraries, one version per seed",
         description=__doc__.splitlines()[0])
-    ship_parser.add_argument("--env", required=True, help="env key (its recipe is trained)")
+    ship_parser.add_argument("--env", required=True,
+                             help="a preset key or any gymnasium id (its recipe is trained; an env "
+                                  "without one gets the default from its spaces)")
+    ship_parser.add_argument("--name", help="library name (default: ENV/ALGO, ENV the env's "
+                                            "short name, e.g. hopper/lts for Hopper-v5)")
     ship_parser.add_argument("--algo", required=True, choices=("lts", "diayn"))
     ship_parser.add_argument("--seeds", type=_parse_seeds, default=(0, 1, 2), metavar="S1,...")
     ship_parser.add_argument("--jobs", type=int, default=2, help="trainings at once")
-    ship_parser.add_argument("--library", type=Path,
-                             help="library root (default: the package's pretrained folder)")
+    ship_parser.add_argument("--library", type=Path, help=USER_LIBRARY_HELP)
     ship_parser.add_argument("--work", type=Path,
                              help="folder for the run folders (default: a temporary one)")
     ship_parser.add_argument("--set", dest="sets", action="append", default=[],
@@ -58,8 +61,7 @@ def _publish_seed(lib: SkillLibrary, name: str, run_dir: Path, result: dict, rec
     fields["metrics"].update(figures)
     fields["metrics"]["env_steps"] = trainer.num_timesteps
     fields["metrics"]["wall_seconds"] = result["time/train_seconds"]
-    fields["recipe"] = {"name": name, "why": recipe.why, "prior": recipe.prior,
-                        "settings": {**recipe.settings, **recipe.extra}, "overrides": overrides}
+    fields["recipe"] = recipe.record(name, overrides)
     (exported / "export.json").write_text(json.dumps(fields, indent=2, sort_keys=True))
     version = lib.publish(exported, name)
     return {"name": name, "version": version, "seed": trainer.config.seed,
@@ -68,8 +70,9 @@ def _publish_seed(lib: SkillLibrary, name: str, run_dir: Path, result: dict, rec
 
 def ship(args: argparse.Namespace) -> int:
     """Run ``ship``; returns the exit code."""
+    from skilllib.store import validate_name
     from skilllib.train.parallel import train_seeds
-    from skilllib.train.recipes import config_from_recipe, recipe
+    from skilllib.train.recipes import config_from_recipe, find_recipe
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
@@ -77,15 +80,16 @@ def ship(args: argparse.Namespace) -> int:
     for key in ("env", "algorithm", "seed"):
         if key in overrides:
             raise UsageError(f"--set {key}=... is not allowed here; use --env, --algo, --seeds")
-    found = recipe(args.env, args.algo)
+    env_options = {k: v for k, v in overrides.items()
+                   if k in ("env_kwargs", "features", "disc_dims", "horizon")}
+    found, default = find_recipe(args.env, args.algo, **env_options)
     overrides = {"tensorboard": False, **overrides}
     configs = [config_from_recipe(args.env, args.algo, seed=s, **overrides) for s in args.seeds]
-    if args.library is None:
-        from skilllib import PRETRAINED_ROOT
-
-        args.library = PRETRAINED_ROOT
-    lib = existing_library(args.library, create=True)  # publishing may start a library
-    name = f"{args.env}/{args.algo}"
+    name = validate_name(args.name or f"{configs[0].env_spec.key}/{args.algo}")
+    lib = writable_library(args.library)  # publishing may start a library
+    if default and not args.quiet:
+        print(f"skilllib ship: {found.why} Its settings: {json.dumps(found.settings)}",
+              file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory() as scratch:
         work = args.work or Path(scratch)
         runs = [work / f"seed{c.seed}" for c in configs]

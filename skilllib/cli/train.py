@@ -33,6 +33,16 @@ def _parse_floats(text: str) -> tuple[float, ...]:
                                          ) from None
 
 
+def _parse_object(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
+    return value
+
+
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
     """One option per SkillConfig field, its help the field's docstring."""
     docs = field_docs(SkillConfig)
@@ -41,6 +51,10 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
         kind = {int: int, float: float, str: str, bool: _parse_bool}.get(type(f.default))
         if isinstance(f.default, tuple):
             kind = _parse_floats
+        if f.default_factory is dict:
+            parser.add_argument(f"--{name}", dest=f.name, type=_parse_object, default=None,
+                                metavar="JSON", help=f"{docs.get(f.name, '')} (default: {{}})")
+            continue
         default = f.default.__class__.__name__ if kind is None else f.default
         parser.add_argument(
             f"--{name}",
@@ -121,17 +135,24 @@ def _parse_sets(items: list[str]) -> dict:
     return out
 
 
-def config_for(given: dict, use_recipe: bool) -> SkillConfig:
-    """The run's config: the recipe of its env and algorithm (unless not wanted), then what
-    the command line gave."""
+def config_for(given: dict, use_recipe: bool) -> tuple[SkillConfig, dict | None]:
+    """The run's config and its recipe record: the recipe of its env and algorithm (the
+    default from the env's spaces where it has none; no recipe when not wanted), then what the
+    command line gave."""
     if not use_recipe:
-        return SkillConfig(**given)
-    from skilllib.train.recipes import config_from_recipe
+        return SkillConfig(**given), None
+    from skilllib.train.recipes import config_from_recipe, find_recipe
 
     env = given.get("env", SkillConfig.env)
     algorithm = given.get("algorithm", SkillConfig.algorithm)
     rest = {k: v for k, v in given.items() if k not in ("env", "algorithm")}
-    return config_from_recipe(env, algorithm, **rest)
+    config = config_from_recipe(env, algorithm, **rest)
+    found, _ = find_recipe(env, algorithm, **{k: v for k, v in rest.items()
+                                               if k in ("env_kwargs", "features", "disc_dims",
+                                                        "horizon")})
+    typed = config.to_dict()  # the overrides as the config holds them (3 for "3.0")
+    return config, found.record(f"{config.env_spec.key}/{algorithm}",
+                                {k: typed[k] for k in rest if k != "seed"})
 
 
 def run_train_command(args: argparse.Namespace) -> int:
@@ -165,13 +186,18 @@ def run_train_command(args: argparse.Namespace) -> int:
         raise UsageError("give --seed or --seeds, not both")
     seeds = args.seeds or (given.get("seed", SkillConfig.seed),)
     # every value is validated, and every folder checked, before anything is written
-    configs = [config_for({**given, "seed": seed}, args.recipe == "env") for seed in seeds]
+    made = [config_for({**given, "seed": seed}, args.recipe == "env") for seed in seeds]
+    configs, record = [c for c, _ in made], made[0][1]
     base = configs[0]
+    if record is not None and record["why"].startswith("No recipe"):
+        print(f"skilllib train: {record['why']} Its settings: "
+              f"{json.dumps(record['settings'], sort_keys=True)}", file=sys.stderr, flush=True)
+    key = base.env_spec.key
     if args.seeds:
-        root = args.out or Path("runs") / f"{base.env}-{base.algorithm}"
+        root = args.out or Path("runs") / f"{key}-{base.algorithm}"
         outs = [root / f"seed{c.seed}" for c in configs]
     else:
-        outs = [args.out or Path("runs") / f"{base.env}-{base.algorithm}-seed{base.seed}"]
+        outs = [args.out or Path("runs") / f"{key}-{base.algorithm}-seed{base.seed}"]
     for out in outs:
         if out.exists() and any(out.iterdir()) and not args.overwrite:
             raise UsageError(f"--out {out} exists and is not empty; use --resume {out} or "
@@ -179,6 +205,11 @@ def run_train_command(args: argparse.Namespace) -> int:
     for out in outs:
         if args.overwrite and out.exists():
             shutil.rmtree(out)
+        if record is not None:  # the run's recipe: export puts it in the manifest
+            from skilllib.train.recipes import RECIPE_FILE
+
+            out.mkdir(parents=True, exist_ok=True)
+            (out / RECIPE_FILE).write_text(json.dumps(record, indent=2, sort_keys=True))
     from skilllib.train.parallel import train_seeds
 
     def report(result: dict) -> None:

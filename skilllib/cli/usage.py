@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from skilllib.errors import (
+    EnvSpecError,
     InvalidInputError,
     InvalidNameError,
     LibraryNotFoundError,
@@ -18,15 +19,19 @@ from skilllib.errors import (
     VersionNotFoundError,
 )
 
-__all__ = ["EXIT_FAILURE", "EXIT_USAGE", "UsageError", "existing_library", "positive_int",
-           "report_errors"]
+__all__ = ["EXIT_FAILURE", "EXIT_USAGE", "USER_LIBRARY_HELP", "UsageError", "existing_library",
+           "positive_int", "report_errors", "user_library_root", "writable_library"]
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
 
 # bad input: exit 2; any other SkillLibraryError (a library failing its checks): exit 1
 _USAGE_ERRORS = (InvalidNameError, VersionNotFoundError, InvalidInputError, LibraryNotFoundError,
-                 MissingDependencyError)
+                 MissingDependencyError, EnvSpecError)
+USER_LIBRARY_HELP = ("library root to publish into (default: $SKILLLIB_LIBRARY, else "
+                     "$XDG_DATA_HOME/skilllib/library, i.e. ~/.local/share/skilllib/library; "
+                     "the shipped library is written only when named: --library "
+                     "skilllib/pretrained)")
 
 
 class UsageError(Exception):
@@ -57,6 +62,24 @@ def existing_library(root: Path | None, read_only: bool = False, create: bool = 
     if not create:
         lib.require_root()
     return lib
+
+
+def user_library_root() -> Path:
+    """Where a writing command publishes without ``--library``: ``$SKILLLIB_LIBRARY``, else
+    ``$XDG_DATA_HOME/skilllib/library`` (``~/.local/share/skilllib/library``): never the
+    installed package's own folder."""
+    if os.environ.get("SKILLLIB_LIBRARY"):
+        return Path(os.environ["SKILLLIB_LIBRARY"]).expanduser()
+    data = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
+    return Path(data).expanduser() / "skilllib" / "library"
+
+
+def writable_library(root: Path | None):
+    """The library a writing command publishes into: ``root``, else
+    :func:`user_library_root` (made where missing)."""
+    from skilllib.store import SkillLibrary
+
+    return SkillLibrary(user_library_root() if root is None else root)
 
 
 def report_errors(run: Callable[[], int]) -> int:

@@ -11,11 +11,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from skilllib.envs import ENVS
+import numpy as np
+
+from skilllib.envs import EnvSpec, env_spec, probe_spaces
 from skilllib.latents import validate_mixes
 from skilllib.train.rewards import REWARDS
 
-__all__ = ["ALGORITHMS", "CONFIG_FILE", "SkillConfig", "field_docs"]
+__all__ = ["ALGORITHMS", "CONFIG_FILE", "SkillConfig", "default_width", "field_docs"]
 
 ALGORITHMS = ("lts", "diayn")
 SAC_IMPLS = ("auto", "fast", "reference")  # SkillConfig.sac_impl
@@ -28,7 +30,14 @@ class SkillConfig:
     """Everything that determines a skill-discovery run (LTS or DIAYN)."""
 
     env: str = field(default="pendulum")
-    """environment key: cartpole, mountaincar, mountaincar-continuous, pendulum, halfcheetah"""
+    """a preset (cartpole, mountaincar, mountaincar-continuous, pendulum, halfcheetah) or any
+    gymnasium id, e.g. Hopper-v5 or my_pkg.envs:PointMass-v0 (which imports my_pkg.envs)"""
+    env_kwargs: dict[str, Any] = field(default_factory=dict, metadata={"cli": "env-kwargs"})
+    """keyword arguments of gymnasium.make for the env, a JSON object (e.g.
+    {"terminate_when_unhealthy": false}); recorded in the library's env spec"""
+    features: tuple[int, ...] = field(default=(), metadata={"cli": "features"})
+    """observation dims the judge and the plots read, comma separated (empty: the preset's;
+    for another env the discriminator's dims, else the whole observation)"""
     algorithm: str = field(default="lts", metadata={"cli": "algo"})
     """lts (primitives and transitional skills) or diayn (primitives only, p_transition = 0)"""
     n_skills: int = field(default=4, metadata={"cli": "skills"})
@@ -146,8 +155,7 @@ class SkillConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             object.__setattr__(self, f.name, _typed(f.name, f.type, getattr(self, f.name)))
-        if self.env not in ENVS:
-            raise ValueError(f"unknown env {self.env!r}; known: {', '.join(ENVS)}")
+        object.__setattr__(self, "env", self.env.strip())
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f"unknown algorithm {self.algorithm!r}; known: lts, diayn")
         if self.reward not in REWARDS:
@@ -226,6 +234,15 @@ class SkillConfig:
         for name in ("learning_rate", "disc_lr"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        # last: makes the env once (imports a user's module), after every cheap check
+        object.__setattr__(self, "_spec", env_spec(
+            self.env, kwargs=self.env_kwargs, features=self.features or None,
+            horizon=self.horizon, disc_dims=self.disc_dims))
+
+    @property
+    def env_spec(self) -> EnvSpec:
+        """The record that makes this run's env (what its library's manifest carries)."""
+        return self._spec  # type: ignore[attr-defined]
 
     @property
     def effective_p_transition(self) -> float:
@@ -248,20 +265,27 @@ class SkillConfig:
         return value
 
     @property
+    def default_width(self) -> int:
+        """The width for 0 (paper Table 2's two sizes, chosen by the env's spaces, not its
+        name): 32 where observation and action together have at most 8 dims (classic
+        control), 64 above (MuJoCo)."""
+        return default_width(*probe_spaces(self.env_spec)[:2])
+
+    @property
     def net_hidden(self) -> int:
-        """Policy and critic width (paper Table 2: 64 for HalfCheetah, 32 otherwise)."""
-        return self.hidden or (64 if self.env == "halfcheetah" else 32)
+        """Policy and critic width: ``hidden``, else :attr:`default_width`."""
+        return self.hidden or self.default_width
 
     @property
     def disc_net_hidden(self) -> int:
-        """Discriminator width (paper Table 2: 64 for HalfCheetah, 32 otherwise)."""
-        return self.disc_hidden or (64 if self.env == "halfcheetah" else 32)
+        """Discriminator width: ``disc_hidden``, else :attr:`default_width`."""
+        return self.disc_hidden or self.default_width
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict of every field."""
         d = dataclasses.asdict(self)
-        d["train_mixes"] = list(self.train_mixes)
-        d["disc_dims"] = list(self.disc_dims)
+        for name in ("train_mixes", "disc_dims", "features"):
+            d[name] = list(d[name])
         return d
 
     @classmethod
@@ -272,13 +296,21 @@ class SkillConfig:
         if unknown:
             raise ValueError(f"unknown config fields: {', '.join(unknown)}")
         data = dict(data)
-        for name in ("train_mixes", "disc_dims"):
+        for name in ("train_mixes", "disc_dims", "features"):
             if name in data:
                 data[name] = tuple(data[name])
         return cls(**data)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+
+def default_width(observation_space, action_space) -> int:
+    """Paper Table 2's hidden width for these spaces: 32 where observation and action have at
+    most 8 dims together (every classic-control env), 64 above (every MuJoCo env)."""
+    obs = int(np.prod(observation_space.shape))
+    act = 1 if action_space.shape in ((), None) else int(np.prod(action_space.shape))
+    return 32 if obs + act <= 8 else 64
 
 
 def _typed(name: str, annotation: str, value: Any) -> Any:
@@ -304,6 +336,10 @@ def _typed(name: str, annotation: str, value: Any) -> Any:
         if isinstance(value, str) or (name == "ent_coef" and number):
             return value
         raise bad("a string")
+    if annotation.startswith("dict["):
+        if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+            return dict(value)
+        raise bad("a JSON object")
     if annotation.startswith("tuple["):
         kind = annotation[len("tuple["):].split(",")[0]
         if isinstance(value, (list, tuple)):

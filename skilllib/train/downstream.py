@@ -2,7 +2,8 @@
 
 The project's SAC (``sac_impl`` as the skill trainer resolves it: FastSAC for Box actions,
 FastDiscreteSAC for CartPole), SB3's API, on the task env itself with networks of the skill
-libraries' size (paper Table 2: 3 × 64 for HalfCheetah, 3 × 32 otherwise). The deterministic
+libraries' size (paper Table 2's width for the base env's spaces: 3 × 64 for HalfCheetah,
+3 × 32 for classic control). The deterministic
 policy is evaluated on held-out episodes at every checkpoint (base env steps).
 """
 
@@ -21,6 +22,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from skilllib.downstream import run_episodes
 from skilllib.seeding import seed_everything
+from skilllib.train.config import default_width
 from skilllib.train.fast import resolve_sac_impl
 from skilllib.train.trainer import SAC_CLASSES
 
@@ -52,7 +54,9 @@ def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed:
     its deterministic policy at every checkpoint. Returns ``{"curve": [...], "model": SAC}``."""
     seed_everything(seed)
     probe = gym.make(task_id)
-    hidden = 64 if probe.unwrapped.env_key == "halfcheetah" else 32
+    # the skill libraries' width for the base env's spaces (paper Table 2 by size)
+    base = spaces.Box(-np.inf, np.inf, (probe.unwrapped.base_dim,), np.float32)
+    hidden = default_width(base, probe.action_space)
     discrete = isinstance(probe.action_space, spaces.Discrete)
     probe.close()
     env = DummyVecEnv([lambda: Monitor(gym.make(task_id))])

@@ -20,7 +20,7 @@ from typing import Any
 
 from skilllib.train.config import ALGORITHMS, SkillConfig
 
-__all__ = ["RECIPES", "Recipe", "config_from_recipe", "recipe"]
+__all__ = ["RECIPES", "RECIPE_FILE", "Recipe", "config_from_recipe", "default_recipe", "find_recipe", "recipe"]
 
 # every shipped library: 8 envs collecting in lockstep, 2 gradient steps per vector step
 _COMMON = {"n_envs": 8, "gradient_steps": 2}
@@ -39,6 +39,14 @@ class Recipe:
     extra: dict[str, Any] = field(default_factory=dict)
     """settings for the algorithm only (e.g. LTS's relabelling), merged over ``settings``"""
 
+    def record(self, name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The JSON record a run and its manifest keep (``recipe``): what was trained, why."""
+        settings = {k: list(v) if isinstance(v, tuple) else v
+                    for k, v in {**self.settings, **self.extra}.items()}
+        given = {k: list(v) if isinstance(v, tuple) else v for k, v in (overrides or {}).items()}
+        return {"name": name, "why": self.why, "prior": self.prior, "settings": settings,
+                "overrides": given}
+
 
 # HalfCheetah's fixed entropy coefficient and budget per algorithm (why: its recipe's comment)
 _HC_ENT_COEF = {"lts": "0.05", "diayn": "0.1"}
@@ -46,6 +54,7 @@ _HC_STEPS = {"lts": 600_000, "diayn": 300_000}
 # HalfCheetah's ``disc_still``: a step that moves the forward velocity by less than this share of
 # its warmup std is still (both algorithms)
 _HC_STILL = 0.1
+_HOPPER_STEPS = {"lts": 400_000, "diayn": 400_000}
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # 100k steps separate four primitives on every seed (about two minutes on one core); a
@@ -110,6 +119,23 @@ RECIPES: dict[str, dict[str, Recipe]] = {
               "discriminator learns the uniform posterior there and a still primitive is paid "
               "-log 4")
         for algorithm in ALGORITHMS},
+    # an env no preset covers, through the generic path (any gymnasium id): the HalfCheetah
+    # recipe's discriminator on the forward velocity obs[5], and an alive bonus of 1, since
+    # with the env's own termination and an often negative skill reward a fall pays (without
+    # termination the hopper falls and crawls). Experiments: docs/history/round-25.md
+    "Hopper-v5": {algorithm: Recipe(
+        {**_COMMON, "total_steps": _HOPPER_STEPS[algorithm], "features": (5, 1),
+         "ent_coef": _HC_ENT_COEF[algorithm], "reward_shift": 1.0, "disc_dims": (5,),
+         "disc_norm": "warmup", "deterministic_envs": 2, "disc_still": _HC_STILL,
+         "disc_still_penalty": math.log(4)},
+        f"HalfCheetah's recipe with an alive bonus of 1 (a fall ends the episode): fixed "
+        f"entropy {_HC_ENT_COEF[algorithm]}, warmup-normalised discriminator on the forward "
+        f"velocity obs[5], judged on it and the torso angle obs[1], "
+        f"{_HOPPER_STEPS[algorithm] // 1000}k steps.",
+        prior="the discriminator sees the forward velocity obs[5], not the whole state, and "
+              "every step alive pays 1 (reward_shift): with the env's termination a fall "
+              "would otherwise pay")
+        for algorithm in ALGORITHMS},
 }
 
 
@@ -123,9 +149,46 @@ def recipe(env: str, algorithm: str) -> Recipe:
                          ) from None
 
 
+def default_recipe(env: str, algorithm: str, **env_options: Any) -> Recipe:
+    """The recipe of an env that has none, derived from its spaces: the plain config with the
+    shipped recipes' collection (8 envs, 2 gradient steps), paper Table 2's width for the
+    spaces' size, SAC for a Box action space and the discrete SAC for a Discrete one.
+    ``env_options`` (``env_kwargs``, ``features``, ``disc_dims``, ``horizon``) shape the env
+    whose spaces are read."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algorithm!r}; known: {', '.join(ALGORITHMS)}")
+    from skilllib.envs import probe_spaces
+    from skilllib.train.config import default_width
+
+    probe = SkillConfig(env=env, algorithm=algorithm, **env_options)
+    obs_space, act_space, _ = probe_spaces(probe.env_spec)
+    width = default_width(obs_space, act_space)
+    sac = "discrete SAC" if act_space.__class__.__name__ == "Discrete" else "SAC"
+    return Recipe(
+        {**_COMMON, "total_steps": SkillConfig.total_steps, "hidden": width,
+         "disc_hidden": width},
+        f"No recipe for {env}: the default from its spaces (observation {obs_space.shape}, "
+        f"action {act_space}): {sac}, {SkillConfig.total_steps // 1000}k steps, 8 envs, "
+        f"2 gradient steps, width {width} (paper Table 2 by size).")
+
+
+def find_recipe(env: str, algorithm: str, **env_options: Any) -> tuple[Recipe, bool]:
+    """``(recipe, is_default)``: the recipe of ``(env, algorithm)``, else
+    :func:`default_recipe`."""
+    if env in RECIPES and algorithm in RECIPES[env]:
+        return RECIPES[env][algorithm], False
+    return default_recipe(env, algorithm, **env_options), True
+
+
+RECIPE_FILE = "recipe.json"  # a run folder's recipe record (Recipe.record)
+_ENV_OPTIONS = ("env_kwargs", "features", "disc_dims", "horizon")
+
+
 def config_from_recipe(env: str, algorithm: str, **overrides: Any) -> SkillConfig:
-    """A SkillConfig from the recipe of ``(env, algorithm)`` with ``overrides`` on top."""
-    found = recipe(env, algorithm)
+    """A SkillConfig from the recipe of ``(env, algorithm)`` (:func:`find_recipe`: the default
+    from the env's spaces where it has none) with ``overrides`` on top."""
+    found, _ = find_recipe(env, algorithm,
+                           **{k: v for k, v in overrides.items() if k in _ENV_OPTIONS})
     known = {f.name for f in fields(SkillConfig)}
     settings = {**found.settings, **found.extra}
     unknown = sorted(set(settings) - known)

@@ -20,7 +20,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from skilllib.envs import SkillObservationWrapper, env_info, make_env
+from skilllib.envs import SkillObservationWrapper, make_env
 from skilllib.seeding import seed_everything
 from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
 from skilllib.train.config import CONFIG_FILE, SkillConfig
@@ -81,7 +81,7 @@ def make_skill_vec_env(config: SkillConfig, vec_env_cls: type[DummyVecEnv] = Ski
     :class:`SkillVecEnv` (or ``vec_env_cls``, e.g. SB3's own ``DummyVecEnv``)."""
 
     def factory() -> Monitor:
-        env = make_env(config.env, max_episode_steps=config.horizon)
+        env = make_env(config.env_spec)
         env = SkillObservationWrapper(
             env, config.n_skills, config.effective_p_transition, config.train_mixes
         )
@@ -189,10 +189,8 @@ class SkillTrainer:
     @property
     def disc_dims(self) -> list[int]:
         """The observation dims the discriminator sees: the config's, else the env's default."""
-        if self.config.disc_dims:
-            return list(self.config.disc_dims)
-        default = env_info(self.config.env).disc_dims
-        return list(range(self.obs_dim)) if default is None else list(default)
+        dims = self.config.env_spec.disc_dims
+        return list(range(self.obs_dim)) if dims is None else list(dims)
 
     @property
     def metrics(self) -> dict[str, float]:

@@ -22,7 +22,6 @@ import re
 import shutil
 import time
 import uuid
-import warnings
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from datetime import datetime, timezone
@@ -40,7 +39,8 @@ from skilllib.errors import (
     SkillLibraryError,
     VersionNotFoundError,
 )
-from skilllib.library_checks import (
+from skilllib.runtime import SkillSet
+from skilllib.store.checks import (
     check_meta_io,
     check_onnx,
     fsync_dir,
@@ -50,70 +50,24 @@ from skilllib.library_checks import (
     validate_name,
     write_synced,
 )
-from skilllib.provenance import package_version
-from skilllib.runtime import SkillSet
+from skilllib.store.manifests import (
+    MANIFEST,
+    MODEL_FILES,
+    SCHEMA_VERSION,
+    check_manifest,
+    migrate,
+    read_json,
+    warn_on_other_simulator,
+)
 
-__all__ = ["SCHEMA_VERSION", "SkillLibrary", "parse_reference", "validate_name"]
+__all__ = ["SkillLibrary"]
 
-SCHEMA_VERSION = 1
-MANIFEST = "manifest.json"
 ALIASES = "aliases.json"
 LAST_VERSION = ".last_version"
 STAGING = ".staging"
 LOCK = ".lock"
 EXPORT_FILE = "export.json"
-MODEL_FILES = {"skills": ("policy.onnx", "discriminator.onnx"), "meta": ("policy.onnx",)}
-REQUIRED = {
-    "skills": (
-        "schema_version", "name", "version", "created", "kind", "algorithm", "env", "N", "K",
-        "train_mixes", "alpha", "reward", "p_transition", "relabel_fraction",
-        "discriminator_input_dims", "feature_dims", "training", "package_versions", "metrics",
-        "files",
-    ),
-    "meta": (
-        "schema_version", "name", "version", "created", "kind", "mode", "task", "hold", "K",
-        "horizon", "skills", "observation_space", "action_space", "training",
-        "package_versions", "metrics", "files",
-    ),
-}
 _ALIAS = re.compile(r"^[a-z][a-z0-9._-]*$")
-
-
-def _warn_on_other_simulator(label: str, manifest: dict[str, Any]) -> None:
-    """Warn when a MuJoCo env's skills were trained with another MuJoCo than the installed one:
-    a simulator release can change the dynamics, and a skill policy is a controller for the
-    dynamics it was trained on (MuJoCo 4.1.0 moves the shipped HalfCheetah libraries' Table 1
-    cells by up to 16 points against the 4.0.1 they were trained with)."""
-    trained = (manifest.get("package_versions") or {}).get("mujoco")
-    gym_id = (manifest.get("env") or {}).get("gym_id", "")
-    if not trained or trained == "not installed":
-        return
-    try:
-        import gymnasium as gym
-
-        entry = str(gym.spec(gym_id).entry_point)
-    except gym.error.Error:  # an id this gymnasium does not know: the env's make reports it
-        return
-    if not entry.startswith("gymnasium.envs.mujoco"):
-        return
-    installed = package_version("mujoco")
-    if installed != trained:
-        warnings.warn(f"{label} was trained with mujoco {trained}, and mujoco {installed} is "
-                      f"installed: its skills may behave differently (pip install "
-                      f"mujoco=={trained} restores the simulator they were trained on)",
-                      RuntimeWarning, stacklevel=3)
-
-
-def _read_json(path: Path, kind: type) -> Any:
-    """The JSON value in ``path``, which must be a ``kind``; :class:`ManifestError` otherwise."""
-    try:
-        value = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ManifestError(f"{path}: cannot read it as JSON ({err})") from None
-    if not isinstance(value, kind):
-        raise ManifestError(f"{path}: expected a JSON {kind.__name__}, got "
-                            f"{type(value).__name__}")
-    return value
 
 
 def _split_reference(name: str, version: int | str | None) -> tuple[str, int | str | None]:
@@ -168,7 +122,7 @@ class SkillLibrary:
     def aliases(self, name: str) -> dict[str, int]:
         """The alias map of ``name``; ``latest`` is the highest version present."""
         path = self.root / validate_name(name) / ALIASES
-        aliases = _read_json(path, dict) if path.is_file() else {}
+        aliases = read_json(path, dict) if path.is_file() else {}
         bad = {k: v for k, v in aliases.items() if not (isinstance(v, int) and v > 0)}
         if bad:
             raise ManifestError(f"{path}: aliases must name version numbers, got {bad}")
@@ -213,32 +167,10 @@ class SkillLibrary:
             manifest = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as err:
             raise ManifestError(f"{label}: cannot read {MANIFEST}: {err}") from None
-        self._check_manifest(manifest, label, name, number)
+        if isinstance(manifest, dict):
+            manifest = migrate(manifest)  # schema 1, in memory
+        check_manifest(manifest, label, name, number)
         return manifest
-
-    @staticmethod
-    def _check_manifest(manifest: Any, label: str, name: str, number: int) -> None:
-        if not isinstance(manifest, dict):
-            raise ManifestError(f"{label}: {MANIFEST} is not a JSON object")
-        if manifest.get("schema_version") != SCHEMA_VERSION:
-            raise ManifestError(
-                f"{label}: unknown schema_version {manifest.get('schema_version')!r} "
-                f"(this skilllib reads {SCHEMA_VERSION})"
-            )
-        kind = manifest.get("kind")
-        if kind not in REQUIRED:
-            raise ManifestError(f"{label}: unknown kind {kind!r}")
-        missing = [f for f in REQUIRED[kind] if f not in manifest]
-        if missing:
-            raise ManifestError(f"{label}: manifest is missing {', '.join(missing)}")
-        if manifest["name"] != name or manifest["version"] != number:
-            raise ManifestError(
-                f"{label}: manifest says {manifest['name']}@{manifest['version']}"
-            )
-        files = manifest["files"]
-        expected = set(MODEL_FILES[kind])
-        if not isinstance(files, dict) or set(files) != expected:
-            raise ManifestError(f"{label}: manifest files must be exactly {sorted(expected)}")
 
     def read_files(self, name: str, version: int | str | None = None) -> tuple[dict, dict]:
         """``(manifest, {filename: bytes})`` of one version, every file's sha256 verified."""
@@ -292,7 +224,7 @@ class SkillLibrary:
             )
         blobs = self._read_verified(name, number, manifest)
         policy, discriminator = (blobs[f] for f in MODEL_FILES["skills"])
-        _warn_on_other_simulator(f"{name}@{number}", manifest)
+        warn_on_other_simulator(f"{name}@{number}", manifest)
         try:
             return SkillSet(manifest, policy, discriminator, intra_op_threads, inter_op_threads,
                             seed)
@@ -379,7 +311,7 @@ class SkillLibrary:
             hint = (" it is a training run: export it first (skilllib export RUN --library ...)"
                     if (source / "config.json").is_file() else "")
             raise SkillLibraryError(f"{source} holds no exported skills ({EXPORT_FILE});{hint}")
-        fields = _read_json(source / EXPORT_FILE, dict)
+        fields = read_json(source / EXPORT_FILE, dict)
         kind = fields.get("kind", "skills")
         if kind not in MODEL_FILES:
             raise ManifestError(f"{source / EXPORT_FILE}: unknown kind {kind!r}")
@@ -473,7 +405,7 @@ class SkillLibrary:
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "files": files,
         }
-        self._check_manifest(manifest, f"{name}@{number}", name, number)
+        check_manifest(manifest, f"{name}@{number}", name, number)
         # validate the whole version as a loader will, before it becomes visible
         written = [(work / f).read_bytes() for f in MODEL_FILES[manifest["kind"]]]
         if manifest["kind"] == "skills":
@@ -495,6 +427,25 @@ class SkillLibrary:
         aliases["latest"] = max(self.versions(name))
         data = json.dumps(dict(sorted(aliases.items())), indent=2).encode()
         replace_atomically(self.root / name / ALIASES, data)
+
+    def migrate(self) -> list[str]:
+        """Rewrite every older manifest in the current schema (:func:`manifests.migrate`: a
+        schema-1 skills manifest gains its env spec), each replaced atomically; no model file
+        and no figure changes. Returns the ``NAME@VERSION`` of each rewritten one."""
+        self._writable()
+        done = []
+        with self._locked():
+            for name in self.names():
+                for number in self.versions(name):
+                    path = self.root / name / str(number) / MANIFEST
+                    old = read_json(path, dict)
+                    new = migrate(old)
+                    if new is old:
+                        continue
+                    check_manifest(new, f"{name}@{number}", name, number)
+                    replace_atomically(path, json.dumps(new, indent=2, sort_keys=True).encode())
+                    done.append(f"{name}@{number}")
+        return done
 
     def set_alias(self, name: str, alias: str, version: int | str) -> None:
         """Point ``alias`` of ``name`` at an existing ``version``."""

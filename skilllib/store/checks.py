@@ -1,6 +1,6 @@
 """Checks and file primitives of the skill library: names, hashes, fsynced writes, ONNX.
 
-Kept apart from :mod:`skilllib.store` so the store reads as the protocol (publish, load,
+Kept apart from :mod:`skilllib.store.library` so the store reads as the protocol (publish, load,
 verify) and this file as the rules it enforces.
 """
 
