@@ -11,6 +11,7 @@ from pathlib import Path
 
 from skilllib.downstream import register_tasks
 from skilllib.errors import (
+    EnvSpecError,
     IntegrityError,
     InvalidInputError,
     InvalidNameError,
@@ -27,6 +28,7 @@ from skilllib.runtime import SkillSet
 from skilllib.store import SkillLibrary
 
 __all__ = [
+    "EnvSpecError",
     "IntegrityError",
     "InvalidInputError",
     "InvalidNameError",

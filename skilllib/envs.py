@@ -324,7 +324,7 @@ def env_spec(
     obs_dim = int(obs_space.shape[0])
     if spec.key not in ENVS and not features:  # the whole observation, the stated default
         spec = spec.replace(feature_dims=tuple(range(obs_dim)), feature_names=())
-    for what, dims in (("feature", spec.feature_dims), ("discriminator", spec.disc_dims or ())):
+    for what, dims in (("discriminator", spec.disc_dims or ()), ("feature", spec.feature_dims)):
         bad = [d for d in dims if not 0 <= d < obs_dim]
         if bad or len(set(dims)) != len(dims):
             raise EnvSpecError(f"env {spec.gym_id!r}: {what} dims {list(dims)} must be distinct "

@@ -18,7 +18,7 @@ TINY_SET = ["--set", "total_steps=300", "--set", "learning_starts=100", "--set",
 def test_every_env_and_algorithm_has_a_recipe_that_builds_a_config():
     from skilllib.envs import ENVS
 
-    for env in ENVS:
+    for env in RECIPES:
         for algorithm in ("lts", "diayn"):
             config = config_from_recipe(env, algorithm)
             assert (config.env, config.algorithm) == (env, algorithm)
@@ -27,9 +27,26 @@ def test_every_env_and_algorithm_has_a_recipe_that_builds_a_config():
                 got = getattr(config, key)
                 assert (list(got) if isinstance(got, tuple) else got) == (
                     list(value) if isinstance(value, tuple) else value), (env, algorithm, key)
-    assert set(RECIPES) == set(ENVS)
+    # every preset has one; beyond them, recipes of gymnasium ids (Hopper-v5) that no preset
+    # covers: their env comes from the id alone
+    assert set(ENVS) <= set(RECIPES)
+    assert all(config_from_recipe(e, "lts").env_spec.key not in ENVS
+               for e in set(RECIPES) - set(ENVS))
     with pytest.raises(ValueError, match="no recipe for env 'acrobot'"):
         recipe("acrobot", "lts")
+
+
+def test_an_env_without_a_recipe_gets_the_default_from_its_spaces():
+    from skilllib.train.recipes import find_recipe
+
+    found, default = find_recipe("Acrobot-v1", "diayn")  # Discrete(3) actions, 6 obs dims
+    assert default and found.why.startswith("No recipe for Acrobot-v1")
+    assert "discrete SAC" in found.why and found.settings["hidden"] == 32  # 6 + 1 <= 8 dims
+    config = config_from_recipe("Acrobot-v1", "diayn", seed=3)
+    assert (config.net_hidden, config.n_envs, config.gradient_steps) == (32, 8, 2)
+    assert config.env_spec.key == "acrobot" and config.env_spec.feature_dims == tuple(range(6))
+    small, _ = find_recipe("MountainCarContinuous-v0", "lts")  # the id, not the preset key
+    assert small.settings["hidden"] == 32  # 2 + 1 dims: classic control's width
 
 
 def test_train_starts_from_the_recipe_and_options_override_it(tmp_path, capsys):
