@@ -31,7 +31,6 @@ from evaluation.library_quality import STATIC_RULE
 from evaluation.shipping_bar import skill_misses, smooth_pairs
 from skilllib import PRETRAINED_ROOT, SkillLibrary
 from skilllib.cli.usage import report_errors
-from skilllib.envs import env_info
 
 
 def _measured_now(lib: SkillLibrary, name: str, version: int,
@@ -96,7 +95,7 @@ def main() -> None:
                     shown += f" → {purity:.3f} ({JUDGE_PROTOCOL})"
                 if old_rule:
                     static = measured_static
-            paper_dims = env_info(env).paper_feature_dims
+            paper_dims = manifest["env"]["spec"]["paper_feature_dims"]
             if args.rejudge and paper_dims is not None:
                 shown += f"; paper features: {_measured_now(lib, name, version, paper_dims)[0]:.3f}"
             misses = skill_misses(env, algorithm, m, purity, static)

@@ -11,6 +11,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from evaluation.paper import PAPER_TABLE1
 from evaluation.plots import draw_all
 
 __all__ = ["load_report", "rejudge", "render", "table1_lines", "write_report"]
@@ -40,7 +41,8 @@ def _table_rows(document: dict[str, Any], key: str = "cells", judge: str | None 
         if source is None:
             continue
         cells = {(c["algorithm"], c["controller"]): c for c in source}
-        row = [env if judge is None else f"{env} ({judge} judge)"]
+        label = env if env in PAPER_TABLE1 else f"{env} (beyond the paper)"
+        row = [label if judge is None else f"{label} ({judge} judge)"]
         for alg in ("diayn", "lts"):
             for controller in CONTROLLER_ORDER:
                 cell = cells.get((alg, controller))

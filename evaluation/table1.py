@@ -44,11 +44,13 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
            executor: str = "process", trials: int | None = None, workers: int | None = None,
            address: str | None = None, seed: int = 0,
            train_missing: Callable[..., None] | None = None, quiet: bool = False,
-           judge: str = "inductive", versions: str = "latest") -> Path:
+           judge: str = "inductive", versions: str = "latest",
+           decisions: int | None = None) -> Path:
     """Run Table 1 for ``envs`` and write the report into ``out_dir``; returns report.md.
 
     Unless ``quiet``, a progress bar per env runs on stderr over its trial chunks. ``versions``
-    "all" judges every version (seed) of each entry, pooled per cell; ``judge`` picks the judge.
+    "all" judges every version (seed) of each entry, pooled per cell; ``judge`` picks the judge;
+    ``decisions`` replaces the budget's meta decisions per master that ``train_missing`` trains.
     """
     start = time.perf_counter()
     envs = list(envs or TABLE1_ENVS)
@@ -56,7 +58,11 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
         if not isinstance(env, str) or "/" in env:
             raise ValueError(f"env {env!r}: a library prefix such as pendulum or pointmass")
         validate_name(f"{env}/lts")
-    budget = QUICK_BUDGET if quick else FULL_BUDGET
+    budget = dict(QUICK_BUDGET if quick else FULL_BUDGET)
+    if decisions is not None:
+        if int(decisions) != decisions or decisions <= 0:
+            raise ValueError(f"decisions must be an integer > 0, got {decisions!r}")
+        budget["meta_steps"] = int(decisions)
     n_trials = budget["trials"] if trials is None else trials
     if n_trials <= 0:
         raise ValueError(f"trials must be > 0, got {n_trials}")

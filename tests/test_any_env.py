@@ -134,6 +134,14 @@ def test_a_user_env_trains_on_worker_processes_and_loads_by_name_in_a_fresh_one(
                           env={**os.environ, "PYTHONPATH": str(tmp_path)}, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["Drift", "50", "(2,)"]
+    # a judged master over it, by the library's name alone (meta ship's spawned worker)
+    capsys.readouterr()
+    assert main(["meta", "ship", "--env", "drift", "--algo", "diayn", "--library",
+                 str(lib_root), "--steps", "32", "--trials", "1", "--jobs", "2",
+                 "--recipe", "plain"]) == 0
+    row = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    master = SkillLibrary(lib_root).manifest("drift/diayn-master")
+    assert master["skills"]["name"] == "drift/diayn" and row["name"] == "drift/diayn-master"
 
 
 def test_a_library_whose_module_does_not_import_names_it(user_module, tmp_path):

@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from skilllib.cli.usage import existing_library, positive_int
+from skilllib.cli.usage import UsageError, existing_library, positive_int
 from skilllib.store import SkillLibrary, parse_reference
 
 __all__ = ["add_eval_commands", "run_eval_command"]
@@ -52,8 +52,13 @@ def add_eval_commands(sub) -> None:
                          "4k steps instead of the full budget)")
     t1.add_argument("--train-missing", action="store_true",
                     help="train and publish (into OUT/library) the entries of every env the "
-                         "library lacks, with a stated budget, instead of refusing")
-    t1.add_argument("--envs", help="comma-separated env keys (default: the paper's four)")
+                         "library lacks, with a stated budget, instead of refusing: masters "
+                         "beside copies of the skills found, or a preset's skills too")
+    t1.add_argument("--decisions", type=positive_int,
+                    help="with --train-missing: meta decisions per master (default: 1024 with "
+                         "--quick, 20000 otherwise)")
+    t1.add_argument("--envs", help="comma-separated env names, the prefixes of the libraries "
+                                   "ENV/lts and ENV/diayn (default: the paper's four)")
     t1.add_argument("--library", type=Path, help="library root (default: the shipped one)")
     t1.add_argument("--trials", type=positive_int, help="seeds per ordered pair and cell")
     t1.add_argument("--out", type=Path, default=Path("reports/table1"), help="report folder")
@@ -107,12 +112,14 @@ def run_eval_command(args: argparse.Namespace) -> int:
         from evaluation.table1 import table1
 
         envs = None if not args.envs else [e.strip() for e in args.envs.split(",") if e.strip()]
+        if args.decisions is not None and not args.train_missing:
+            raise UsageError("--decisions sets the masters --train-missing trains: give both")
         md = table1(args.out, envs, quick=args.quick, library_root=args.library,
                     executor=args.executor, trials=args.trials, workers=args.workers,
                     address=args.ray_address, seed=args.seed,
                     train_missing=train_env_entries if args.train_missing else None,
                     quiet=args.quiet, judge=args.judge,
-                    versions=args.versions)
+                    versions=args.versions, decisions=args.decisions)
         print(md.read_text())
         return 0
     from evaluation.evaluate import evaluate
