@@ -108,6 +108,34 @@ def skills_section(lib: SkillLibrary) -> list[str]:
     return lines
 
 
+def primitives_section(lib: SkillLibrary) -> list[str]:
+    """What each shipped primitive does: its judge features' means over Table 1's reference
+    episodes (steps 200-700 of each) and the steps it stays alive of 700, from the manifests."""
+    lines = ["## What the primitives do", "",
+             "Each primitive run alone with its deterministic action from 20 held-out seeds for "
+             "700 steps: the mean of each judge feature over steps 200–700 (the whole episode "
+             "where it ended sooner; the env spec names the dims) and, in brackets, the mean "
+             "steps alive of 700 (an env that ends an episode on a fall), as each manifest "
+             "records them.", ""]
+    rows, width = [], 0
+    for name in lib.names():
+        if name.endswith("-master"):
+            continue
+        for version in lib.versions(name):
+            manifest = lib.manifest(name, version)
+            names = manifest["env"]["spec"]["feature_names"]
+            cells = [", ".join(f"{v:+.2f}" for v in p["mean"])
+                     + f" ({p['mean_live_steps']:.0f})"
+                     for p in manifest["metrics"]["primitive_features"]]
+            width = max(width, len(cells))
+            rows.append((f"{name}@{version}", ", ".join(names), cells))
+    lines += ["| library | features | " + " | ".join(f"primitive {i}" for i in range(width))
+              + " |", "|---|---|" + "---|" * width]
+    lines += [f"| {label} | {names} | " + " | ".join(cells + ["—"] * (width - len(cells)))
+              + " |" for label, names, cells in rows]
+    return [*lines, ""]
+
+
 def masters_section(lib: SkillLibrary) -> list[str]:
     lines = ["## Shipped masters", "",
              "Each master's held-out Table 1 success (its own trials, judged as Table 1 judges) "
@@ -243,6 +271,7 @@ def page() -> str:
              "round, are in [history/](history/README.md).", ""]
     lines += table1_section()
     lines += skills_section(lib)
+    lines += primitives_section(lib)
     lines += masters_section(lib)
     lines += downstream_section()
     lines += speed_section()

@@ -121,13 +121,21 @@ def make_meta_vec_env(skills, task: Task, config: MetaConfig, pool: WarmStartPoo
 
 
 def build_pool(skills, task: Task, config: MetaConfig) -> WarmStartPool | None:
-    """The run's warm-start pool, or None (no pool asked for, or a task without a warmup)."""
+    """The run's warm-start pool, or None (no pool asked for, a task without a warmup, or an
+    env whose simulator state cannot be read and restored: its episodes run their warmup)."""
     if not (config.pool_size and isinstance(task, TransitionTask) and task.warmup_steps):
         return None
-    return WarmStartPool.build(skills, task.warmup_steps, config.pool_size,
-                               seed=POOL_SEED + 100_000 * config.seed,
-                               env_kwargs={"max_episode_steps": task.warmup_steps
-                                           + config.horizon})
+    try:
+        return WarmStartPool.build(skills, task.warmup_steps, config.pool_size,
+                                   seed=POOL_SEED + 100_000 * config.seed,
+                                   env_kwargs={"max_episode_steps": task.warmup_steps
+                                               + config.horizon})
+    except TypeError as err:  # get_sim_state: neither MuJoCo nor a classic-control .state
+        import warnings
+
+        warnings.warn(f"{skills.label}: no warm-start pool ({err}); every meta episode runs "
+                      f"its warmup", RuntimeWarning, stacklevel=2)
+        return None
 
 
 class TransitionEvalCallback(BaseCallback):
