@@ -54,7 +54,7 @@ _HC_STEPS = {"lts": 600_000, "diayn": 300_000}
 # HalfCheetah's ``disc_still``: a step that moves the forward velocity by less than this share of
 # its warmup std is still (both algorithms)
 _HC_STILL = 0.1
-_HOPPER_STEPS = {"lts": 500_000, "diayn": 500_000}
+_HOPPER_STEPS = {"lts": 400_000, "diayn": 400_000}
 
 RECIPES: dict[str, dict[str, Recipe]] = {
     # 100k steps separate four primitives on every seed (about two minutes on one core); a
@@ -124,7 +124,7 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # with the env's own termination and an often negative skill reward a fall pays (without
     # termination the hopper falls and crawls). Experiments: docs/history/round-25.md
     "Hopper-v5": {algorithm: Recipe(
-        {**_COMMON, "total_steps": _HOPPER_STEPS[algorithm], "horizon": 1000, "features": (5, 1),
+        {**_COMMON, "total_steps": _HOPPER_STEPS[algorithm], "features": (5, 1),
          "ent_coef": _HC_ENT_COEF[algorithm], "reward_shift": 1.0, "disc_dims": (5,),
          "disc_norm": "warmup", "deterministic_envs": 2, "disc_still": _HC_STILL,
          "disc_still_penalty": math.log(4)},
