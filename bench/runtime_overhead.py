@@ -4,9 +4,11 @@ calls interleaved).
 
     python bench/runtime_overhead.py [--skills pendulum/lts,halfcheetah/lts] [--calls 20000]
 
-The latent is one the skill set made (``skills.latent``), as a rollout passes it. Prints one
-JSON line with the microseconds per call and the ratios. Targets: ``act`` <= 1.3x the bare
-call at batch 1 and <= 1.1x at batch 64.
+Two paths of ``act``: a latent the skill set made (``skills.latent``, checked once and its
+rows reused), as a rollout passes it, and the caller's own latent (a writable array, checked
+on every call), as a master hands one each step: (B, N) float32, (N,) float32 and (B, N)
+float64. Prints one JSON line with the microseconds per call and the ratios. Targets: ``act``
+<= 1.3x the bare call at batch 1 for every path, <= 1.1x at batch 64 for a made latent.
 """
 
 from __future__ import annotations
@@ -47,12 +49,18 @@ def measure(reference: str, batch: int, calls: int) -> dict:
                                                   (batch, skills.num_skills)))
     policy, disc = skills._policy, skills._discriminator  # the bare sessions
     feed = {"obs": obs, "z": z_rows}
-    bare_act, act, bare_disc, discriminate = _us(
+    own, own_1d, own_f64 = z_rows.copy(), np.array(z, np.float32), z_rows.astype(np.float64)
+    bare_act, act, act_own, act_1d, act_f64, bare_disc, discriminate = _us(
         [lambda: policy.run(["action"], feed), lambda: skills.act(obs, z),
+         lambda: skills.act(obs, own), lambda: skills.act(obs, own_1d),
+         lambda: skills.act(obs, own_f64),
          lambda: disc.run(None, {"obs": obs}), lambda: skills.discriminate(obs)], calls)
     return {"skills": skills.label, "batch": batch,
             "bare_act_us": round(bare_act, 2), "act_us": round(act, 2),
             "act_ratio": round(act / bare_act, 3),
+            "act_own_z_us": round(act_own, 2), "act_own_z_ratio": round(act_own / bare_act, 3),
+            "act_own_1d_z_ratio": round(act_1d / bare_act, 3),
+            "act_own_f64_z_ratio": round(act_f64 / bare_act, 3),
             "bare_discriminate_us": round(bare_disc, 2),
             "discriminate_us": round(discriminate, 2),
             "discriminate_ratio": round(discriminate / bare_disc, 3)}

@@ -1,6 +1,6 @@
 """Table 1 from the shipped library, every version (seed) of each entry pooled per cell.
 
-    python bench/table1_pooled.py [--trials 10] [--envs mountaincar,pendulum,cartpole,halfcheetah]
+    python bench/table1_pooled.py [--trials 10] [--envs mountaincar,pendulum,cartpole,halfcheetah,hopper]
 
 ``skilllib table1 --versions all`` into a temporary folder (the process executor, all cores),
 then one JSON line: the trials per pair and seed, the wall time, and the report's Table 1 cells
@@ -23,7 +23,8 @@ from skilllib.cli.usage import positive_int, report_errors
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=positive_int, default=10)
-    parser.add_argument("--envs", default=",".join(TABLE1_ENVS))
+    # the paper's four, and the envs shipped beyond the paper
+    parser.add_argument("--envs", default=",".join((*TABLE1_ENVS, "hopper")))
     args = parser.parse_args()
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as out:

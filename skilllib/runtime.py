@@ -25,6 +25,7 @@ _F32 = np.dtype(np.float32)
 # product with these weights is finite exactly when every entry is (inf stays inf, NaN NaN)
 _TINY = np.float32(2.0 ** -126)
 _LATENT_CACHE = 256  # latents made by SkillSet.latent whose checked rows are kept
+_SMALL_Z = 64  # entries up to which a latent is checked in Python floats (a few µs)
 
 
 def session_options(intra_op_threads: int = 1, inter_op_threads: int = 1) -> ort.SessionOptions:
@@ -129,7 +130,8 @@ class SkillSet:
     # is, finiteness is one dot product with tiny weights (see _TINY), and a latent made by
     # :meth:`latent` (read-only, owned by this set) is checked once and its rows reused.
 
-    def _float_batch(self, value: Any, name: str, width: int) -> tuple[np.ndarray, bool]:
+    def _float_batch(self, value: Any, name: str, width: int, check_finite: bool = True
+                     ) -> tuple[np.ndarray, bool]:
         array = value
         if not (type(array) is np.ndarray and array.dtype == _F32
                 and array.flags.c_contiguous):
@@ -151,6 +153,8 @@ class SkillSet:
             raise InvalidInputError(
                 f"{self.label}: input {name} must have {width} columns, got shape {shape}"
             )
+        if not check_finite:  # the caller checks it (a small latent, with its simplex test)
+            return array, single
         flat = array.ravel()
         weights = self._tiny.get(flat.size)
         if weights is None:
@@ -168,24 +172,47 @@ class SkillSet:
         cached = self._latent_rows.get((id(z), batch))
         if cached is not None and cached[0] is z and not z.flags.writeable:
             return cached[1]  # made read-only by latent() and still so: its check holds
-        array, _ = self._float_batch(z, "z", self.num_skills)
-        if len(array) == 1 and batch != 1:
-            array = np.repeat(array, batch, axis=0)
-        if len(array) != batch:
+        # a master hands its own small latent every step: checked in Python floats, whose
+        # few operations cost less than numpy's per-call overhead; a large batch in numpy
+        small = np.size(z) <= _SMALL_Z
+        array, _ = self._float_batch(z, "z", self.num_skills, check_finite=not small)
+        if len(array) != batch and len(array) != 1:
             raise InvalidInputError(
                 f"{self.label}: input z has {len(array)} rows but obs has {batch}"
             )
-        if array.min() < -SIMPLEX_ATOL or np.abs(array.sum(1) - 1).max() > SIMPLEX_ATOL:
-            bad = (array < -SIMPLEX_ATOL).any(1) | (np.abs(array.sum(1) - 1) > SIMPLEX_ATOL)
-            row = int(np.flatnonzero(bad)[0])
+        bad = self._off_simplex_small(array) if small else self._off_simplex(array)
+        if bad is not None:
             raise InvalidInputError(
-                f"{self.label}: input z row {row} is off the probability simplex: {array[row]}"
+                f"{self.label}: input z row {bad} is off the probability simplex: {array[bad]}"
             )
+        if len(array) == 1 and batch != 1:
+            array = np.repeat(array, batch, axis=0)
         if id(z) in self._own_latents:
             if len(self._latent_rows) >= _LATENT_CACHE:
                 self._latent_rows.clear()
             self._latent_rows[id(z), batch] = (z, array)
         return array
+
+    def _off_simplex_small(self, array: np.ndarray) -> int | None:
+        """The first row off the simplex, or None; NaN or inf raise (checked here, not by
+        ``_float_batch``: a float32 row's sum is finite exactly when every entry is)."""
+        for row, values in enumerate(array.tolist()):
+            total = sum(values)
+            if not math.isfinite(total):
+                raise InvalidInputError(f"{self.label}: input z contains NaN or inf")
+            if min(values) < -SIMPLEX_ATOL or abs(total - 1.0) > SIMPLEX_ATOL:
+                return row
+        return None
+
+    @staticmethod
+    def _off_simplex(array: np.ndarray) -> int | None:
+        """The first row off the simplex, or None (finiteness already checked; the sums in
+        float64, which finite float32 entries cannot overflow)."""
+        error = np.abs(array.sum(1, dtype=np.float64) - 1.0)
+        if array.min() >= -SIMPLEX_ATOL and error.max() <= SIMPLEX_ATOL:
+            return None
+        bad = (array < -SIMPLEX_ATOL).any(1) | (error > SIMPLEX_ATOL)
+        return int(np.flatnonzero(bad)[0])
 
     # -- running ------------------------------------------------------------------------------
 

@@ -22,7 +22,9 @@ MASTER_FIGURES = ("success_pct", "wilson95_pct", "trials", "per_pair_success_pct
 
 
 def test_every_env_ships_three_seeds_of_both_algorithms():
-    for env in ENVS:
+    shipped = {name.split("/")[0] for name, _ in SKILLS}
+    assert set(ENVS) <= shipped  # every preset, and envs beyond them (hopper)
+    for env in shipped:
         for algorithm in ("lts", "diayn"):
             seeds = sorted(LIB.manifest(f"{env}/{algorithm}", v)["training"]["seed"]
                            for v in LIB.versions(f"{env}/{algorithm}"))
@@ -50,11 +52,13 @@ def test_every_shipped_skill_version_was_trained_by_its_recipe_as_it_stands(name
     from skilllib.train.recipes import config_from_recipe, recipe
 
     manifest = LIB.manifest(name, version)
-    env, algorithm = name.split("/")
+    algorithm = name.split("/")[1]
     trained = SkillConfig.from_dict(manifest["training"]["config"])
-    assert trained == config_from_recipe(env, algorithm, seed=trained.seed,
+    # the recipe's key is the env as the run named it: a preset key or a gymnasium id
+    assert trained == config_from_recipe(trained.env, algorithm, seed=trained.seed,
                                          tensorboard=trained.tensorboard)
-    found = recipe(env, algorithm)
+    assert trained.env_spec.key == name.split("/")[0]
+    found = recipe(trained.env, algorithm)
     assert (manifest["recipe"]["why"], manifest["recipe"]["prior"]) == (found.why, found.prior)
 
 

@@ -215,6 +215,29 @@ def test_bad_runtime_inputs(library, obs, z, match):
     assert "pendulum/lts@1" in str(info.value)
 
 
+@pytest.mark.parametrize("batch", [1, 2, 16, 17, 300])  # a small z (<= 64 entries) and larger
+def test_the_callers_own_latent_is_checked_on_every_path(library, batch):
+    """Small latents are checked in Python floats, larger ones in numpy: both refuse the same
+    rows, in the same words, and both pass the same valid latents."""
+    lib, _ = library
+    skills = lib.load("pendulum/lts", 1)
+    obs = np.zeros((batch, 3), np.float32)
+    z = np.tile(np.array([0.3, 0.7, 0.0, 0.0], np.float32), (batch, 1))
+    assert skills.act(obs, z).shape == (batch, 1)
+    assert np.array_equal(skills.act(obs, z), skills.act(obs, z.astype(np.float64)))
+    for value, match in ((np.nan, "z contains NaN or inf"), (np.inf, "z contains NaN or inf"),
+                         (-np.inf, "z contains NaN or inf"), (0.8, f"z row {batch - 1} is off"),
+                         (-0.1, f"z row {batch - 1} is off")):
+        bad = z.copy()
+        bad[-1, 1] = value
+        with pytest.raises(InvalidInputError, match=match):
+            skills.act(obs, bad)
+    huge = z.copy()
+    huge[-1, :2] = 3e38  # finite entries whose sum overflows float32, not Python's float
+    with pytest.raises(InvalidInputError, match="is off the probability simplex"):
+        skills.act(obs, huge)
+
+
 @pytest.mark.parametrize("batch", [1, 7, 64, 300])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_every_non_finite_entry_is_found_wherever_it_lies(library, batch, bad):
@@ -418,9 +441,17 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
 
 
 def test_error_hierarchy():
-    for cls in (IntegrityError, InvalidInputError, InvalidNameError, LockTimeoutError,
-                ManifestError, ModelFormatError, VersionNotFoundError, ReadOnlyLibraryError):
-        assert issubclass(cls, SkillLibraryError)
+    """Every error skilllib exports derives from SkillLibraryError, and the bad-input ones are
+    ValueErrors too (what the command line maps to exit 2)."""
+    import skilllib
+    import skilllib.errors
+
+    exported = [getattr(skilllib.errors, name) for name in skilllib.errors.__all__]
+    assert len(exported) == 12 and set(skilllib.errors.__all__) <= set(skilllib.__all__)
+    for cls in exported:
+        assert issubclass(cls, SkillLibraryError), cls
+    for cls in (InvalidNameError, InvalidInputError, skilllib.EnvSpecError):
+        assert issubclass(cls, ValueError), cls
 
 
 def test_shipped_library_verifies_and_masters_match_their_skills():
@@ -430,7 +461,7 @@ def test_shipped_library_verifies_and_masters_match_their_skills():
     lib = pretrained()
     names = lib.names()
     envs = sorted({name.split("/")[0] for name in names})
-    assert set(envs) == set(ENVS)
+    assert set(ENVS) <= set(envs)  # every preset, and envs beyond them
     for name in names:
         for version in lib.versions(name):
             assert lib.verify(name, version)["ok"]
