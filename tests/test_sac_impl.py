@@ -170,6 +170,52 @@ def test_auto_falls_back_to_the_reference_with_one_warning(tiny, monkeypatch):
     fast_path._warn_fallback.cache_clear()
 
 
+WITHOUT_KERNELS = """
+import warnings
+import torch
+
+
+class _Missing:  # an op this torch does not have: looking up its overload fails
+    def __getattr__(self, name):
+        raise AttributeError(f"no such op overload {name}")
+
+
+for op in ("threshold_backward", "hardtanh_backward"):
+    setattr(torch.ops.aten, op, _Missing())
+del torch._fused_adam_
+
+from export import export_trainer  # every training module imports without the kernels
+from skilllib import SkillLibrary
+from skilllib.train import SkillConfig, SkillTrainer
+
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    trainer = SkillTrainer(SkillConfig(env="pendulum", total_steps=200, learning_starts=100,
+                                       batch_size=32, n_envs=2, buffer_size=500,
+                                       tensorboard=False))
+    trainer.train()
+fallbacks = [w for w in caught if "fast SAC kernels are unavailable" in str(w.message)]
+export_trainer(trainer, OUT + "/export")
+lib = SkillLibrary(OUT + "/lib")
+skills = lib.load("pendulum/lts", lib.publish(OUT + "/export", "pendulum/lts"))
+print(trainer.sac_impl, len(fallbacks), skills.act(skills.make_env().reset(seed=0)[0],
+                                                   skills.latent(0)).shape)
+"""
+
+
+def test_a_torch_without_the_fast_kernels_trains_exports_and_loads_on_the_reference(tmp_path):
+    """The fallback that holds: with the private kernels gone, every module imports, ``auto``
+    trains on the reference path with one warning, and the export loads."""
+    import subprocess
+    import sys
+
+    code = f"OUT = {str(tmp_path)!r}\n" + WITHOUT_KERNELS
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["reference", "1", "(1,)"]
+
+
 def test_an_unknown_implementation_is_refused(tiny):
     with pytest.raises(ValueError, match="unknown sac_impl 'jax'"):
         tiny(sac_impl="jax")

@@ -60,9 +60,14 @@ def sample_squashed(actor: Actor, obs: torch.Tensor) -> tuple[torch.Tensor, torc
     return action, gaussian - torch.log(1 - action.square() + _SQUASH_EPS).sum(dim=1)
 
 
-# dL/dx of clamp(x, min, max) given dL/dy: zero where x lies outside [min, max] (the mask autograd
-# applies, one kernel instead of two comparisons, an "and" and a product)
-_clamp_backward = torch.ops.aten.hardtanh_backward.default
+def _clamp_backward(grad: torch.Tensor, x: torch.Tensor, low: float, high: float
+                    ) -> torch.Tensor:
+    """dL/dx of clamp(x, low, high) given dL/dy: zero where x lies outside [low, high] (the mask
+    autograd applies, one kernel instead of two comparisons, an "and" and a product). Looked up
+    on the first call, never at import; the lookup rebinds this name to the kernel itself."""
+    global _clamp_backward
+    _clamp_backward = torch.ops.aten.hardtanh_backward.default
+    return _clamp_backward(grad, x, low, high)
 
 
 def actor_layers(actor: Actor) -> tuple[list[BoundLinear], tuple[BoundLinear, BoundLinear]]:

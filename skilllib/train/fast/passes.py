@@ -5,7 +5,7 @@ microseconds of dispatch and an autograd backward node several more, far more th
 arithmetic. The gradients of a Linear-ReLU stack are three matmuls and a mask per layer, so
 writing them out, with the forward's activations kept, halves the work of a gradient step and
 needs no autograd graph. The gradients are returned as lists in the parameters' order, for
-:meth:`skilllib.train.optim.FusedAdamStep.step` (no ``.grad`` assignments). Every function here
+:meth:`skilllib.train.fast.adam.FusedAdamStep.step` (no ``.grad`` assignments). Every function here
 computes exactly the gradient autograd would (tests/test_sac.py and tests/test_objective.py
 compare them against it and against SB3).
 
@@ -27,9 +27,16 @@ from torch import nn
 # a stacked layer with at most this many outputs runs as the transposed product (stacked_forward)
 NARROW = 3
 
-# dL/dx of ReLU given dL/dy and y: the aten kernel autograd itself uses, several times faster
-# here than multiplying by a boolean mask (a comparison and a type promotion)
-_relu_backward = torch.ops.aten.threshold_backward.default
+def _relu_backward(grad: torch.Tensor, output: torch.Tensor, threshold: float) -> torch.Tensor:
+    """dL/dx of ReLU given dL/dy and y: the aten kernel autograd itself uses, several times
+    faster here than multiplying by a boolean mask (a comparison and a type promotion).
+
+    Looked up on the first call, never at import (a torch without it still imports this
+    module, and ``kernels_ok`` falls back): the lookup rebinds this name to the kernel itself.
+    """
+    global _relu_backward
+    _relu_backward = torch.ops.aten.threshold_backward.default
+    return _relu_backward(grad, output, threshold)
 
 __all__ = [
     "BoundLinear",
@@ -139,7 +146,7 @@ def linear_stack_backward(layers: Sequence[BoundLinear], inputs: list[torch.Tens
     ``parameters()`` order. ``rows`` limits the pass to the first rows of the batch the forward
     saw (the rest had no gradient); dL/dx is computed when ``input_grad``. ``out`` may give a
     tensor per parameter to write its gradient into (e.g. views of an optimiser's flat gradient
-    buffer, :attr:`skilllib.train.optim.FusedAdamStep.grads`).
+    buffer, :attr:`skilllib.train.fast.adam.FusedAdamStep.grads`).
     """
     # with ``out`` the gradients land in it (the very list is returned)
     grads = out if out is not None else [None] * (2 * len(layers))
