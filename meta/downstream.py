@@ -46,9 +46,21 @@ DOWNSTREAM_MODES = ("select", "weights", "latent", "latent-flat")
 def make_task(task_id: str, skills):
     """The task ``task_id`` (unwrapped) over the env ``skills`` were trained on, made from their
     manifest's env spec; a library of another env than the task's is a ``ValueError``."""
+    import importlib
+    import inspect
+
     from skilllib.envs import env_spec
 
-    task = gym.make(task_id, env=skills.env_spec.to_json()).unwrapped
+    module, _, bare = task_id.rpartition(":")
+    if module:  # gymnasium's module:Name-vN form: the module registers the task
+        importlib.import_module(module)
+    entry = gym.spec(bare).entry_point
+    cls = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
+    params = inspect.signature(cls).parameters
+    takes_env = "env" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+    # a subclass whose own __init__ does not pass ``env`` on runs its class's env, checked below
+    task = (gym.make(task_id, env=skills.env_spec.to_json()) if takes_env
+            else gym.make(task_id)).unwrapped
     own = type(task).env or getattr(type(task), "env_key", "")
     if own:
         wanted = env_spec(own, check=False).gym_id
