@@ -1,5 +1,5 @@
-"""Skill environments: the record that makes one (:class:`EnvSpec`), the paper's five as named
-presets (§6, App. C, Table 3), simulator state access and the skill-conditioning wrapper.
+"""The record that makes a skill env (:class:`EnvSpec`), the paper's five envs as its named
+presets (§6, App. C, Table 3), and the resolution of any gymnasium id to a checked spec.
 
 An env is a record, not a name (like gymnasium's own ``EnvSpec``): a library's manifest carries
 the :class:`EnvSpec` it was trained on, and everything that makes an env for a library makes it
@@ -20,16 +20,15 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
+from skilllib.envs.state import is_mujoco
 from skilllib.errors import EnvSpecError
-from skilllib.latents import check_latent, sample_latent, validate_mixes
 
-__all__ = ["ENVS", "EnvInfo", "EnvSpec", "SkillObservationWrapper", "env_info", "env_spec",
-           "get_sim_state", "make_env", "set_sim_state"]
+__all__ = ["ENVS", "EnvInfo", "EnvSpec", "env_info", "env_key", "env_spec", "make_env",
+           "probe_spaces"]
 
 DEFAULT_HORIZON = 250  # paper Table 2, max_episodes
-ASSETS = Path(__file__).resolve().parent / "assets"
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
 _ID = re.compile(r"^(?:(?P<module>[A-Za-z_][\w.]*):)?(?P<name>[\w./-]+?)(?:-v(?P<version>\d+))?$")
 
 
@@ -258,7 +257,7 @@ def probe_spaces(spec: EnvSpec) -> tuple[gym.Space, gym.Space, bool]:
     if token not in _PROBED:
         env = spec.make()
         try:
-            _PROBED[token] = (env.observation_space, env.action_space, _is_mujoco(env))
+            _PROBED[token] = (env.observation_space, env.action_space, is_mujoco(env))
         finally:
             env.close()
     return _PROBED[token]
@@ -342,112 +341,3 @@ def make_env(env: str | EnvSpec, max_episode_steps: int | None = None, **kwargs:
     return spec.make(max_episode_steps, **kwargs)
 
 
-def _is_mujoco(env: gym.Env) -> bool:
-    return hasattr(env.unwrapped, "data") and hasattr(env.unwrapped, "set_state")
-
-
-def env_versions(env: gym.Env) -> dict[str, str | None]:
-    """The versions an env's dynamics depend on: gymnasium's, and the simulator's for a MuJoCo
-    env (``mujoco: None`` for any other)."""
-    from skilllib.provenance import package_version
-
-    return {"gymnasium": gym.__version__,
-            "mujoco": package_version("mujoco") if _is_mujoco(env) else None}
-
-
-def get_sim_state(env: gym.Env) -> np.ndarray:
-    """The simulator state of ``env`` as one vector: MuJoCo's (qpos, qvel), or the
-    classic-control env's ``state`` in its own dtype (MountainCarContinuous steps a float32
-    state). With :func:`set_sim_state` it restores the env exactly."""
-    inner = env.unwrapped
-    if _is_mujoco(env):
-        return np.concatenate([inner.data.qpos, inner.data.qvel]).astype(np.float64)
-    if getattr(inner, "state", None) is None:
-        raise TypeError(f"{inner!r} exposes no simulator state (not MuJoCo, no .state)")
-    state = np.array(inner.state).reshape(-1)
-    return state if np.issubdtype(state.dtype, np.floating) else state.astype(np.float64)
-
-
-def set_sim_state(env: gym.Env, state: np.ndarray) -> np.ndarray:
-    """Put a reset ``env`` in ``state`` (from :func:`get_sim_state`); returns its observation.
-
-    The episode's step counter is not changed: call it right after ``reset``.
-    """
-    inner = env.unwrapped
-    state = np.array(state).reshape(-1)
-    if _is_mujoco(env):
-        nq, nv = inner.model.nq, inner.model.nv
-        if state.shape != (nq + nv,):
-            raise ValueError(f"a {type(inner).__name__} state has {nq + nv} entries, got "
-                             f"{state.shape}")
-        inner.set_state(state[:nq], state[nq:])
-        return inner._get_obs()
-    current = get_sim_state(env)
-    if state.shape != current.shape:
-        raise ValueError(f"a {type(inner).__name__} state has {current.size} entries, got "
-                         f"{state.shape}")
-    inner.state = state
-    if hasattr(inner, "steps_beyond_terminated"):  # CartPole: the pole is up again
-        inner.steps_beyond_terminated = None
-    if hasattr(inner, "_get_obs"):  # Pendulum observes (cos, sin, velocity) of its state
-        return inner._get_obs()
-    return np.array(state, dtype=env.observation_space.dtype)
-
-
-class SkillObservationWrapper(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """Appends the skill latent ``z`` to every observation: ``concat(obs, z)``.
-
-    At each ``reset`` a new latent is drawn from ``p_z`` (see
-    :func:`skilllib.latents.sample_latent`), unless one was fixed with :meth:`set_latent`. The
-    latent's random stream is seeded by ``reset(seed=...)`` so the same seed gives the same
-    latents.
-    """
-
-    def __init__(
-        self,
-        env: gym.Env,
-        n_skills: int,
-        p_transition: float = 0.0,
-        mixes: Sequence[float] = (0.25, 0.5, 0.75),
-    ):
-        if not isinstance(env.observation_space, gym.spaces.Box) or len(
-            env.observation_space.shape
-        ) != 1:
-            raise TypeError(
-                f"SkillObservationWrapper needs a flat Box observation space, "
-                f"got {env.observation_space}"
-            )
-        gym.utils.RecordConstructorArgs.__init__(
-            self, n_skills=n_skills, p_transition=p_transition, mixes=tuple(mixes)
-        )
-        gym.ObservationWrapper.__init__(self, env)
-        self.n_skills = int(n_skills)
-        self.p_transition = float(p_transition)
-        self.mixes = validate_mixes(mixes)
-        space = env.observation_space
-        low = np.concatenate([space.low, np.zeros(self.n_skills)]).astype(np.float32)
-        high = np.concatenate([space.high, np.ones(self.n_skills)]).astype(np.float32)
-        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
-        self._rng = np.random.default_rng()
-        self._fixed: np.ndarray | None = None
-        self.latent = sample_latent(self._rng, self.n_skills, self.p_transition, self.mixes)
-
-    def set_latent(self, z: np.ndarray | None) -> None:
-        """Fix the latent used from the next reset on; ``None`` returns to sampling."""
-        if z is not None:
-            z = np.asarray(z, dtype=np.float32)
-            check_latent(z, self.n_skills)
-        self._fixed = z
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if seed is not None:
-            # a stream of its own, so the latents do not shift the env's own randomness
-            self._rng = np.random.default_rng([int(seed), 0x5C1])
-        if self._fixed is not None:
-            self.latent = self._fixed.copy()
-        else:
-            self.latent = sample_latent(self._rng, self.n_skills, self.p_transition, self.mixes)
-        return super().reset(seed=seed, options=options)
-
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.asarray(observation, dtype=np.float32), self.latent])
