@@ -42,7 +42,7 @@ def test_runtime_imports_no_training_cli_or_consumers():
                 "onnx", "stable_baselines3"))}
             # publish and verify check ONNX files, importing onnx inside them; the seeding
             # helper seeds torch where it is installed
-            allowed = {"skilllib.store.library": {"onnx"}, "skilllib.store.checks": {"onnx"},
+            allowed = {"skilllib.store.publish": {"onnx"}, "skilllib.store.checks": {"onnx"},
                        "skilllib.seeding": {"torch"}}
             bad -= allowed.get(module, set())
             assert not bad, f"{module} imports {sorted(bad)}"

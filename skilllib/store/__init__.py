@@ -1,5 +1,6 @@
 """The skill library on disk: names and files (:mod:`.checks`), the manifest schema
-(:mod:`.manifests`) and the versioned store itself (:class:`SkillLibrary`, :mod:`.library`)."""
+(:mod:`.manifests`), publishing's lock and staging (:mod:`.publish`) and the versioned store
+itself (:class:`SkillLibrary`, :mod:`.library`)."""
 
 from __future__ import annotations
 

@@ -15,16 +15,12 @@ version present, so a crash between the rename and the alias update loses nothin
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import re
 import shutil
-import time
 import uuid
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
-from datetime import datetime, timezone
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +28,6 @@ from skilllib.errors import (
     IntegrityError,
     InvalidNameError,
     LibraryNotFoundError,
-    LockTimeoutError,
     ManifestError,
     ModelFormatError,
     ReadOnlyLibraryError,
@@ -48,17 +43,16 @@ from skilllib.store.checks import (
     replace_atomically,
     sha256,
     validate_name,
-    write_synced,
 )
 from skilllib.store.manifests import (
     MANIFEST,
     MODEL_FILES,
-    SCHEMA_VERSION,
     check_manifest,
     migrate,
     read_json,
     warn_on_other_simulator,
 )
+from skilllib.store.publish import exclusive_lock, stage_version
 
 __all__ = ["SkillLibrary"]
 
@@ -261,28 +255,8 @@ class SkillLibrary:
         if self.read_only:
             raise ReadOnlyLibraryError(f"{self} is read-only")
 
-    @contextmanager
-    def _locked(self) -> Iterator[None]:
-        self.root.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-        deadline = time.monotonic() + self.lock_timeout
-        try:
-            while True:
-                try:
-                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                    break
-                except BlockingIOError:
-                    if time.monotonic() >= deadline:
-                        raise LockTimeoutError(
-                            f"could not lock {self.root / LOCK} within {self.lock_timeout:g} s"
-                        ) from None
-                    time.sleep(0.005)
-            try:
-                yield
-            finally:
-                fcntl.flock(fd, fcntl.LOCK_UN)
-        finally:
-            os.close(fd)
+    def _locked(self):
+        return exclusive_lock(self.root / LOCK, self.lock_timeout)
 
     def _next_version(self, name: str) -> int:
         last = self.root / name / LAST_VERSION
@@ -367,7 +341,7 @@ class SkillLibrary:
             work = staging / uuid.uuid4().hex
             work.mkdir(parents=True)
             try:
-                self._stage(work, name, number, fields, blobs)
+                stage_version(work, name, number, fields, blobs)
             except BaseException:
                 shutil.rmtree(staging, ignore_errors=True)
                 raise
@@ -379,42 +353,6 @@ class SkillLibrary:
             self._write_aliases(name, {**self.aliases(name), **dict.fromkeys(aliases, number)})
             shutil.rmtree(staging, ignore_errors=True)
         return number
-
-    def _stage(self, work: Path, name: str, number: int, fields: dict,
-               blobs: dict[str, bytes]) -> dict:
-        """Write one complete, fsynced version folder into ``work``; returns its manifest."""
-        import onnx
-
-        meta = {"library": name, "version": number, "N": fields.get("N"),
-                "K": fields.get("K"), "algorithm": fields.get("algorithm"),
-                "kind": fields.get("kind", "skills")}
-        files = {}
-        for filename, data in blobs.items():
-            model = onnx.load_model_from_string(data)
-            del model.metadata_props[:]
-            for key, value in meta.items():
-                model.metadata_props.add(key=key, value=str(value))
-            data = model.SerializeToString()
-            write_synced(work / filename, data)
-            files[filename] = {"sha256": sha256(data), "size": len(data)}
-        manifest = {
-            **fields,
-            "schema_version": SCHEMA_VERSION,
-            "name": name,
-            "version": number,
-            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "files": files,
-        }
-        check_manifest(manifest, f"{name}@{number}", name, number)
-        # validate the whole version as a loader will, before it becomes visible
-        written = [(work / f).read_bytes() for f in MODEL_FILES[manifest["kind"]]]
-        if manifest["kind"] == "skills":
-            SkillSet(manifest, *written)
-        else:
-            check_meta_io(manifest, written[0])
-        write_synced(work / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True).encode())
-        fsync_dir(work)
-        return manifest
 
     def _check_alias(self, alias: str) -> str:
         if not isinstance(alias, str) or not _ALIAS.match(alias) or alias == "latest":
