@@ -303,7 +303,10 @@ def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
 def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):
     from skilllib.cli import main
 
-    for args, needle in ((["--tasks", "Acrobot"], "unknown task 'Acrobot'"),
+    for args, needle in ((["--tasks", "NoSuchTask-v3"], "unknown task 'NoSuchTask-v3'"),
+                         (["--tasks", "Acrobot-v1"],  # an env gymnasium makes, but no task
+                          "'Acrobot-v1' is a AcrobotEnv, not a skilllib.downstream.SwitchingTask"),
+                         (["--tasks", "gone_module_xyz:MyTask-v0"], "gone_module_xyz"),
                          (["--methods", "sac,ppo"], "unknown 'ppo'")):
         assert main(["downstream", *args, "--out", str(tmp_path / "r")]) == 2
         assert needle in capsys.readouterr().err

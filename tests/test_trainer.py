@@ -173,8 +173,12 @@ def test_bad_new_config_fields(tiny, field, value, needle):
 
 
 def test_disc_dims_outside_the_observation_are_refused(tiny):
-    with pytest.raises(ValueError, match="do not fit obs_dim=3"):
-        SkillTrainer(tiny(env="pendulum", disc_dims=(0, 5)))
+    from skilllib import EnvSpecError
+
+    # refused by the config itself, before any trainer or folder exists
+    with pytest.raises(EnvSpecError, match=r"discriminator dims \[0, 5\] must be distinct "
+                                           r"observation dims in \[0, 2\]"):
+        tiny(env="pendulum", disc_dims=(0, 5))
 
 
 def _resumes_exactly_and_changes_training(tiny, tmp_path, **option) -> SkillTrainer:
