@@ -268,7 +268,7 @@ class SkillConfig:
     def default_width(self) -> int:
         """The width for 0 (paper Table 2's two sizes, chosen by the env's spaces, not its
         name): 32 where observation and action together have at most 8 dims (classic
-        control), 64 above (MuJoCo)."""
+        control), 64 above (HalfCheetah, Hopper)."""
         return default_width(*probe_spaces(self.env_spec)[:2])
 
     @property
@@ -307,7 +307,7 @@ class SkillConfig:
 
 def default_width(observation_space, action_space) -> int:
     """Paper Table 2's hidden width for these spaces: 32 where observation and action have at
-    most 8 dims together (every classic-control env), 64 above (every MuJoCo env)."""
+    most 8 dims together (every classic-control env), 64 above (HalfCheetah, Hopper, Ant)."""
     obs = int(np.prod(observation_space.shape))
     act = 1 if action_space.shape in ((), None) else int(np.prod(action_space.shape))
     return 32 if obs + act <= 8 else 64
