@@ -76,7 +76,7 @@ def user_library_root() -> Path:
 
 def writable_library(root: Path | None):
     """The library a writing command publishes into: ``root``, else
-    :func:`user_library_root` (made where missing)."""
+    :func:`user_library_root` (its folder made by the first publish)."""
     from skilllib.store import SkillLibrary
 
     return SkillLibrary(user_library_root() if root is None else root)
