@@ -80,6 +80,9 @@ def test_a_gymnasium_id_resolves_to_a_spec_with_stated_defaults(user_module):
     # a preset is a named spec, nothing more
     assert env_spec("pendulum") is ENVS["pendulum"]
     assert EnvSpec.from_json(spec.to_json()) == spec
+    # a spec given whole keeps its own features (the whole-observation default is an id's)
+    own = EnvSpec("mine", "user_drift:Drift-v0", (1,))
+    assert env_spec(own).feature_dims == (1,)
 
 
 @pytest.mark.parametrize("env, extra, message", [

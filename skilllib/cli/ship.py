@@ -72,7 +72,7 @@ def ship(args: argparse.Namespace) -> int:
     """Run ``ship``; returns the exit code."""
     from skilllib.store import validate_name
     from skilllib.train.parallel import train_seeds
-    from skilllib.train.recipes import config_from_recipe, find_recipe
+    from skilllib.train.recipes import ENV_OPTIONS, config_from_recipe, find_recipe
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
@@ -80,8 +80,7 @@ def ship(args: argparse.Namespace) -> int:
     for key in ("env", "algorithm", "seed"):
         if key in overrides:
             raise UsageError(f"--set {key}=... is not allowed here; use --env, --algo, --seeds")
-    env_options = {k: v for k, v in overrides.items()
-                   if k in ("env_kwargs", "features", "disc_dims", "horizon")}
+    env_options = {k: v for k, v in overrides.items() if k in ENV_OPTIONS}
     found, default = find_recipe(args.env, args.algo, **env_options)
     overrides = {"tensorboard": False, **overrides}
     configs = [config_from_recipe(args.env, args.algo, seed=s, **overrides) for s in args.seeds]

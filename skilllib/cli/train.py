@@ -141,15 +141,13 @@ def config_for(given: dict, use_recipe: bool) -> tuple[SkillConfig, dict | None]
     command line gave."""
     if not use_recipe:
         return SkillConfig(**given), None
-    from skilllib.train.recipes import config_from_recipe, find_recipe
+    from skilllib.train.recipes import ENV_OPTIONS, config_from_recipe, find_recipe
 
     env = given.get("env", SkillConfig.env)
     algorithm = given.get("algorithm", SkillConfig.algorithm)
     rest = {k: v for k, v in given.items() if k not in ("env", "algorithm")}
     config = config_from_recipe(env, algorithm, **rest)
-    found, _ = find_recipe(env, algorithm, **{k: v for k, v in rest.items()
-                                               if k in ("env_kwargs", "features", "disc_dims",
-                                                        "horizon")})
+    found, _ = find_recipe(env, algorithm, **{k: v for k, v in rest.items() if k in ENV_OPTIONS})
     typed = config.to_dict()  # the overrides as the config holds them (3 for "3.0")
     return config, found.record(f"{config.env_spec.key}/{algorithm}",
                                 {k: typed[k] for k in rest if k != "seed"})

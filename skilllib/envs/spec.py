@@ -281,6 +281,7 @@ def env_spec(
     import, a feature or discriminator dim out of range, a space other than a flat Box
     observation and a Box or Discrete action) with an :class:`EnvSpecError` naming it.
     """
+    whole_observation = False  # a bare gymnasium id's stated default, set once its size is known
     if isinstance(env, EnvSpec):
         spec = env
     elif not isinstance(env, str) or not env.strip():
@@ -297,6 +298,7 @@ def env_spec(
             raise EnvSpecError(f"unknown env {gym_id!r}: neither a preset ({', '.join(ENVS)}) "
                                f"nor an id gymnasium knows ({err})") from None
         features = features or disc_dims
+        whole_observation = not features
     changes: dict[str, Any] = {}
     if kwargs:
         changes["kwargs"] = {**spec.kwargs, **kwargs}
@@ -321,7 +323,7 @@ def env_spec(
         raise EnvSpecError(f"env {spec.gym_id!r}: the skill trainers take a flat Box or a "
                            f"Discrete action space, got {act_space}")
     obs_dim = int(obs_space.shape[0])
-    if spec.key not in ENVS and not features:  # the whole observation, the stated default
+    if whole_observation:
         spec = spec.replace(feature_dims=tuple(range(obs_dim)), feature_names=())
     for what, dims in (("discriminator", spec.disc_dims or ()), ("feature", spec.feature_dims)):
         bad = [d for d in dims if not 0 <= d < obs_dim]

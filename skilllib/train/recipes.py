@@ -20,7 +20,7 @@ from typing import Any
 
 from skilllib.train.config import ALGORITHMS, SkillConfig
 
-__all__ = ["RECIPES", "RECIPE_FILE", "Recipe", "config_from_recipe", "default_recipe", "find_recipe", "recipe"]
+__all__ = ["ENV_OPTIONS", "RECIPES", "RECIPE_FILE", "Recipe", "config_from_recipe", "default_recipe", "find_recipe", "recipe"]
 
 # every shipped library: 8 envs collecting in lockstep, 2 gradient steps per vector step
 _COMMON = {"n_envs": 8, "gradient_steps": 2}
@@ -181,14 +181,15 @@ def find_recipe(env: str, algorithm: str, **env_options: Any) -> tuple[Recipe, b
 
 
 RECIPE_FILE = "recipe.json"  # a run folder's recipe record (Recipe.record)
-_ENV_OPTIONS = ("env_kwargs", "features", "disc_dims", "horizon")
+#: the config fields that shape the env whose spaces a default recipe reads
+ENV_OPTIONS = ("env_kwargs", "features", "disc_dims", "horizon")
 
 
 def config_from_recipe(env: str, algorithm: str, **overrides: Any) -> SkillConfig:
     """A SkillConfig from the recipe of ``(env, algorithm)`` (:func:`find_recipe`: the default
     from the env's spaces where it has none) with ``overrides`` on top."""
     found, _ = find_recipe(env, algorithm,
-                           **{k: v for k, v in overrides.items() if k in _ENV_OPTIONS})
+                           **{k: v for k, v in overrides.items() if k in ENV_OPTIONS})
     known = {f.name for f in fields(SkillConfig)}
     settings = {**found.settings, **found.extra}
     unknown = sorted(set(settings) - known)
