@@ -6,7 +6,7 @@
 Each (version, variant) trains a master as ``skilllib meta ship`` does (path mode for LTS,
 weights for DIAYN, ``--steps`` decisions, seed 0) and judges it under the Table 1 protocol on
 the held-out trials with the smooth controller beside it (``evaluation.master_quality``).
-Variants: the recipes of ``meta ship --recipe`` (``skilllib.cli.meta.MASTER_RECIPES``):
+Variants: the recipes of ``meta ship --recipe`` (``export.ship.MASTER_RECIPES``):
 ``plain`` (PPO from scratch, its last policy), ``residual`` (a correction to the smooth
 choice, ``meta.residual``, the best evaluation kept), ``smooth`` (the smooth controller
 exported as a master, untrained) and ``select`` (all three, the one judged best on validation
@@ -29,11 +29,10 @@ VARIANTS = ("plain", "residual", "smooth", "select")
 
 
 def _one(job: dict) -> dict:
-    from skilllib.cli.meta import train_and_measure_master
+    from export.ship import master_job
 
-    done = train_and_measure_master(job["library"], [job["name"], job["version"]], job["algo"],
-                                    job["steps"], job["seed"], job["trials"], job["out"],
-                                    recipe=job["variant"])
+    done = master_job([job["name"], job["version"]], job["algo"], job["steps"], job["seed"],
+                      job["trials"], job["variant"], job["library"], job["out"])
     fields = json.loads((Path(job["out"]) / "export.json").read_text())
     f = done["figures"]
     return {"skills": f"{job['name']}@{job['version']}", "variant": job["variant"],
@@ -57,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=positive_int, default=2)
     p.add_argument("--library", type=Path, default=PRETRAINED_ROOT)
     args = p.parse_args(argv)
-    from evaluation.executors import run_chunks
+    from skilllib.parallel import run_chunks
 
     lib = existing_library(args.library, read_only=True)
     name = f"{args.env}/{args.algo}"

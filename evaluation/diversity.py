@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from skilllib.errors import InvalidInputError
 from skilllib.latents import path
 from skilllib.rollout import rollout_latents
 
@@ -19,7 +20,7 @@ def diversity(feature_values: Sequence[np.ndarray]) -> dict[str, float]:
     ``feature_values[i]`` is (n_i, F): the feature values visited by primitive i.
     """
     if len(feature_values) < 2:
-        raise ValueError("diversity needs at least two skills")
+        raise InvalidInputError("diversity needs at least two skills")
     means = np.stack([np.asarray(v, np.float64).mean(axis=0) for v in feature_values])
     variances = np.stack([np.asarray(v, np.float64).var(axis=0) for v in feature_values])
     return {
@@ -53,9 +54,9 @@ def transition_curve(skills, i: int, j: int, K: int = 10, episodes: int = 2, see
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     """The Wilson score interval of a binomial proportion (95% by default)."""
     if n <= 0:
-        raise ValueError(f"n must be > 0, got {n}")
+        raise InvalidInputError(f"n must be > 0, got {n}")
     if not 0 <= successes <= n:
-        raise ValueError(f"successes={successes} must lie in 0..n={n}")
+        raise InvalidInputError(f"successes={successes} must lie in 0..n={n}")
     p = successes / n
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds",
-           "sac_past_budget", "short_name", "write_downstream_report"]
+           "read_job_rows", "sac_past_budget", "short_name", "write_downstream_report"]
 
 SUCCESS_BAR = 0.8
 COVERED = 0.5  # a target is covered when some primitive alone succeeds on this share of them
@@ -308,3 +308,32 @@ def write_downstream_report(report: dict, out_dir: str | Path) -> Path:
     draw_figures(report, out)
     (out / "report.md").write_text(markdown(report))
     return out / "report.md"
+
+
+def read_job_rows(path: str | Path, wanted) -> list[dict[str, Any]]:
+    """The per-seed results of an earlier report.json, as job results, for the (task, method)
+    pairs ``wanted(task, method)`` accepts (the report keeps the return at the budget only)."""
+    from skilllib.errors import InvalidInputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInputError(f"{str(path)!r}: no such report.json")
+    try:
+        tasks = json.loads(path.read_text())["tasks"]
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise InvalidInputError(f"{str(path)!r}: not a downstream report.json") from None
+    rows = []
+    for task_id, task in tasks.items():
+        for method, m in task["methods"].items():
+            if not wanted(task_id, method):
+                continue
+            for s, seed in enumerate(m["seeds"]):
+                rows.append({
+                    "task": task_id, "method": method, "seed": seed,
+                    "budget_steps": m["budget_steps"], "pretrain_steps": m["pretrain_steps"],
+                    "skills": m["skills"][s], "trained_steps": m["trained_steps"][s],
+                    "wall_seconds": m["wall_seconds"][s],
+                    "curve": [{"steps": st, "success": row[s],
+                               "return": m["return"][s] if st == m["budget_steps"] else None}
+                              for st, row in zip(m["curve"]["steps"], m["curve"]["success"])]})
+    return rows

@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 
 from evaluation.diversity import diversity, transition_curve, wilson_interval
-from evaluation.executors import run_chunks
 from evaluation.judge import JUDGE_PROTOCOL, NO_SKILL, TooFewReferences, make_judge
 from evaluation.paper import PAPER_TABLE1
 from evaluation.transition import (
@@ -24,8 +23,10 @@ from evaluation.transition import (
     TrialConfig,
     make_chunks,
     reference_segments,
-    run_trial_chunk,
+    trial_jobs,
 )
+from skilllib.errors import InvalidInputError
+from skilllib.parallel import Executor, run_jobs
 from skilllib.quality import transition_quality
 from skilllib.store import SkillLibrary
 
@@ -41,11 +42,11 @@ def _check_sets(sets: list) -> None:
     first, *rest = sets
     for other in rest:
         if other.num_skills != first.num_skills:
-            raise ValueError(f"skill set {first.label} has N={first.num_skills} but its "
+            raise InvalidInputError(f"skill set {first.label} has N={first.num_skills} but its "
                              f"baseline {other.label} has N={other.num_skills}")
         mine, theirs = first.env_spec, other.env_spec
         if (mine.key, mine.gym_id) != (theirs.key, theirs.gym_id):
-            raise ValueError(f"skill set {first.label} is for {mine.key} ({mine.gym_id}) but "
+            raise InvalidInputError(f"skill set {first.label} is for {mine.key} ({mine.gym_id}) but "
                              f"{other.label} is for {theirs.key} ({theirs.gym_id})")
 
 
@@ -167,7 +168,7 @@ def _versions(lib: SkillLibrary, name: str, version) -> list[int]:
     if version == "all":
         versions = lib.versions(name)
         if not versions:
-            raise ValueError(f"library {lib.root} has no versions of {name!r}")
+            raise InvalidInputError(f"library {lib.root} has no versions of {name!r}")
         return versions
     return [lib.resolve(name, version)]
 
@@ -189,7 +190,7 @@ def evaluate(
     skills: dict[str, tuple[str, int | str | None]],
     masters: dict[str, tuple[str, int | str | None] | None] | None = None,
     config: TrialConfig | None = None,
-    executor: str = "process",
+    executor: Executor | str = "process",
     workers: int | None = None,
     address: str | None = None,
     curve_pairs: int | None = None,
@@ -203,8 +204,11 @@ def evaluate(
     is the latest entry of the master name trained on that version (or the version given, for a
     single skill version). ``judge`` is ``inductive`` (the protocol) or ``transductive``; the
     other judge's cells are kept as ``ablation_cells``. ``progress`` labels a progress bar over
-    the trial chunks (None: no bar).
+    the trial chunks (None: no bar). ``executor`` runs the trial jobs (a kind with ``workers``
+    and a Ray ``address``, or an :class:`~skilllib.parallel.Executor`).
     """
+    if not isinstance(executor, Executor):
+        executor = Executor(executor, workers, address)
     config = config or TrialConfig()
     lib = SkillLibrary(library_root, read_only=True)
     versions = {alg: _versions(lib, name, version) for alg, (name, version) in skills.items()}
@@ -223,9 +227,7 @@ def evaluate(
                 meta = None if number is None else (ref[0], number)
             master_refs[_library_label(s)] = meta
             chunks += make_chunks(library_root, (s.name, s.version), alg, meta, n, config)
-    records = [r for chunk in run_chunks(run_trial_chunk, chunks, executor, workers, address,
-                                         progress)
-               for r in chunk]
+    records = [r for chunk in run_jobs(trial_jobs(chunks), executor, progress) for r in chunk]
     references, div, curves, shares, tsne = {}, {}, {}, {}, {}
     rng = np.random.default_rng(config.seed)
     pairs = list(combinations(range(n), 2))[: curve_pairs or None]
@@ -253,7 +255,7 @@ def evaluate(
         "env": env,
         "config": asdict(config),
         "judge": judge,
-        "executor": executor,
+        "executor": executor.kind,
         "libraries": {alg: {"name": seeds[0].name, "version": seeds[0].version,
                             "versions": [s.version for s in seeds],
                             "algorithm": seeds[0].manifest["algorithm"],

@@ -35,6 +35,8 @@ import numpy as np
 from sklearn.cluster import SpectralClustering
 from sklearn.neighbors import NearestNeighbors
 
+from skilllib.errors import InvalidInputError
+
 __all__ = ["JUDGES", "JUDGE_PROTOCOL", "NO_SKILL", "SpectralJudge", "TooFewReferences",
            "TransductiveJudge", "make_judge"]
 
@@ -56,9 +58,9 @@ def _check_references(x: np.ndarray, y: np.ndarray, n_clusters: int, n_skills: i
         raise TooFewReferences(f"the judge needs more than {n_clusters} references (one per "
                                f"cluster), got {len(x)}")
     if x.ndim != 2 or y.shape != (len(x),):
-        raise ValueError(f"references must be (n, d) with labels (n,), got {x.shape}, {y.shape}")
+        raise InvalidInputError(f"references must be (n, d) with labels (n,), got {x.shape}, {y.shape}")
     if y.min() < 0 or y.max() >= n_skills:
-        raise ValueError(f"reference labels must lie in 0..{n_skills - 1}")
+        raise InvalidInputError(f"reference labels must lie in 0..{n_skills - 1}")
 
 
 class _ClusteredReferences:
@@ -67,9 +69,9 @@ class _ClusteredReferences:
     def __init__(self, n_skills: int, n_other: int = 1, random_state: int = 0,
                  n_neighbors: int = 20, min_reference_share: float = 0.1):
         if n_skills < 2:
-            raise ValueError(f"n_skills must be >= 2, got {n_skills}")
+            raise InvalidInputError(f"n_skills must be >= 2, got {n_skills}")
         if n_other < 0 or n_neighbors < 1 or not 0 < min_reference_share <= 1:
-            raise ValueError(f"bad judge settings: n_other={n_other}, n_neighbors={n_neighbors}, "
+            raise InvalidInputError(f"bad judge settings: n_other={n_other}, n_neighbors={n_neighbors}, "
                              f"min_reference_share={min_reference_share}")
         self.n_skills, self.n_other = int(n_skills), int(n_other)
         self.random_state, self.n_neighbors = int(random_state), int(n_neighbors)
@@ -152,7 +154,7 @@ class SpectralJudge(_ClusteredReferences):
                  vote_share: float = 0.8, outlier_quantile: float = 0.99):
         super().__init__(n_skills, n_other, random_state, n_neighbors, min_reference_share)
         if not 0.5 < vote_share <= 1 or not 0 < outlier_quantile <= 1:
-            raise ValueError(f"bad judge settings: vote_share={vote_share} must lie in (0.5, 1], "
+            raise InvalidInputError(f"bad judge settings: vote_share={vote_share} must lie in (0.5, 1], "
                              f"outlier_quantile={outlier_quantile} in (0, 1]")
         self.vote_share, self.outlier_quantile = float(vote_share), float(outlier_quantile)
 
@@ -223,5 +225,5 @@ JUDGES = {"inductive": SpectralJudge, "transductive": TransductiveJudge}
 def make_judge(kind: str, n_skills: int, random_state: int = 0, **settings):
     """A judge by name: ``inductive`` (default protocol) or ``transductive`` (ablation)."""
     if kind not in JUDGES:
-        raise ValueError(f"unknown judge {kind!r}; known: {', '.join(JUDGES)}")
+        raise InvalidInputError(f"unknown judge {kind!r}; known: {', '.join(JUDGES)}")
     return JUDGES[kind](n_skills, random_state=random_state, **settings)

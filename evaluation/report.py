@@ -13,6 +13,7 @@ from typing import Any
 
 from evaluation.paper import PAPER_TABLE1
 from evaluation.plots import draw_all
+from skilllib.errors import InvalidInputError
 
 __all__ = ["load_report", "rejudge", "render", "table1_lines", "write_report"]
 
@@ -144,7 +145,7 @@ def markdown(document: dict[str, Any]) -> str:
 def write_report(envs: dict[str, dict], out_dir: str | Path, notes: list[str] | None = None,
                  extra: dict[str, Any] | None = None) -> Path:
     """Write report.json, report.md and every figure for the env reports into ``out_dir``."""
-    from skilllib.provenance import package_versions
+    from skilllib.store.provenance import package_versions
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -170,9 +171,9 @@ def load_report(path: str | Path) -> dict[str, Any]:
     try:
         document = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"cannot read report {path}: {err}") from None
+        raise InvalidInputError(f"cannot read report {path}: {err}") from None
     if not isinstance(document, dict) or "envs" not in document:
-        raise ValueError(f"{path} is not a skilllib report (no 'envs')")
+        raise InvalidInputError(f"{path} is not a skilllib report (no 'envs')")
     return document
 
 

@@ -6,6 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from skilllib.errors import InvalidInputError
+
 __all__ = ["ending_segment", "segment_features", "windows"]
 
 
@@ -16,10 +18,10 @@ def segment_features(observations: np.ndarray, feature_dims: Sequence[int]) -> n
     """
     obs = np.asarray(observations, dtype=np.float64)
     if obs.ndim < 2:
-        raise ValueError(f"segments must have shape (..., T, obs_dim), got {obs.shape}")
+        raise InvalidInputError(f"segments must have shape (..., T, obs_dim), got {obs.shape}")
     dims = list(feature_dims)
     if not dims or max(dims) >= obs.shape[-1] or min(dims) < -obs.shape[-1]:
-        raise ValueError(f"feature dims {dims} do not fit obs_dim={obs.shape[-1]}")
+        raise InvalidInputError(f"feature dims {dims} do not fit obs_dim={obs.shape[-1]}")
     values = obs[..., dims]
     return np.concatenate([values.mean(axis=-2), values.std(axis=-2)], axis=-1)
 
@@ -30,7 +32,7 @@ def ending_segment(trajectory: np.ndarray, window: int) -> np.ndarray:
     An episode that ended early (a fallen CartPole) is judged on the steps it has.
     """
     if window <= 0:
-        raise ValueError(f"window must be > 0, got {window}")
+        raise InvalidInputError(f"window must be > 0, got {window}")
     return trajectory[..., -window:, :]
 
 
@@ -39,7 +41,7 @@ def windows(trajectory: np.ndarray, window: int, stride: int | None = None,
     """Non-overlapping (or ``stride``-spaced) windows of a trajectory (T, d) -> (W, window, d)."""
     stride = window if stride is None else stride
     if window <= 0 or stride <= 0:
-        raise ValueError(f"window={window} and stride={stride} must be > 0")
+        raise InvalidInputError(f"window={window} and stride={stride} must be > 0")
     T = trajectory.shape[0]
     starts = range(start, T - window + 1, stride)
     return np.stack([trajectory[s : s + window] for s in starts]) if len(starts) else np.zeros(

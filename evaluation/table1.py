@@ -8,8 +8,8 @@ it is judged on. Where an env's masters are missing, the caller's ``train_missin
 budget, seed, work, skills=...)`` trains them into ``<out>/library``: over copies of the skills
 found (``skills=False``), or skills and masters both for a preset with no skills at all, with a
 stated budget (``QUICK_BUDGET`` under ``--quick``, ``FULL_BUDGET`` otherwise), and the report
-says so. Training lives in the command line
-(:mod:`skilllib.cli`), never here: evaluation imports only the runtime.
+says so. Training lives in :func:`export.ship.train_missing`, never here: evaluation imports
+only the runtime and meta.
 """
 
 from __future__ import annotations
@@ -23,14 +23,19 @@ from evaluation.evaluate import evaluate
 from evaluation.report import write_report
 from evaluation.transition import TrialConfig
 from skilllib.envs import ENVS
-from skilllib.errors import VersionNotFoundError
+from skilllib.errors import InvalidInputError, VersionNotFoundError
+from skilllib.parallel import Executor
 from skilllib.store import SkillLibrary, validate_name
 
 __all__ = ["FULL_BUDGET", "QUICK_BUDGET", "TABLE1_ENVS", "table1"]
 
 TABLE1_ENVS = ("mountaincar", "pendulum", "cartpole", "halfcheetah")
-QUICK_BUDGET = {"skill_steps": 4000, "meta_steps": 1024, "trials": 10, "reference_episodes": 20}
-FULL_BUDGET = {"skill_steps": 100_000, "meta_steps": 20_000, "trials": 100,
+#: what ``--train-missing`` trains: skills at ``skill_steps`` env steps (None: the recipe's own
+#: budget), masters of ``meta_steps`` decisions as ``meta ship`` trains them, each judged on
+#: ``master_trials`` held-out trials per pair before it is published
+QUICK_BUDGET = {"skill_steps": 4000, "meta_steps": 1024, "master_trials": 4, "trials": 10,
+                "reference_episodes": 20}
+FULL_BUDGET = {"skill_steps": None, "meta_steps": 20_000, "master_trials": 20, "trials": 100,
                "reference_episodes": 40}
 ENTRIES = {"lts": "{env}/lts", "diayn": "{env}/diayn", "lts_master": "{env}/lts-master",
            "diayn_master": "{env}/diayn-master"}
@@ -41,8 +46,8 @@ def _present(lib: SkillLibrary, env: str, entries=tuple(ENTRIES)) -> bool:
 
 
 def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=None,
-           executor: str = "process", trials: int | None = None, workers: int | None = None,
-           address: str | None = None, seed: int = 0,
+           executor: Executor | str = "process", trials: int | None = None,
+           workers: int | None = None, address: str | None = None, seed: int = 0,
            train_missing: Callable[..., None] | None = None, quiet: bool = False,
            judge: str = "inductive", versions: str = "latest",
            decisions: int | None = None) -> Path:
@@ -53,19 +58,21 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
     ``decisions`` replaces the budget's meta decisions per master that ``train_missing`` trains.
     """
     start = time.perf_counter()
+    if not isinstance(executor, Executor):
+        executor = Executor(executor, workers, address)
     envs = list(envs or TABLE1_ENVS)
     for env in envs:
         if not isinstance(env, str) or "/" in env:
-            raise ValueError(f"env {env!r}: a library prefix such as pendulum or pointmass")
+            raise InvalidInputError(f"env {env!r}: a library prefix such as pendulum or pointmass")
         validate_name(f"{env}/lts")
     budget = dict(QUICK_BUDGET if quick else FULL_BUDGET)
     if decisions is not None:
         if int(decisions) != decisions or decisions <= 0:
-            raise ValueError(f"decisions must be an integer > 0, got {decisions!r}")
+            raise InvalidInputError(f"decisions must be an integer > 0, got {decisions!r}")
         budget["meta_steps"] = int(decisions)
     n_trials = budget["trials"] if trials is None else trials
     if n_trials <= 0:
-        raise ValueError(f"trials must be > 0, got {n_trials}")
+        raise InvalidInputError(f"trials must be > 0, got {n_trials}")
     out = Path(out_dir)
     if library_root is None:
         from skilllib import pretrained
@@ -103,7 +110,8 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
                                else [source.resolve(name)])
                     for number in numbers:
                         work.copy_from(source, f"{name}@{number}")
-            train_missing(work, env, budget, seed, out / "runs", skills=not has_skills)
+            train_missing(work, env, budget, seed, out / "runs", skills=not has_skills,
+                          executor=executor)
             lib = work
             if has_skills:
                 notes.append(
@@ -111,9 +119,10 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
                     f"{budget['meta_steps']} meta decisions per master (the paper trains far "
                     f"longer)")
             else:
+                steps = budget["skill_steps"] or "the recipe's"
                 notes.append(
                     f"{env}: no trained skills in {source.root}; trained here with "
-                    f"{budget['skill_steps']} env steps per skill set and "
+                    f"{steps} env steps per skill set and "
                     f"{budget['meta_steps']} meta decisions per master (the paper trains far "
                     f"longer)")
         version = "all" if versions == "all" else None
@@ -122,8 +131,7 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
         reports[env] = evaluate(
             str(lib.root), {"lts": refs["lts"], "diayn": refs["diayn"]},
             {"lts": refs["lts_master"], "diayn": refs["diayn_master"]}, config,
-            executor=executor, workers=workers, address=address,
-            progress=None if quiet else f"table1 {env}", judge=judge)
+            executor=executor, progress=None if quiet else f"table1 {env}", judge=judge)
         reports[env]["library_root"] = str(lib.root)
     write_report(reports, out, notes, {"wall_seconds": time.perf_counter() - start,
                                        "quick": quick})

@@ -30,11 +30,21 @@ from meta import (
     load_master,
 )
 from meta.library import load_master_export
+from skilllib.errors import InvalidInputError
+from skilllib.parallel import Job, LibraryPart
 from skilllib.rollout import rollout_latents
 from skilllib.store import SkillLibrary
 
-__all__ = ["CONTROLLERS", "MODES", "TrialConfig", "make_chunks", "reference_segments",
-           "run_trial_chunk"]
+__all__ = [
+    "CONTROLLERS",
+    "MODES",
+    "TrialConfig",
+    "make_chunks",
+    "reference_segments",
+    "run_trial_chunk",
+    "run_trial_job",
+    "trial_jobs",
+]
 
 CONTROLLERS = ("random", "smooth", "master")
 MODES = {"lts": "latent", "diayn": "weights"}
@@ -68,15 +78,15 @@ class TrialConfig:
     def __post_init__(self) -> None:
         for name in ("n_trials", "horizon", "window", "hold", "K", "reference_episodes"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+                raise InvalidInputError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if self.warmup < 0:
-            raise ValueError(f"warmup must be >= 0, got {self.warmup!r}")
+            raise InvalidInputError(f"warmup must be >= 0, got {self.warmup!r}")
         if self.window > self.horizon:
-            raise ValueError(f"window={self.window} is longer than horizon={self.horizon}")
+            raise InvalidInputError(f"window={self.window} is longer than horizon={self.horizon}")
         if self.sub_windows <= 0 or self.window % self.sub_windows:
-            raise ValueError(f"sub_windows={self.sub_windows} must divide window={self.window}")
+            raise InvalidInputError(f"sub_windows={self.sub_windows} must divide window={self.window}")
         if self.segment < 2:
-            raise ValueError(f"sub-windows of {self.segment} step have no spread to judge")
+            raise InvalidInputError(f"sub-windows of {self.segment} step have no spread to judge")
 
     @property
     def segment(self) -> int:
@@ -117,6 +127,31 @@ def make_chunks(library_root: str, skills_ref: tuple[str, int], algorithm: str,
                 "config": asdict(config),
             })
     return chunks
+
+
+def trial_jobs(chunks: list[dict[str, Any]]) -> list[Job]:
+    """The chunks as executor jobs, each reading only the library versions it runs (its skills,
+    a published master) and an unpublished master's folder: what a Ray worker needs."""
+    jobs = []
+    for chunk in chunks:
+        refs = [tuple(chunk["skills"])]
+        reads: dict[str, Any] = {}
+        if isinstance(chunk["meta"], list):
+            refs.append(tuple(chunk["meta"]))
+        elif isinstance(chunk["meta"], dict):
+            reads["master_folder"] = chunk["meta"]["folder"]
+        reads["library_root"] = LibraryPart(chunk["library_root"], refs)
+        jobs.append(Job(run_trial_job, {"chunk": chunk}, reads))
+    return jobs
+
+
+def run_trial_job(chunk: dict[str, Any], library_root: str,
+                  master_folder: str | None = None) -> list[dict[str, Any]]:
+    """:func:`run_trial_chunk` over the worker's own copies of what the chunk reads."""
+    chunk = {**chunk, "library_root": library_root}
+    if master_folder is not None:
+        chunk["meta"] = {"folder": master_folder}
+    return run_trial_chunk(chunk)
 
 
 def _controllers(kind: str, mode: str, skills, config: TrialConfig, seeds, meta_ref, lib):

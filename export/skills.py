@@ -18,7 +18,7 @@ from gymnasium import spaces
 
 from export.onnx_graphs import BoxPolicyGraph, DiscretePolicyGraph, DiscriminatorGraph, to_onnx
 from skilllib.envs import env_versions
-from skilllib.provenance import package_versions
+from skilllib.store.provenance import package_versions
 
 __all__ = [
     "EXPORT_FILE",

@@ -27,6 +27,7 @@ import numpy as np
 
 from meta.envs import MODES
 from meta.tasks import Task
+from skilllib.errors import InvalidInputError
 
 __all__ = ["Controller", "MasterController", "RandomController", "SmoothController",
            "weights_to_logits"]
@@ -44,7 +45,7 @@ class Controller:
 
     def __init__(self, mode: str, n_skills: int, K: int = 10):
         if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
+            raise InvalidInputError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
         self.mode, self.n, self.K = mode, int(n_skills), int(K)
         self.start, self.target = 0, 1
         self.decision = 0
@@ -87,9 +88,9 @@ class SmoothController(Controller):
                  horizon: int = 500, window: int = 100):
         super().__init__(mode, n_skills, K)
         if not 0 < window < horizon:
-            raise ValueError(f"window={window} must lie in (0, horizon={horizon})")
+            raise InvalidInputError(f"window={window} must lie in (0, horizon={horizon})")
         if hold <= 0:
-            raise ValueError(f"hold must be > 0, got {hold}")
+            raise InvalidInputError(f"hold must be > 0, got {hold}")
         self.hold, self.horizon, self.window = int(hold), int(horizon), int(window)
         self.ramp_decisions = (self.horizon - self.window) // self.hold
 
@@ -135,7 +136,7 @@ class MasterController(Controller):
 
     def _act(self, meta_obs: np.ndarray) -> np.ndarray:
         if meta_obs.shape[-1] != self.obs_dim:
-            raise ValueError(f"meta observation has {meta_obs.shape[-1]} entries, the policy "
+            raise InvalidInputError(f"meta observation has {meta_obs.shape[-1]} entries, the policy "
                              f"takes {self.obs_dim}")
         return self.act_batch(meta_obs[None])[0]
 

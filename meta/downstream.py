@@ -35,6 +35,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
 from skilllib.downstream import run_episodes
+from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 
 __all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "load_downstream_master", "make_task",
@@ -66,7 +67,7 @@ def make_task(task_id: str, skills):
         wanted = env_spec(own, check=False).gym_id
         if wanted != skills.env_spec.gym_id:
             task.close()
-            raise ValueError(f"{task_id} runs on {wanted}, {skills.label} was trained on "
+            raise InvalidInputError(f"{task_id} runs on {wanted}, {skills.label} was trained on "
                              f"{skills.env_spec.gym_id}: a library of another env")
     return task
 
@@ -94,15 +95,15 @@ class DownstreamMetaEnv(gym.Env):
     def __init__(self, skills, task_id: str, mode: str = "weights", hold: int = 10,
                  K: int | None = None):
         if mode not in DOWNSTREAM_MODES:
-            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(DOWNSTREAM_MODES)}")
+            raise InvalidInputError(f"unknown mode {mode!r}; known: {', '.join(DOWNSTREAM_MODES)}")
         if int(hold) != hold or hold < 1:
-            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
+            raise InvalidInputError(f"hold must be an integer >= 1, got {hold!r}")
         self.skills, self.task_id, self.mode, self.hold = skills, task_id, mode, int(hold)
         # the task runs the env the skills were trained on: the library's own spec
         self.task = make_task(task_id, skills)
         self.base_dim = self.task.base_dim
         if self.base_dim != skills.obs_dim:
-            raise ValueError(f"{task_id} observes {self.base_dim} base dims, {skills.label} "
+            raise InvalidInputError(f"{task_id} observes {self.base_dim} base dims, {skills.label} "
                              f"takes {skills.obs_dim}: a library of another env")
         n = skills.num_skills
         self.K = skills.K if K is None else int(K)

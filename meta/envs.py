@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from meta.tasks import Task, TransitionTask
+from skilllib.errors import InvalidInputError
 from skilllib.latents import transition
 
 __all__ = ["MODES", "OBSERVATION", "SkillMetaEnv", "mixture_actions", "softmax"]
@@ -86,16 +87,16 @@ class SkillMetaEnv(gym.Env):
         pool=None,
     ):
         if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
+            raise InvalidInputError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
         for label, value in (("hold", hold), ("K", K), ("horizon", horizon)):
             if int(value) != value or value <= 0:
-                raise ValueError(f"{label} must be an integer > 0, got {value!r}")
+                raise InvalidInputError(f"{label} must be an integer > 0, got {value!r}")
         if discrete_mixture not in ("sample", "argmax"):
-            raise ValueError(f"discrete_mixture must be sample or argmax, got {discrete_mixture!r}")
+            raise InvalidInputError(f"discrete_mixture must be sample or argmax, got {discrete_mixture!r}")
         if isinstance(task, TransitionTask):
             task.check(skills.num_skills, int(horizon))
         elif mode == "path":
-            raise ValueError("path mode walks a transition's path: it needs a TransitionTask, "
+            raise InvalidInputError("path mode walks a transition's path: it needs a TransitionTask, "
                              f"got {type(task).__name__}")
         self.skills, self.task, self.mode = skills, task, mode
         self.hold, self.K, self.horizon = int(hold), int(K), int(horizon)
@@ -104,7 +105,7 @@ class SkillMetaEnv(gym.Env):
         self.n = skills.num_skills
         if pool is not None and (pool.skills != skills.label
                                  or pool.warmup != task.warmup_steps):
-            raise ValueError(f"the pool holds {pool.warmup}-step warmups of {pool.skills}; this "
+            raise InvalidInputError(f"the pool holds {pool.warmup}-step warmups of {pool.skills}; this "
                              f"env runs {task.warmup_steps}-step warmups of {skills.label}")
         self.pool = pool
         self._pooled = False
@@ -140,24 +141,24 @@ class SkillMetaEnv(gym.Env):
             a = np.asarray(action).reshape(-1)
             if a.shape != (1,) or not np.isfinite(a[0]) or a[0] != round(float(a[0])) or not (
                     0 <= a[0] <= self.K):
-                raise ValueError(f"a path-mode action is one integer k in [0, {self.K}], "
+                raise InvalidInputError(f"a path-mode action is one integer k in [0, {self.K}], "
                                  f"got {action!r}")
             return "latent", transition(self.task.start, self.task.target, int(a[0]), self.K,
                                         self.n)
         if self.mode == "latent":
             a = np.asarray(action).reshape(-1)
             if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a != np.round(a)):
-                raise ValueError(f"a latent-mode action is three integers (i, j, k), got {action!r}")
+                raise InvalidInputError(f"a latent-mode action is three integers (i, j, k), got {action!r}")
             i, j, k = (int(x) for x in a)
             if not (0 <= i < self.n and 0 <= j < self.n and 0 <= k <= self.K):
-                raise ValueError(f"action (i, j, k)={(i, j, k)} is outside [0, {self.n}) x "
+                raise InvalidInputError(f"action (i, j, k)={(i, j, k)} is outside [0, {self.n}) x "
                                  f"[0, {self.n}) x [0, {self.K}]")
             return "latent", transition(i, j, k, self.K, self.n)
         logits = np.asarray(action, dtype=np.float64).reshape(-1)
         if logits.shape != (self.n,):
-            raise ValueError(f"a weights-mode action has {self.n} entries, got shape {logits.shape}")
+            raise InvalidInputError(f"a weights-mode action has {self.n} entries, got shape {logits.shape}")
         if not np.all(np.isfinite(logits)):
-            raise ValueError(f"weights-mode action contains NaN or inf: {logits.tolist()}")
+            raise InvalidInputError(f"weights-mode action contains NaN or inf: {logits.tolist()}")
         return "weights", softmax(logits).astype(np.float32)
 
     def base_action(self, obs: np.ndarray, kind: str, value: np.ndarray):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from skilllib.envs import get_sim_state, set_sim_state
+from skilllib.errors import InvalidInputError
 
 __all__ = ["WarmStartPool"]
 
@@ -36,9 +37,9 @@ class WarmStartPool:
         """Run ``size`` warmups of ``warmup`` steps per primitive from seeds ``seed, seed+1, ..``
         (one batched policy call per base step) and keep the states of the survivors."""
         if int(size) != size or size <= 0:
-            raise ValueError(f"pool size must be an integer > 0, got {size!r}")
+            raise InvalidInputError(f"pool size must be an integer > 0, got {size!r}")
         if int(warmup) != warmup or warmup < 0:
-            raise ValueError(f"warmup must be an integer >= 0, got {warmup!r}")
+            raise InvalidInputError(f"warmup must be an integer >= 0, got {warmup!r}")
         n = skills.num_skills
         kwargs = {"max_episode_steps": warmup + 1, **(env_kwargs or {})}
         envs = [skills.make_env(**kwargs) for _ in range(n * size)]

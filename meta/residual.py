@@ -35,6 +35,7 @@ from stable_baselines3.common.torch_layers import MlpExtractor
 from torch import nn
 
 from meta.controllers import WEIGHT_FLOOR, SmoothController
+from skilllib.errors import InvalidInputError
 
 __all__ = ["ResidualPolicy", "SmoothPrior", "residual_policy_kwargs"]
 
@@ -46,9 +47,9 @@ class SmoothPrior(nn.Module):
                  bias: float = 3.0):
         super().__init__()
         if mode not in ("path", "weights", "latent"):
-            raise ValueError(f"unknown mode {mode!r}; known: path, weights, latent")
+            raise InvalidInputError(f"unknown mode {mode!r}; known: path, weights, latent")
         if not bias > 0:
-            raise ValueError(f"bias must be > 0, got {bias!r}")
+            raise InvalidInputError(f"bias must be > 0, got {bias!r}")
         script = SmoothController(mode, n_skills, K, hold=hold, horizon=horizon, window=window)
         decisions = math.ceil(horizon / hold)  # the last index a meta obs can carry
         schedule = [script.schedule(m) for m in range(decisions + 1)]

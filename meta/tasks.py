@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from skilllib.errors import InvalidInputError
+
 __all__ = ["LOG_FLOOR", "REWARDS", "ExtrinsicTask", "Task", "TransitionTask"]
 
 REWARDS = ("ending", "episode")
@@ -87,16 +89,16 @@ class TransitionTask(Task):
     def __init__(self, start: int | None = None, target: int | None = None, warmup: int = 200,
                  reward: str = "episode", window: int = 100, arrive: bool = True):
         if start is not None and target is not None and start == target:
-            raise ValueError(f"start and target must differ, both are {start}")
+            raise InvalidInputError(f"start and target must differ, both are {start}")
         for label, value in (("start", start), ("target", target)):
             if value is not None and (int(value) != value or value < 0):
-                raise ValueError(f"{label}={value!r} must be a skill index >= 0")
+                raise InvalidInputError(f"{label}={value!r} must be a skill index >= 0")
         if int(warmup) != warmup or warmup < 0:
-            raise ValueError(f"warmup must be an integer >= 0, got {warmup!r}")
+            raise InvalidInputError(f"warmup must be an integer >= 0, got {warmup!r}")
         if reward not in REWARDS:
-            raise ValueError(f"unknown transition reward {reward!r}; known: {', '.join(REWARDS)}")
+            raise InvalidInputError(f"unknown transition reward {reward!r}; known: {', '.join(REWARDS)}")
         if int(window) != window or window <= 0:
-            raise ValueError(f"window must be an integer > 0, got {window!r}")
+            raise InvalidInputError(f"window must be an integer > 0, got {window!r}")
         self.reward, self.window, self.arrive = reward, int(window), bool(arrive)
         self.fixed_start, self.fixed_target = start, target
         self.warmup_steps = int(warmup)
@@ -108,10 +110,10 @@ class TransitionTask(Task):
         ending reward's window fits in ``horizon``)."""
         for label, value in (("start", self.fixed_start), ("target", self.fixed_target)):
             if value is not None and value >= n_skills:
-                raise ValueError(f"{label}={value} is out of range for {n_skills} skills")
+                raise InvalidInputError(f"{label}={value} is out of range for {n_skills} skills")
         if horizon is not None and (self.reward == "ending" or self.arrive) and (
                 self.window > horizon):
-            raise ValueError(f"the ending window={self.window} is longer than the "
+            raise InvalidInputError(f"the ending window={self.window} is longer than the "
                              f"horizon={horizon}")
 
     def goal_dim(self, n_skills: int) -> int:
@@ -190,7 +192,7 @@ def task_from_dict(data: dict[str, Any]) -> Task:
     data = dict(data)
     name = data.pop("name")
     if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; known: {', '.join(TASKS)}")
+        raise InvalidInputError(f"unknown task {name!r}; known: {', '.join(TASKS)}")
     if name == "transition":
         # an entry without reward/window/arrive predates them: it was paid every step
         return TransitionTask(data.get("start"), data.get("target"), data.get("warmup", 200),

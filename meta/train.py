@@ -30,6 +30,7 @@ from meta.envs import MODES, OBSERVATION, SkillMetaEnv
 from meta.pool import WarmStartPool
 from meta.tasks import Task, TransitionTask, task_from_dict
 from meta.vec_env import SkillMetaVecEnv
+from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 
 __all__ = ["POOL_SEED", "MetaConfig", "TransitionEvalCallback", "build_pool", "make_meta_vec_env",
@@ -91,20 +92,20 @@ class MetaConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
-            raise ValueError(f"unknown mode {self.mode!r}; known: {', '.join(MODES)}")
+            raise InvalidInputError(f"unknown mode {self.mode!r}; known: {', '.join(MODES)}")
         for name in ("n_envs", "hold", "K", "horizon", "n_steps", "batch_size", "n_epochs",
                      "eval_episodes"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+                raise InvalidInputError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if self.steps < 0 or (self.steps == 0 and not self.residual):
-            raise ValueError(f"steps must be > 0 (0 only with residual=True: the untrained "
+            raise InvalidInputError(f"steps must be > 0 (0 only with residual=True: the untrained "
                              f"residual master is the smooth controller), got {self.steps!r}")
         if self.keep_best and not self.eval_every:
-            raise ValueError("keep_best selects among evaluations: it needs eval_every > 0")
+            raise InvalidInputError("keep_best selects among evaluations: it needs eval_every > 0")
         if not self.prior_bias > 0:
-            raise ValueError(f"prior_bias must be > 0, got {self.prior_bias!r}")
+            raise InvalidInputError(f"prior_bias must be > 0, got {self.prior_bias!r}")
         if self.pool_size < 0 or self.eval_every < 0:
-            raise ValueError(f"pool_size and eval_every must be >= 0, got {self.pool_size!r} "
+            raise InvalidInputError(f"pool_size and eval_every must be >= 0, got {self.pool_size!r} "
                              f"and {self.eval_every!r}")
 
 
@@ -256,7 +257,7 @@ def train_meta(
         from meta.residual import ResidualPolicy, residual_policy_kwargs
 
         if not isinstance(task, TransitionTask):
-            raise ValueError("a residual master corrects the smooth transition: it needs a "
+            raise InvalidInputError("a residual master corrects the smooth transition: it needs a "
                              f"TransitionTask, got {type(task).__name__}")
         policy = ResidualPolicy
         policy_kwargs.update(residual_policy_kwargs(

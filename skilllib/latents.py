@@ -11,6 +11,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from skilllib.errors import InvalidInputError
+
 __all__ = [
     "LatentTable",
     "check_latent",
@@ -28,12 +30,12 @@ SIMPLEX_ATOL = 1e-5
 
 def _check_n(n: int) -> None:
     if int(n) != n or n < 2:
-        raise ValueError(f"number of skills n must be an integer >= 2, got {n!r}")
+        raise InvalidInputError(f"number of skills n must be an integer >= 2, got {n!r}")
 
 
 def _check_index(name: str, i: int, n: int) -> None:
     if int(i) != i or not 0 <= i < n:
-        raise ValueError(f"skill index {name}={i!r} is out of range for n={n}")
+        raise InvalidInputError(f"skill index {name}={i!r} is out of range for n={n}")
 
 
 def primitive(i: int, n: int) -> np.ndarray:
@@ -54,9 +56,9 @@ def transition(i: int, j: int, k: int, K: int, n: int) -> np.ndarray:
     _check_index("i", i, n)
     _check_index("j", j, n)
     if int(K) != K or K < 1:
-        raise ValueError(f"K must be an integer >= 1, got {K!r}")
+        raise InvalidInputError(f"K must be an integer >= 1, got {K!r}")
     if int(k) != k or not 0 <= k <= K:
-        raise ValueError(f"k={k!r} must be an integer in 0..K={K}")
+        raise InvalidInputError(f"k={k!r} must be an integer in 0..K={K}")
     m = np.float32(k) / np.float32(K)
     z = np.zeros(n, dtype=np.float32)
     z[int(i)] += np.float32(1.0) - m
@@ -73,10 +75,10 @@ def validate_mixes(mixes: Sequence[float]) -> tuple[float, ...]:
     """Return ``mixes`` as a tuple after checking each lies in the open interval (0, 1)."""
     out = tuple(float(m) for m in mixes)
     if not out:
-        raise ValueError("mixes must contain at least one value in (0, 1)")
+        raise InvalidInputError("mixes must contain at least one value in (0, 1)")
     for m in out:
         if not (0.0 < m < 1.0):
-            raise ValueError(f"mix {m!r} is outside the open interval (0, 1)")
+            raise InvalidInputError(f"mix {m!r} is outside the open interval (0, 1)")
     return out
 
 
@@ -93,7 +95,7 @@ def sample_latent(
     """
     _check_n(n)
     if not 0.0 <= p_transition <= 1.0:
-        raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
+        raise InvalidInputError(f"p_transition={p_transition!r} must lie in [0, 1]")
     mixes = validate_mixes(mixes)
     i = int(rng.integers(n))
     z = np.zeros(n, dtype=np.float32)
@@ -116,24 +118,24 @@ def check_latent(z: np.ndarray, n: int | None = None, atol: float = SIMPLEX_ATOL
     """
     z = np.asarray(z)
     if z.ndim not in (1, 2):
-        raise ValueError(f"a latent must have shape (n,) or (B, n), got shape {z.shape}")
+        raise InvalidInputError(f"a latent must have shape (n,) or (B, n), got shape {z.shape}")
     if n is not None and z.shape[-1] != n:
-        raise ValueError(f"a latent must have {n} entries, got {z.shape[-1]}")
+        raise InvalidInputError(f"a latent must have {n} entries, got {z.shape[-1]}")
     if not np.issubdtype(z.dtype, np.floating):
-        raise ValueError(f"a latent must be floating point, got dtype {z.dtype}")
+        raise InvalidInputError(f"a latent must be floating point, got dtype {z.dtype}")
     rows = z.reshape(-1, z.shape[-1])
     if not np.all(np.isfinite(rows)):
-        raise ValueError("a latent contains NaN or inf")
+        raise InvalidInputError("a latent contains NaN or inf")
     if np.any(rows < -atol):
-        raise ValueError(f"a latent has a negative entry: min {rows.min():.6g}")
+        raise InvalidInputError(f"a latent has a negative entry: min {rows.min():.6g}")
     sums = rows.sum(axis=1)
     bad = np.flatnonzero(np.abs(sums - 1.0) > atol)
     if bad.size:
-        raise ValueError(f"latent row {int(bad[0])} sums to {sums[bad[0]]:.6g}, not 1")
+        raise InvalidInputError(f"latent row {int(bad[0])} sums to {sums[bad[0]]:.6g}, not 1")
     nonzero = (rows > atol).sum(axis=1)
     bad = np.flatnonzero(nonzero > 2)
     if bad.size:
-        raise ValueError(
+        raise InvalidInputError(
             f"latent row {int(bad[0])} has {int(nonzero[bad[0]])} non-zero entries; at most 2"
         )
 
@@ -182,7 +184,7 @@ class LatentTable:
                  mixes: Sequence[float] = (0.25, 0.5, 0.75)):
         _check_n(n)
         if not 0.0 <= p_transition <= 1.0:
-            raise ValueError(f"p_transition={p_transition!r} must lie in [0, 1]")
+            raise InvalidInputError(f"p_transition={p_transition!r} must lie in [0, 1]")
         self.n = int(n)
         self.p_transition = float(p_transition)
         self.mixes = np.asarray(validate_mixes(mixes), dtype=np.float32)

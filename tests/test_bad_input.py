@@ -22,9 +22,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _one_line(capsys, needle: str) -> None:
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("skilllib: error:"), err
-    assert needle in err, err
+    """One error line naming the value, last; before it only argparse's usage, if anything."""
+    lines = capsys.readouterr().err.splitlines()
+    errors = [line for line in lines if line.startswith("skilllib: error:")]
+    assert len(errors) == 1 and lines[-1] == errors[0], lines
+    usage = lines[:-1]
+    assert not usage or (usage[0].startswith("usage: skilllib ")
+                         and all(line.startswith(" ") for line in usage[1:])), lines
+    assert needle in errors[0], lines
 
 
 def _nothing_in(folder: Path) -> None:
@@ -99,7 +104,7 @@ def test_ray_executor_without_ray(tmp_path, capsys, without_ray):
 
 
 def test_ray_executor_without_ray_in_the_api(without_ray):
-    from evaluation.executors import run_chunks
+    from skilllib.parallel import run_chunks
 
     with pytest.raises(MissingDependencyError, match="needs Ray"):
         run_chunks(len, [[1]], executor="ray")

@@ -13,7 +13,7 @@ TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n
     "args, needle",
     [
         (["--env", "acrobot"], "'acrobot'"),
-        (["--skills", "1"], "got 1"),
+        (["--num-skills", "1"], "got 1"),
         (["--mixes", "0.25,1.0"], "mix 1.0"),
         (["--mixes", "0"], "mix 0.0"),
         (["--alpha", "-0.5"], "got -0.5"),
@@ -36,7 +36,8 @@ def test_help_lists_every_field_with_its_docstring(capsys):
         main(["train", "--help"])
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
-    for option in ("--skills", "--mixes", "--relabel-fraction", "--disc-updates", "--algo"):
+    for option in ("--num-skills", "--mixes", "--relabel-fraction", "--disc-updates", "--algo",
+                   "--tensorboard | --no-tensorboard", "--executor", "--jobs"):
         assert option in text
     assert "hindsight relabelling" in text
 

@@ -7,12 +7,12 @@ import pytest
 
 from evaluation import SpectralJudge, diversity, evaluate, render, wilson_interval, write_report
 from evaluation.evaluate import PURITY_FLOOR, judge_records, summarise_cells
-from evaluation.executors import run_chunks
 from evaluation.judge import NO_SKILL, TooFewReferences, TransductiveJudge, make_judge
 from evaluation.segments import ending_segment, segment_features, windows
 from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
 from skilllib import pretrained
 from skilllib.cli import main
+from skilllib.parallel import run_chunks
 
 CENTRES = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [10.0, 10.0]])
 

@@ -109,7 +109,7 @@ def test_pool_workers_die_with_their_parent(tmp_path):
     parent = (
         "import multiprocessing, os, sys, time\n"
         "from concurrent.futures import ProcessPoolExecutor\n"
-        "from skilllib.processes import die_with_parent\n"
+        "from skilllib.parallel.processes import die_with_parent\n"
         "if __name__ == '__main__':\n"
         "    ctx = multiprocessing.get_context('spawn')\n"
         "    with ProcessPoolExecutor(1, mp_context=ctx, initializer=die_with_parent) as pool:\n"

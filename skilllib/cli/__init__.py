@@ -1,8 +1,8 @@
 """The skilllib command line: skills, libraries, meta-policies, Table 1 and downstream tasks.
 
 Bad input prints one line naming the bad value to stderr and exits with code 2, before anything
-is written; a library that fails its checks exits with 1. ``SKILLLIB_DEBUG=1`` shows the
-traceback of a ValueError instead.
+is written; a library that fails its checks exits with 1; any other error is a bug, shown
+with its traceback (exit 1).
 """
 
 from __future__ import annotations
@@ -17,12 +17,17 @@ from skilllib.cli.library import add_library_commands, run_library_command
 from skilllib.cli.meta import add_meta_commands, run_meta_command
 from skilllib.cli.ship import add_ship_command, ship
 from skilllib.cli.train import add_train_command, run_train_command
-from skilllib.cli.usage import UsageError, report_errors
+from skilllib.cli.usage import HelpFormatter, UsageError, report_errors
 
 __all__ = ["main"]
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit code 2, as for bad values
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):  # the usage line, then one line and exit code 2
+        self.print_usage(sys.stderr)
         raise UsageError(message)
 
 

@@ -7,18 +7,20 @@ import json
 import time
 from pathlib import Path
 
-from skilllib.cli.usage import UsageError, existing_library, positive_int
-from skilllib.store import SkillLibrary, parse_reference
+from skilllib.cli.usage import (
+    UsageError,
+    add_executor_options,
+    executor_from,
+    existing_library,
+    positive_int,
+)
+from skilllib.store import parse_reference
 
 __all__ = ["add_eval_commands", "run_eval_command"]
 
 
 def _executor_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--executor", choices=("serial", "process", "ray"), default="process",
-                   help="where trials run (process: all cores; ray: skilllib[ray])")
-    p.add_argument("--workers", type=positive_int,
-                   help="processes or Ray CPUs (default: all cores)")
-    p.add_argument("--ray-address", help="ray.init(address=...) of a running cluster")
+    add_executor_options(p, None, "trial jobs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
     p.add_argument("--judge", choices=("inductive", "transductive"), default="inductive",
@@ -71,33 +73,6 @@ def add_eval_commands(sub) -> None:
                     help="judge the stored segments again with this clustering seed first")
 
 
-def train_env_entries(lib: SkillLibrary, env: str, budget: dict[str, int], seed: int,
-                      work: Path, skills: bool = True) -> None:
-    """Train and publish the Table 1 entries of one env: LTS, DIAYN (from the preset's recipe,
-    where ``skills``) and their masters (over every version of the skills in ``lib``)."""
-    from export import export_trainer
-    from meta import TransitionTask
-    from meta.train import train_meta
-    from skilllib.train.recipes import config_from_recipe
-    from skilllib.train.trainer import SkillTrainer
-
-    for algorithm, mode in (("lts", "path"), ("diayn", "weights")):  # the paper's masters
-        name = f"{env}/{algorithm}"
-        if skills:  # the env's recipe, on the stated budget
-            config = config_from_recipe(env, algorithm, total_steps=budget["skill_steps"],
-                                        seed=seed, tensorboard=False,
-                                        learning_starts=min(1000, budget["skill_steps"] // 4))
-            trainer = SkillTrainer(config)
-            trainer.train()
-            export_trainer(trainer, work / f"{env}-{algorithm}")
-            lib.publish(work / f"{env}-{algorithm}", name)
-        for version in lib.versions(name):
-            folder = work / f"{env}-{algorithm}-v{version}-master"
-            train_meta(lib.load(name, version), TransitionTask(), mode=mode,
-                       steps=budget["meta_steps"], seed=seed, out_dir=folder)
-            lib.publish(folder, f"{name}-master")
-
-
 def run_eval_command(args: argparse.Namespace) -> int:
     """Run ``evaluate``, ``table1`` or ``report``; returns the exit code."""
     if args.command == "report":
@@ -105,19 +80,17 @@ def run_eval_command(args: argparse.Namespace) -> int:
 
         print(json.dumps({"report": str(render(args.source, args.out, args.rejudge))}))
         return 0
-    from evaluation.executors import check_executor
-
-    check_executor(args.executor)
+    executor = executor_from(args)
     if args.command == "table1":
         from evaluation.table1 import table1
+        from export.ship import train_missing
 
         envs = None if not args.envs else [e.strip() for e in args.envs.split(",") if e.strip()]
         if args.decisions is not None and not args.train_missing:
             raise UsageError("--decisions sets the masters --train-missing trains: give both")
         md = table1(args.out, envs, quick=args.quick, library_root=args.library,
-                    executor=args.executor, trials=args.trials, workers=args.workers,
-                    address=args.ray_address, seed=args.seed,
-                    train_missing=train_env_entries if args.train_missing else None,
+                    executor=executor, trials=args.trials, seed=args.seed,
+                    train_missing=train_missing if args.train_missing else None,
                     quiet=args.quiet, judge=args.judge,
                     versions=args.versions, decisions=args.decisions)
         print(md.read_text())
@@ -136,8 +109,7 @@ def run_eval_command(args: argparse.Namespace) -> int:
     skills = {"lts": parse_reference(args.skills), "diayn": parse_reference(args.baseline)}
     if args.versions == "all":
         skills = {alg: (name, "all") for alg, (name, _) in skills.items()}
-    report = evaluate(str(args.library), skills, masters, config, executor=args.executor,
-                      workers=args.workers, address=args.ray_address,
+    report = evaluate(str(args.library), skills, masters, config, executor=executor,
                       progress=None if args.quiet else "evaluate", judge=args.judge)
     write_report({report["env"]: report}, args.out,
                  extra={"wall_seconds": time.perf_counter() - start})

@@ -16,7 +16,7 @@ from skilllib.cli.usage import (
     positive_int,
     writable_library,
 )
-from skilllib.errors import SkillLibraryError
+from skilllib.errors import InvalidInputError, SkillLibraryError
 from skilllib.store import SkillLibrary, parse_reference, validate_name
 
 __all__ = ["add_library_commands", "run_library_command"]
@@ -129,7 +129,7 @@ def _run(lib: SkillLibrary, args: argparse.Namespace) -> int:
     name, version = parse_reference(args.reference)
     skills = lib.load(name, version, seed=args.seed)
     if args.episodes <= 0:
-        raise ValueError(f"--episodes must be > 0, got {args.episodes}")
+        raise InvalidInputError(f"--episodes must be > 0, got {args.episodes}")
     z = skills.latent(args.skill) if args.to is None else skills.latent(args.skill, args.to, args.k)
     import gymnasium as gym
 

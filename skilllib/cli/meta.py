@@ -8,13 +8,19 @@ from pathlib import Path
 
 import numpy as np
 
-from skilllib.cli.usage import existing_library, positive_int
-from skilllib.store import SkillLibrary, parse_reference, validate_name
+from export.ship import MASTER_RECIPES, MASTER_STEPS
+from skilllib.cli.usage import (
+    add_executor_options,
+    add_flag,
+    deprecated_option,
+    executor_from,
+    existing_library,
+    positive_int,
+)
+from skilllib.errors import InvalidInputError
+from skilllib.store import parse_reference, validate_name
 
-__all__ = ["MASTER_STEPS", "add_meta_commands", "run_meta_command", "ship_masters"]
-
-MASTER_STEPS = 20_000  # decisions per shipped master (docs/results.md: the time it takes)
-MASTER_MODES = {"lts": "path", "diayn": "weights"}  # the paper's LTS-master and DIAYN-master
+__all__ = ["add_meta_commands", "run_meta_command", "ship_masters"]
 
 
 def _task_options(p: argparse.ArgumentParser) -> None:
@@ -42,7 +48,9 @@ def add_meta_commands(sub) -> None:
     train.add_argument("--library", type=Path, required=True, help="library root folder")
     train.add_argument("--skills", required=True, help="NAME[@VERSION] of the skill set")
     train.add_argument("--mode", choices=("latent", "path", "weights"), default="latent")
-    train.add_argument("--steps", type=int, default=20_000, help="meta decisions to train for")
+    train.add_argument("--decisions", type=positive_int, default=20_000,
+                       help="meta decisions to train for")
+    deprecated_option(train, "--steps", "--decisions", dest="decisions", type=positive_int)
     train.add_argument("--n-envs", type=int, default=8)
     train.add_argument("--name", help="library name of the result (default: SKILLS_NAME-master)")
     train.add_argument("--out", type=Path, help="run folder (default: runs/meta/...)")
@@ -50,7 +58,7 @@ def add_meta_commands(sub) -> None:
                        help="evaluate the deterministic policy every this many decisions")
     train.add_argument("--pool", type=int, default=64, metavar="SIZE",
                        help="warm-start pool states per start skill (0: run every warmup)")
-    train.add_argument("--progress", action="store_true", help="progress bar")
+    add_flag(train, "progress", False, "a progress bar")
     _master_options(train)
     _task_options(train)
 
@@ -71,10 +79,12 @@ def add_meta_commands(sub) -> None:
                            "them (default: $SKILLLIB_LIBRARY, else $XDG_DATA_HOME/skilllib/"
                            "library, where ship publishes; the shipped library is written only "
                            "when named: --library skilllib/pretrained)")
-    ship.add_argument("--steps", type=int, default=MASTER_STEPS, help="decisions per master")
+    ship.add_argument("--decisions", type=positive_int, default=MASTER_STEPS,
+                      help="meta decisions per master")
+    deprecated_option(ship, "--steps", "--decisions", dest="decisions", type=positive_int)
     ship.add_argument("--trials", type=positive_int, default=20,
                       help="held-out trials per ordered pair")
-    ship.add_argument("--jobs", type=int, default=2)
+    add_executor_options(ship, 2, "masters")
     ship.add_argument("--seed", type=int, default=0)
     ship.add_argument("--work", type=Path, help="folder for the run folders (default: temporary)")
     ship.add_argument("--recipe", choices=("select", *MASTER_RECIPES), default="select",
@@ -120,7 +130,7 @@ def _train(args: argparse.Namespace) -> int:
     skills = lib.load(name, version)
     target = validate_name(args.name or f"{name}-master")
     out = args.out or Path("runs") / "meta" / f"{target.replace('/', '-')}-seed{args.seed}"
-    result = train_meta(skills, _task(args), mode=args.mode, steps=args.steps, seed=args.seed,
+    result = train_meta(skills, _task(args), mode=args.mode, steps=args.decisions, seed=args.seed,
                         n_envs=args.n_envs, hold=args.hold, horizon=args.horizon, out_dir=out,
                         progress_bar=args.progress, eval_every=args.eval_every,
                         pool_size=args.pool, residual=args.residual, keep_best=args.keep_best)
@@ -134,14 +144,14 @@ def _run(args: argparse.Namespace) -> int:
     from meta import RandomController, SkillMetaEnv, SmoothController, load_master
 
     if args.episodes <= 0:
-        raise ValueError(f"--episodes must be > 0, got {args.episodes}")
+        raise InvalidInputError(f"--episodes must be > 0, got {args.episodes}")
     lib = existing_library(args.library)
     name, version = parse_reference(args.skills)
     skills = lib.load(name, version)
     mode = args.mode
     if args.controller == "master":
         if not args.meta:
-            raise ValueError("--controller master needs --meta NAME[@VERSION]")
+            raise InvalidInputError("--controller master needs --meta NAME[@VERSION]")
         meta_name, meta_version = parse_reference(args.meta)
         controller = load_master(lib, meta_name, meta_version, skills)
         mode = controller.mode
@@ -170,82 +180,18 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: ``meta ship --recipe``: how a shipped master is trained (docs/design.md, "Residual masters")
-MASTER_RECIPES = {"plain": {"residual": False, "keep_best": False},
-                  "residual": {"residual": True, "keep_best": True},
-                  "smooth": {"residual": True, "keep_best": False, "steps": 0}}
-SELECT_PREFERENCE = ("residual", "smooth", "plain")  # ``select``'s order on a tie
-VALIDATION_TRIALS = 10  # per ordered pair: the trials ``select`` chooses a recipe on
-
-
-def train_and_measure_master(library_root: str, skills_ref: list, algorithm: str, steps: int,
-                             seed: int, trials: int, out: str, recipe: str = "select") -> dict:
-    """Train one master and judge it (a top-level function, so a spawned process can run it).
-
-    ``recipe`` is one of :data:`MASTER_RECIPES` (``smooth``: the smooth controller exported as
-    a master, no training), or ``select``: every recipe's master, each judged on validation
-    trials (``VALIDATION_SEED``, disjoint from the held-out and Table 1 trials); the best one
-    (on a tie, in :data:`SELECT_PREFERENCE`'s order) is the master, judged on the held-out
-    trials. So a ``select`` master is never below the smooth controller on validation.
-    """
-    import shutil
-    import time
-
-    import torch
-
-    from evaluation.master_quality import VALIDATION_SEED, master_figures
-    from meta import TransitionTask
-    from meta.train import train_meta
-
-    torch.set_num_threads(1)
-    lib = SkillLibrary(library_root, read_only=True)
-    skills = lib.load(skills_ref[0], skills_ref[1])
-    ref = (skills.name, skills.version)
-    began = time.perf_counter()
-    names = list(MASTER_RECIPES) if recipe == "select" else [recipe]
-    folders = {name: Path(out) / "candidates" / name if recipe == "select" else Path(out)
-               for name in names}
-    for name in names:
-        settings = {"steps": steps, "eval_every": max(512, steps // 10), **MASTER_RECIPES[name]}
-        if not settings["steps"]:
-            settings["eval_every"] = 0
-        train_meta(skills, TransitionTask(), mode=MASTER_MODES[algorithm], seed=seed,
-                   out_dir=folders[name], eval_episodes=16, **settings)
-    selection = None
-    if recipe == "select":
-        validation = {name: master_figures(library_root, ref, algorithm, folders[name],
-                                           n_trials=VALIDATION_TRIALS, seed=VALIDATION_SEED,
-                                           controllers=("master",))["success_pct"]
-                      for name in names}
-        chosen = max(SELECT_PREFERENCE, key=lambda name: validation[name])  # first on a tie
-        selection = {"by": "validation success_pct", "trial_seed": VALIDATION_SEED,
-                     "trials_per_pair": VALIDATION_TRIALS, "candidates": validation,
-                     "chosen": chosen}
-        for item in folders[chosen].iterdir():  # the chosen master is the run folder's export
-            target = Path(out) / item.name
-            (shutil.copytree if item.is_dir() else shutil.copy2)(item, target)
-    seconds = time.perf_counter() - began
-    figures = master_figures(library_root, ref, algorithm, out, n_trials=trials)
-    if recipe == "select":
-        shutil.rmtree(Path(out) / "candidates")
-    # the learning curve is in the export's training.curve already
-    return {"version": skills.version, "train_seconds": seconds, "figures": figures,
-            "recipe": selection["chosen"] if selection else recipe, "selection": selection}
-
-
 def ship_masters(args: argparse.Namespace) -> int:
     """Run ``meta ship``; returns the exit code."""
-    import multiprocessing
     import sys
     import tempfile
-    from concurrent.futures import ProcessPoolExecutor
 
+    from export.ship import master_jobs, publish_master
     from skilllib.cli.usage import UsageError
-    from skilllib.processes import die_with_parent
 
-    if args.jobs < 1 or args.steps < 1 or args.trials < 1:
-        raise UsageError(f"--jobs, --steps and --trials must be >= 1, got {args.jobs}, "
-                         f"{args.steps}, {args.trials}")
+    executor = executor_from(args)
+    if args.decisions < 1 or args.trials < 1:
+        raise UsageError(f"--decisions and --trials must be >= 1, got {args.decisions}, "
+                         f"{args.trials}")
     if args.library is None:  # never the installed package's folder unless named
         from skilllib.cli.usage import user_library_root
 
@@ -265,7 +211,6 @@ def ship_masters(args: argparse.Namespace) -> int:
         missing = sorted(set(versions) - set(present))
         if missing:
             raise UsageError(f"{name} has no versions {missing}; published: {present}")
-    target = f"{name}-master"
     with tempfile.TemporaryDirectory() as scratch:
         work = args.work or Path(scratch)
         outs = {v: work / f"{args.env}-{args.algo}-v{v}" for v in versions}
@@ -273,35 +218,18 @@ def ship_masters(args: argparse.Namespace) -> int:
             if out.exists() and any(out.iterdir()):
                 raise UsageError(f"run folder {out} exists and is not empty")
         steps = ("untrained (the smooth controller)" if args.recipe == "smooth"
-                 else f"{args.steps} decisions")
-        print(f"skilllib meta ship: {target} for versions {versions}, {steps} "
-              f"each, {args.jobs} at a time", file=sys.stderr, flush=True)
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(args.jobs, len(versions)),
-                                 mp_context=context, initializer=die_with_parent) as pool:
-            futures = [pool.submit(train_and_measure_master, str(args.library), [name, v],
-                                   args.algo, args.steps, args.seed, args.trials, str(outs[v]),
-                                   args.recipe)
-                       for v in versions]
-            for future in futures:
-                done = future.result()
-                out = outs[done["version"]]
-                fields = json.loads((out / "export.json").read_text())
-                fields["metrics"] = {**done["figures"],
-                                     "train_seconds": round(done["train_seconds"], 1)}
-                fields["recipe"] = {"name": done["recipe"], "asked": args.recipe,
-                                    "selection": done["selection"]}
-                (out / "export.json").write_text(json.dumps(fields, indent=2, sort_keys=True))
-                published = lib.publish(out, target)
-                print(json.dumps({"name": target, "version": published,
-                                  "skills": f"{name}@{done['version']}",
-                                  "train_seconds": round(done["train_seconds"], 1),
-                                  "success_pct": done["figures"]["success_pct"],
-                                  "recipe": done["recipe"],
-                                  "smooth_success_pct": done["figures"]["smooth_success_pct"],
-                                  "mean_final_target_posterior":
-                                      round(done["figures"]["mean_final_target_posterior"], 4)},
-                                 sort_keys=True), flush=True)
+                 else f"{args.decisions} decisions")
+        print(f"skilllib meta ship: {name}-master for versions {versions}, {steps} "
+              f"each, {executor.jobs or 'every core'} at a time ({executor.kind})",
+              file=sys.stderr, flush=True)
+        jobs = master_jobs(lib, name, versions, args.algo, args.decisions, args.seed,
+                           args.trials, args.recipe, outs)
+
+        def finished(index: int, done: dict) -> None:  # published as each one is done
+            row = publish_master(lib, name, Path(jobs[index].writes), done)
+            print(json.dumps(row, sort_keys=True), flush=True)
+
+        executor.run(jobs, on_done=finished)
     return 0
 
 

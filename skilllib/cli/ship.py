@@ -1,10 +1,11 @@
 """``skilllib ship``: train a recipe for several seeds, export, measure and publish each.
 
-For each seed: train the env's recipe (``--jobs`` at once, one torch thread each), export to
-ONNX (parity-checked), load the export as a :class:`skilllib.SkillSet`, measure every figure
-of :func:`evaluation.library_quality.library_figures`, and publish it, figures and recipe in the
-manifest, as the next version of ``ENV/ALGO`` in the library (a user data folder by
-default, never the installed package). One JSON line per published version.
+For each seed, one job (``--jobs`` at once on ``--executor``, one torch thread each): train the
+env's recipe, export to ONNX (parity-checked), load the export as a :class:`skilllib.SkillSet`
+and measure every figure of :func:`evaluation.library_quality.library_figures`
+(:func:`export.ship.ship_seed`); then publish it, figures and recipe in the manifest, as the
+next version of ``ENV/ALGO`` in the library (a user data folder by default, never the
+installed package). One JSON line per published version, as each seed is done.
 """
 
 from __future__ import annotations
@@ -16,8 +17,13 @@ import tempfile
 from pathlib import Path
 
 from skilllib.cli.train import _parse_seeds, _parse_sets
-from skilllib.cli.usage import USER_LIBRARY_HELP, UsageError, writable_library
-from skilllib.store import SkillLibrary
+from skilllib.cli.usage import (
+    USER_LIBRARY_HELP,
+    UsageError,
+    add_executor_options,
+    executor_from,
+    writable_library,
+)
 
 __all__ = ["add_ship_command", "ship"]
 
@@ -34,7 +40,7 @@ def add_ship_command(sub) -> None:
                                             "short name, e.g. hopper/lts for Hopper-v5)")
     ship_parser.add_argument("--algo", required=True, choices=("lts", "diayn"))
     ship_parser.add_argument("--seeds", type=_parse_seeds, default=(0, 1, 2), metavar="S1,...")
-    ship_parser.add_argument("--jobs", type=int, default=2, help="trainings at once")
+    add_executor_options(ship_parser, 2, "seeds (a training and its measurements each)")
     ship_parser.add_argument("--library", type=Path, help=USER_LIBRARY_HELP)
     ship_parser.add_argument("--work", type=Path,
                              help="folder for the run folders (default: a temporary one)")
@@ -45,37 +51,14 @@ def add_ship_command(sub) -> None:
                              help="no progress lines on stderr")
 
 
-def _publish_seed(lib: SkillLibrary, name: str, run_dir: Path, result: dict, recipe,
-                  overrides: dict, work: Path) -> dict:
-    from evaluation.library_quality import library_figures
-    from export import export_trainer
-    from skilllib.train.trainer import SkillTrainer
-
-    trainer = SkillTrainer.resume(run_dir)
-    exported = work / f"export-seed{trainer.config.seed}"
-    export_trainer(trainer, exported)
-    with tempfile.TemporaryDirectory() as scratch:
-        staged = SkillLibrary(scratch)
-        figures = library_figures(staged.load(name, staged.publish(exported, name)))
-    fields = json.loads((exported / "export.json").read_text())
-    fields["metrics"].update(figures)
-    fields["metrics"]["env_steps"] = trainer.num_timesteps
-    fields["metrics"]["wall_seconds"] = result["time/train_seconds"]
-    fields["recipe"] = recipe.record(name, overrides)
-    (exported / "export.json").write_text(json.dumps(fields, indent=2, sort_keys=True))
-    version = lib.publish(exported, name)
-    return {"name": name, "version": version, "seed": trainer.config.seed,
-            **{k: v for k, v in fields["metrics"].items() if not isinstance(v, (list, dict))}}
-
-
 def ship(args: argparse.Namespace) -> int:
     """Run ``ship``; returns the exit code."""
+    from export.ship import ship_seed
+    from skilllib.parallel import Job
     from skilllib.store import validate_name
-    from skilllib.train.parallel import train_seeds
     from skilllib.train.recipes import ENV_OPTIONS, config_from_recipe, find_recipe
 
-    if args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    executor = executor_from(args)
     overrides = _parse_sets(args.sets)
     for key in ("env", "algorithm", "seed"):
         if key in overrides:
@@ -89,24 +72,27 @@ def ship(args: argparse.Namespace) -> int:
     if default and not args.quiet:
         print(f"skilllib ship: {found.why} Its settings: {json.dumps(found.settings)}",
               file=sys.stderr, flush=True)
+    record = found.record(name, overrides)
     with tempfile.TemporaryDirectory() as scratch:
         work = args.work or Path(scratch)
-        runs = [work / f"seed{c.seed}" for c in configs]
-        for run in runs:
-            if run.exists() and any(run.iterdir()):
-                raise UsageError(f"run folder {run} exists and is not empty")
-        def trained(result: dict) -> None:
-            if not args.quiet:
-                print(f"skilllib ship: {name} seed {result['seed']} trained "
-                      f"({result['time/total_timesteps']:.0f} env steps, "
-                      f"{result['time/train_seconds']:.0f} s); measuring after the others",
-                      file=sys.stderr, flush=True)
-
+        outs = [work / f"seed{c.seed}" for c in configs]
+        for out in outs:
+            if out.exists() and any(out.iterdir()):
+                raise UsageError(f"run folder {out} exists and is not empty")
         if not args.quiet:
-            print(f"skilllib ship: training {name} seeds {list(args.seeds)}, {args.jobs} at "
-                  f"a time, {configs[0].total_steps} env steps each", file=sys.stderr, flush=True)
-        results = train_seeds(configs, runs, jobs=args.jobs, on_done=trained)
-        for run, result in zip(runs, results):
-            row = _publish_seed(lib, name, run, result, found, overrides, work)
+            print(f"skilllib ship: training {name} seeds {list(args.seeds)}, "
+                  f"{executor.jobs or 'every core'} at a time ({executor.kind}), "
+                  f"{configs[0].total_steps} env steps each, then measuring each",
+                  file=sys.stderr, flush=True)
+        jobs = [Job(ship_seed, {"config_json": c.to_json(), "name": name, "recipe": record},
+                    writes=out) for c, out in zip(configs, outs)]
+
+        def finished(index: int, done: dict) -> None:  # published as each seed is measured
+            version = lib.publish(outs[index] / "export", name)
+            row = {"name": name, "version": version, "seed": done["seed"],
+                   **{k: v for k, v in done["metrics"].items()
+                      if not isinstance(v, (list, dict))}}
             print(json.dumps(row, sort_keys=True), flush=True)
+
+        executor.run(jobs, on_done=finished)
     return 0

@@ -10,19 +10,16 @@ import shutil
 import sys
 from pathlib import Path
 
-from skilllib.cli.usage import UsageError
+from skilllib.cli.usage import (
+    UsageError,
+    add_executor_options,
+    add_flag,
+    deprecated_option,
+    executor_from,
+)
 from skilllib.train.config import CONFIG_FILE, SkillConfig, field_docs
 
 __all__ = ["add_train_command", "run_train_command"]
-
-
-def _parse_bool(text: str) -> bool:
-    value = text.strip().lower()
-    if value in ("1", "true", "yes", "on"):
-        return True
-    if value in ("0", "false", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
 def _parse_floats(text: str) -> tuple[float, ...]:
@@ -48,7 +45,11 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
     docs = field_docs(SkillConfig)
     for f in dataclasses.fields(SkillConfig):
         name = f.metadata.get("cli", f.name).replace("_", "-")
-        kind = {int: int, float: float, str: str, bool: _parse_bool}.get(type(f.default))
+        if isinstance(f.default, bool):
+            add_flag(parser, name, None, f"{docs.get(f.name, '')} (default: "
+                                         f"{str(f.default).lower()})", dest=f.name)
+            continue
+        kind = {int: int, float: float, str: str}.get(type(f.default))
         if isinstance(f.default, tuple):
             kind = _parse_floats
         if f.default_factory is dict:
@@ -93,11 +94,10 @@ def add_train_command(sub) -> None:
     train.add_argument(
         "--overwrite", action="store_true", help="replace an existing --out folder"
     )
-    train.add_argument("--progress", type=_parse_bool, default=True, help="progress bar")
+    add_flag(train, "progress", True, "a progress bar")
     train.add_argument("--seeds", type=_parse_seeds, metavar="S1,S2,...",
                        help="train these seeds of the same config (instead of --seed)")
-    train.add_argument("--jobs", type=int, default=1,
-                       help="with --seeds: processes at once, one torch thread each")
+    add_executor_options(train, 1, "with --seeds: trainings (one torch thread each)")
     train.add_argument("--recipe", choices=("env", "none"), default="env",
                        help="env: start from the env's recipe (skilllib/train/recipes.py); "
                             "none: from the plain config defaults")
@@ -106,6 +106,7 @@ def add_train_command(sub) -> None:
                        help="override any config field by its name, e.g. --set "
                             "disc_dims=[8,9] --set ent_coef=0.1 (JSON values)")
     _add_config_options(train)
+    deprecated_option(train, "--skills", "--num-skills", dest="n_skills", type=int)
 
 
 def _parse_sets(items: list[str]) -> dict:
@@ -161,8 +162,7 @@ def run_train_command(args: argparse.Namespace) -> int:
         if getattr(args, f.name) is not None
     }
     given.update(_parse_sets(args.sets))
-    if args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    executor = executor_from(args)
     if args.resume is not None:
         if args.seeds:
             raise UsageError("--resume continues one run; it takes no --seeds")
@@ -208,13 +208,15 @@ def run_train_command(args: argparse.Namespace) -> int:
 
             out.mkdir(parents=True, exist_ok=True)
             (out / RECIPE_FILE).write_text(json.dumps(record, indent=2, sort_keys=True))
+    from skilllib.parallel import Executor
     from skilllib.train.parallel import train_seeds
 
     def report(result: dict) -> None:
         print(json.dumps(result, sort_keys=True), flush=True)
 
     # bars of several processes would interleave: a line per finished seed instead
-    progress = args.progress and (args.jobs == 1 or len(configs) == 1)
-    train_seeds(configs, outs, jobs=args.jobs, progress_bar=progress, on_done=report)
+    if args.executor is None and (args.jobs == 1 or len(configs) == 1):
+        executor = Executor("serial")
+    train_seeds(configs, outs, progress_bar=args.progress, on_done=report, executor=executor)
     sys.stdout.flush()
     return 0

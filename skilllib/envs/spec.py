@@ -124,7 +124,7 @@ class EnvSpec:
         env parameters) go over the spec's own make kwargs."""
         steps = self.horizon if max_episode_steps is None else max_episode_steps
         if isinstance(steps, bool) or int(steps) != steps or steps <= 0:
-            raise ValueError(f"max_episode_steps must be an integer > 0, got "
+            raise EnvSpecError(f"max_episode_steps must be an integer > 0, got "
                              f"{max_episode_steps!r}")
         options = {**self.kwargs, **kwargs}
         model = self.model_path()

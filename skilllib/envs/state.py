@@ -16,7 +16,7 @@ def is_mujoco(env: gym.Env) -> bool:
 def env_versions(env: gym.Env) -> dict[str, str | None]:
     """The versions an env's dynamics depend on: gymnasium's, and the simulator's for a MuJoCo
     env (``mujoco: None`` for any other)."""
-    from skilllib.provenance import package_version
+    from skilllib.store.provenance import package_version
 
     return {"gymnasium": gym.__version__,
             "mujoco": package_version("mujoco") if is_mujoco(env) else None}

@@ -18,7 +18,7 @@ from typing import Any
 
 from skilllib.envs import ENVS, EnvSpec
 from skilllib.errors import EnvSpecError, ManifestError
-from skilllib.provenance import package_version
+from skilllib.store.provenance import package_version
 
 __all__ = ["MANIFEST", "MODEL_FILES", "REQUIRED", "SCHEMA_VERSION", "check_manifest", "migrate",
            "read_json", "warn_on_other_simulator"]

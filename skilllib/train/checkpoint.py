@@ -20,6 +20,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from skilllib.envs import SkillObservationWrapper
+from skilllib.errors import InvalidInputError
 
 __all__ = ["load_checkpoint", "save_checkpoint"]
 
@@ -177,7 +178,7 @@ def load_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     state = json.loads((folder / "state.json").read_text())
     saved_impl = state.get("sac_impl", "fast")  # checkpoints before sac_impl were all fast
     if saved_impl != trainer.sac_impl:
-        raise ValueError(f"checkpoint {folder} was written by the {saved_impl} SAC, this trainer "
+        raise InvalidInputError(f"checkpoint {folder} was written by the {saved_impl} SAC, this trainer "
                          f"runs the {trainer.sac_impl} one (their critics' weights differ); "
                          f"resume with sac_impl={saved_impl!r}")
     tensors = torch.load(folder / "model.pt", weights_only=True)

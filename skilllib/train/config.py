@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from skilllib.envs import EnvSpec, env_spec, probe_spaces
+from skilllib.errors import InvalidInputError
 from skilllib.latents import validate_mixes
 from skilllib.train.rewards import REWARDS
 
@@ -40,7 +41,7 @@ class SkillConfig:
     for another env the discriminator's dims, else the whole observation)"""
     algorithm: str = field(default="lts", metadata={"cli": "algo"})
     """lts (primitives and transitional skills) or diayn (primitives only, p_transition = 0)"""
-    n_skills: int = field(default=4, metadata={"cli": "skills"})
+    n_skills: int = field(default=4, metadata={"cli": "num-skills"})
     """number N of primitive skills"""
     train_mixes: tuple[float, ...] = field(default=(0.25, 0.5, 0.75), metadata={"cli": "mixes"})
     """mixes m in (0, 1) of the transitional latents seen in training, comma separated"""
@@ -157,17 +158,17 @@ class SkillConfig:
             object.__setattr__(self, f.name, _typed(f.name, f.type, getattr(self, f.name)))
         object.__setattr__(self, "env", self.env.strip())
         if self.algorithm not in ALGORITHMS:
-            raise ValueError(f"unknown algorithm {self.algorithm!r}; known: lts, diayn")
+            raise InvalidInputError(f"unknown algorithm {self.algorithm!r}; known: lts, diayn")
         if self.reward not in REWARDS:
-            raise ValueError(f"unknown reward {self.reward!r}; known: {', '.join(REWARDS)}")
+            raise InvalidInputError(f"unknown reward {self.reward!r}; known: {', '.join(REWARDS)}")
         object.__setattr__(self, "train_mixes", validate_mixes(self.train_mixes))
         object.__setattr__(self, "disc_dims", tuple(int(d) for d in self.disc_dims))
         if any(d < 0 for d in self.disc_dims) or len(set(self.disc_dims)) != len(self.disc_dims):
-            raise ValueError(f"disc_dims must be distinct dims >= 0, got {list(self.disc_dims)}")
+            raise InvalidInputError(f"disc_dims must be distinct dims >= 0, got {list(self.disc_dims)}")
         if self.sac_impl not in SAC_IMPLS:
-            raise ValueError(f"unknown sac_impl {self.sac_impl!r}; known: {', '.join(SAC_IMPLS)}")
+            raise InvalidInputError(f"unknown sac_impl {self.sac_impl!r}; known: {', '.join(SAC_IMPLS)}")
         if self.disc_norm not in DISC_NORMS:
-            raise ValueError(f"unknown disc_norm {self.disc_norm!r}; known: "
+            raise InvalidInputError(f"unknown disc_norm {self.disc_norm!r}; known: "
                              f"{', '.join(DISC_NORMS)}")
         self.sac_ent_coef  # validates ent_coef  # noqa: B018
         # one spelling: --set ent_coef=0.05 parses as a number, a recipe writes "0.05"
@@ -175,65 +176,65 @@ class SkillConfig:
         _positive = ("n_envs", "batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "disc_layers", "layers", "horizon", "disc_updates")
         if int(self.n_skills) != self.n_skills or self.n_skills < 2:
-            raise ValueError(f"n_skills must be an integer >= 2, got {self.n_skills!r}")
+            raise InvalidInputError(f"n_skills must be an integer >= 2, got {self.n_skills!r}")
         if self.total_steps <= 0:
-            raise ValueError(f"total_steps must be > 0, got {self.total_steps!r}")
+            raise InvalidInputError(f"total_steps must be > 0, got {self.total_steps!r}")
         for name in _positive:
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+                raise InvalidInputError(f"{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("hidden", "disc_hidden", "learning_starts", "checkpoint_every"):
             if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+                raise InvalidInputError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not (self.reward_scale > 0 and math.isfinite(self.reward_scale)):
-            raise ValueError(f"reward_scale must be a finite number > 0, got {self.reward_scale!r}")
+            raise InvalidInputError(f"reward_scale must be a finite number > 0, got {self.reward_scale!r}")
         if not math.isfinite(self.reward_shift):
-            raise ValueError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
+            raise InvalidInputError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
         if not (self.disc_noise >= 0 and math.isfinite(self.disc_noise)):
-            raise ValueError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
+            raise InvalidInputError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
         if not 0 <= self.disc_noise_ramp <= 1:
-            raise ValueError(f"disc_noise_ramp must be a share of total_steps in [0, 1], got "
+            raise InvalidInputError(f"disc_noise_ramp must be a share of total_steps in [0, 1], got "
                              f"{self.disc_noise_ramp!r}")
         if self.disc_noise_ramp and not self.disc_noise:
-            raise ValueError(f"disc_noise_ramp {self.disc_noise_ramp!r} ramps disc_noise, which "
+            raise InvalidInputError(f"disc_noise_ramp {self.disc_noise_ramp!r} ramps disc_noise, which "
                              f"is 0: set disc_noise too")
         if not (self.disc_mixup >= 0 and math.isfinite(self.disc_mixup)):
-            raise ValueError(f"disc_mixup must be a finite number >= 0 (a Beta concentration; "
+            raise InvalidInputError(f"disc_mixup must be a finite number >= 0 (a Beta concentration; "
                              f"0: off), got {self.disc_mixup!r}")
         if self.disc_mixup and self.disc_primitive_only:
-            raise ValueError(f"disc_mixup {self.disc_mixup!r} needs disc_primitive_only false "
+            raise InvalidInputError(f"disc_mixup {self.disc_mixup!r} needs disc_primitive_only false "
                              f"(mixed rows are not primitive ones)")
         if not (self.disc_still >= 0 and math.isfinite(self.disc_still)):
-            raise ValueError(f"disc_still must be a finite number >= 0, got {self.disc_still!r}")
+            raise InvalidInputError(f"disc_still must be a finite number >= 0, got {self.disc_still!r}")
         if isinstance(self.disc_still_steps, bool) or int(self.disc_still_steps) != (
                 self.disc_still_steps) or self.disc_still_steps < 1:
-            raise ValueError(f"disc_still_steps must be an integer >= 1, got "
+            raise InvalidInputError(f"disc_still_steps must be an integer >= 1, got "
                              f"{self.disc_still_steps!r}")
         if self.disc_still_steps > 1 and self.disc_updates > 1:
-            raise ValueError(f"disc_still_steps {self.disc_still_steps} > 1 needs disc_updates "
+            raise InvalidInputError(f"disc_still_steps {self.disc_still_steps} > 1 needs disc_updates "
                              f"1, got {self.disc_updates}")
         if not (self.disc_still_penalty >= 0 and math.isfinite(self.disc_still_penalty)):
-            raise ValueError(f"disc_still_penalty must be a finite number >= 0, got "
+            raise InvalidInputError(f"disc_still_penalty must be a finite number >= 0, got "
                              f"{self.disc_still_penalty!r}")
         if isinstance(self.deterministic_envs, bool) or int(self.deterministic_envs) != (
                 self.deterministic_envs) or not 0 <= self.deterministic_envs < self.n_envs:
-            raise ValueError(f"deterministic_envs must be an integer in [0, n_envs - 1] (one env "
+            raise InvalidInputError(f"deterministic_envs must be an integer in [0, n_envs - 1] (one env "
                              f"at least samples), got {self.deterministic_envs!r} with n_envs "
                              f"{self.n_envs}")
         if not (self.latent_smoothness >= 0 and math.isfinite(self.latent_smoothness)):
-            raise ValueError(f"latent_smoothness must be a finite number >= 0, got "
+            raise InvalidInputError(f"latent_smoothness must be a finite number >= 0, got "
                              f"{self.latent_smoothness!r}")
         if self.latent_smoothness and self.algorithm != "lts":
-            raise ValueError(f"latent_smoothness {self.latent_smoothness!r} smooths transition "
+            raise InvalidInputError(f"latent_smoothness {self.latent_smoothness!r} smooths transition "
                              f"paths: it needs algorithm lts, got {self.algorithm!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
-            raise ValueError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
+            raise InvalidInputError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
+                raise InvalidInputError(f"{name} must lie in [0, 1], got {value!r}")
         for name in ("learning_rate", "disc_lr"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+                raise InvalidInputError(f"{name} must be > 0, got {getattr(self, name)!r}")
         # last: makes the env once (imports a user's module), after every cheap check
         object.__setattr__(self, "_spec", env_spec(
             self.env, kwargs=self.env_kwargs, features=self.features or None,
@@ -260,7 +261,7 @@ class SkillConfig:
         except ValueError:
             value = float("nan")
         if not (value > 0 and math.isfinite(value)):
-            raise ValueError(f"ent_coef must be auto, auto_X (X > 0) or a number > 0, "
+            raise InvalidInputError(f"ent_coef must be auto, auto_X (X > 0) or a number > 0, "
                              f"got {self.ent_coef!r}")
         return value
 
@@ -294,7 +295,7 @@ class SkillConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ValueError(f"unknown config fields: {', '.join(unknown)}")
+            raise InvalidInputError(f"unknown config fields: {', '.join(unknown)}")
         data = dict(data)
         for name in ("train_mixes", "disc_dims", "features"):
             if name in data:
@@ -316,8 +317,8 @@ def default_width(observation_space, action_space) -> int:
 def _typed(name: str, annotation: str, value: Any) -> Any:
     """``value`` as the field's annotated type (an integral float is an int, an int a float;
     ``ent_coef`` also takes a number), or a ValueError naming the field and the value."""
-    def bad(kind: str) -> ValueError:
-        return ValueError(f"{name} must be {kind}, got {value!r}")
+    def bad(kind: str) -> InvalidInputError:
+        return InvalidInputError(f"{name} must be {kind}, got {value!r}")
 
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
     if annotation == "int":

@@ -7,6 +7,8 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from skilllib.errors import InvalidInputError
+
 __all__ = ["Discriminator", "soft_cross_entropy"]
 
 
@@ -29,7 +31,7 @@ class Discriminator(nn.Module):
         super().__init__()
         dims = list(range(obs_dim)) if input_dims is None else [int(d) for d in input_dims]
         if not dims or min(dims) < 0 or max(dims) >= obs_dim:
-            raise ValueError(f"discriminator input dims {dims} do not fit obs_dim={obs_dim}")
+            raise InvalidInputError(f"discriminator input dims {dims} do not fit obs_dim={obs_dim}")
         self.obs_dim = int(obs_dim)
         self.n_skills = int(n_skills)
         self.register_buffer("input_dims", torch.tensor(dims, dtype=torch.long))
@@ -60,11 +62,11 @@ class Discriminator(nn.Module):
         scale = torch.as_tensor(scale, dtype=torch.float32).reshape(-1)
         n = len(self.input_dims)
         if shift.shape != (n,) or scale.shape != (n,):
-            raise ValueError(f"normalisation needs {n} shifts and scales, got {tuple(shift.shape)}"
+            raise InvalidInputError(f"normalisation needs {n} shifts and scales, got {tuple(shift.shape)}"
                              f" and {tuple(scale.shape)}")
         if not bool(torch.isfinite(shift).all()) or not bool((scale > 0).all()) or not bool(
                 torch.isfinite(scale).all()):
-            raise ValueError(f"normalisation shift must be finite and scale finite and > 0, "
+            raise InvalidInputError(f"normalisation shift must be finite and scale finite and > 0, "
                              f"got {shift.tolist()} and {scale.tolist()}")
         self.shift.copy_(shift)
         self.scale.copy_(scale)

@@ -34,6 +34,7 @@ import torch
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
+from skilllib.errors import InvalidInputError
 from skilllib.latents import LatentTable, validate_mixes
 from skilllib.train.discriminator import Discriminator, soft_cross_entropy
 from skilllib.train.fast.adam import FusedAdamStep
@@ -93,7 +94,7 @@ class SkillReplayBuffer(ReplayBuffer):
 
     def sample(self, batch_size: int, env=None) -> ReplayBufferSamples:
         if self.optimize_memory_usage:
-            raise ValueError("SkillReplayBuffer does not support optimize_memory_usage")
+            raise InvalidInputError("SkillReplayBuffer does not support optimize_memory_usage")
         return self._get_samples(self._indices(batch_size), env=env)
 
     def earlier_states(self, batch_inds: np.ndarray, env_indices: np.ndarray, steps: int,
@@ -184,32 +185,32 @@ class SkillObjective:
         # Gaussian noise on the discriminator's normalised input, in training only
         self.input_noise = float(input_noise)
         if not (self.input_noise >= 0 and np.isfinite(self.input_noise)):
-            raise ValueError(f"input_noise must be a finite number >= 0, got {input_noise!r}")
+            raise InvalidInputError(f"input_noise must be a finite number >= 0, got {input_noise!r}")
         # a factor in [0, 1] on that std, asked at each forward (None: 1)
         self.noise_scale = noise_scale
         # mixup's Beta concentration (0: off)
         self.mixup = float(mixup)
         if not (self.mixup >= 0 and np.isfinite(self.mixup)):
-            raise ValueError(f"mixup must be a finite number >= 0, got {mixup!r}")
+            raise InvalidInputError(f"mixup must be a finite number >= 0, got {mixup!r}")
         if self.mixup and primitive_only:
-            raise ValueError(f"mixup {mixup!r} needs primitive_only False (mixed rows are not "
+            raise InvalidInputError(f"mixup {mixup!r} needs primitive_only False (mixed rows are not "
                              f"primitive ones)")
         # a transition that moves the discriminator's input less than this in every dim is still
         self.still_below = float(still_below)
         if not (self.still_below >= 0 and np.isfinite(self.still_below)):
-            raise ValueError(f"still_below must be a finite number >= 0, got {still_below!r}")
+            raise InvalidInputError(f"still_below must be a finite number >= 0, got {still_below!r}")
         # still over this many transitions: s' against the state steps - 1 before s
         if int(still_steps) != still_steps or still_steps < 1:
-            raise ValueError(f"still_steps must be an integer >= 1, got {still_steps!r}")
+            raise InvalidInputError(f"still_steps must be an integer >= 1, got {still_steps!r}")
         self.still_steps = int(still_steps)
         if self.still_steps > 1 and disc_updates > 1:
-            raise ValueError(f"still_steps {still_steps!r} > 1 needs disc_updates 1 (extra "
+            raise InvalidInputError(f"still_steps {still_steps!r} > 1 needs disc_updates 1 (extra "
                              f"discriminator batches carry no earlier states), got "
                              f"{disc_updates!r}")
         # a still transition's log-posterior: the uniform one's, lowered by still_penalty
         self.still_penalty = float(still_penalty)
         if not (self.still_penalty >= 0 and np.isfinite(self.still_penalty)):
-            raise ValueError(f"still_penalty must be a finite number >= 0, got "
+            raise InvalidInputError(f"still_penalty must be a finite number >= 0, got "
                              f"{still_penalty!r}")
         self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr,
                                           fused=self.fast)
@@ -221,7 +222,7 @@ class SkillObjective:
         self.p_transition = float(p_transition)
         self.mixes = validate_mixes(mixes)
         if self.n_skills < 2 or not 0.0 <= self.p_transition <= 1.0:
-            raise ValueError(f"n_skills={n_skills!r} must be >= 2 and p_transition="
+            raise InvalidInputError(f"n_skills={n_skills!r} must be >= 2 and p_transition="
                              f"{p_transition!r} lie in [0, 1]")
         self._latents = LatentTable(self.n_skills, self.p_transition, self.mixes)
         self.alpha = float(alpha)
@@ -305,7 +306,7 @@ class SkillObjective:
             return None
         if earlier is None:
             if self.still_steps > 1:
-                raise ValueError(f"still_steps {self.still_steps} needs the earlier states of "
+                raise InvalidInputError(f"still_steps {self.still_steps} needs the earlier states of "
                                  f"the batch's rows (SkillReplayBuffer.earlier_states)")
             return self._still(self.split(batch.observations)[0], features)
         states, valid = earlier

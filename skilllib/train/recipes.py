@@ -18,6 +18,7 @@ import re
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from skilllib.errors import InvalidInputError
 from skilllib.train.config import ALGORITHMS, SkillConfig
 
 __all__ = ["ENV_OPTIONS", "RECIPES", "RECIPE_FILE", "Recipe", "config_from_recipe", "default_recipe", "find_recipe", "recipe"]
@@ -144,7 +145,7 @@ def recipe(env: str, algorithm: str) -> Recipe:
     try:
         return RECIPES[env][algorithm]
     except KeyError:
-        raise ValueError(f"no recipe for env {env!r} and algorithm {algorithm!r}; recipes: "
+        raise InvalidInputError(f"no recipe for env {env!r} and algorithm {algorithm!r}; recipes: "
                          f"{', '.join(f'{e}/{a}' for e in RECIPES for a in RECIPES[e])}"
                          ) from None
 
@@ -156,7 +157,7 @@ def default_recipe(env: str, algorithm: str, **env_options: Any) -> Recipe:
     ``env_options`` (``env_kwargs``, ``features``, ``disc_dims``, ``horizon``) shape the env
     whose spaces are read."""
     if algorithm not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {algorithm!r}; known: {', '.join(ALGORITHMS)}")
+        raise InvalidInputError(f"unknown algorithm {algorithm!r}; known: {', '.join(ALGORITHMS)}")
     from skilllib.envs import probe_spaces
     from skilllib.train.config import default_width
 
@@ -203,5 +204,5 @@ def config_from_recipe(env: str, algorithm: str, **overrides: Any) -> SkillConfi
         if not named:
             raise
         given = ", ".join(f"{k}={settings[k]!r}" for k in named)
-        raise ValueError(f"{error} ({given} from recipe {env}/{algorithm}: override it with "
+        raise InvalidInputError(f"{error} ({given} from recipe {env}/{algorithm}: override it with "
                          f"--set, or start from --recipe none)") from None

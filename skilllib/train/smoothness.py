@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import torch
 
+from skilllib.errors import InvalidInputError
 from skilllib.train.fast.passes import (
     BoundLinear,
     graph_free,
@@ -43,9 +44,9 @@ class LatentSmoothness:
 
     def __init__(self, weight: float, n_skills: int, obs_dim: int, K: int = 10, record=None):
         if not weight > 0:
-            raise ValueError(f"the latent smoothness weight must be > 0, got {weight!r}")
+            raise InvalidInputError(f"the latent smoothness weight must be > 0, got {weight!r}")
         if int(K) != K or K < 1:
-            raise ValueError(f"K must be an integer >= 1, got {K!r}")
+            raise InvalidInputError(f"K must be an integer >= 1, got {K!r}")
         self.weight, self.n, self.obs_dim, self.K = float(weight), int(n_skills), int(obs_dim), int(K)
         self.last: torch.Tensor | None = None  # the last step's term (before the weight)
         # record(reduce, *tensors): where the term goes as ``train/latent_smoothness`` (e.g. the

@@ -21,6 +21,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from skilllib.envs import SkillObservationWrapper, make_env
+from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
 from skilllib.train.config import CONFIG_FILE, SkillConfig
@@ -172,7 +173,7 @@ class SkillTrainer:
             from skilllib.train.smoothness import LatentSmoothness
 
             if discrete or self.sac_impl != "fast":
-                raise ValueError(f"latent_smoothness runs on the fast SAC over a Box action "
+                raise InvalidInputError(f"latent_smoothness runs on the fast SAC over a Box action "
                                  f"space; this run has {'a discrete' if discrete else 'a Box'} "
                                  f"action space and the {self.sac_impl} SAC")
             self.model.actor_penalty = LatentSmoothness(config.latent_smoothness,
@@ -211,7 +212,7 @@ class SkillTrainer:
         """
         target = self.config.total_steps if steps is None else int(steps)
         if target <= 0:
-            raise ValueError(f"steps must be > 0, got {steps!r}")
+            raise InvalidInputError(f"steps must be > 0, got {steps!r}")
         # chunks are whole collection rounds, so chunked training equals one uninterrupted run
         round_size = self.config.n_envs * self.config.train_freq
         every = self.config.checkpoint_every if self.run_dir is not None else 0
@@ -239,7 +240,7 @@ class SkillTrainer:
         """Write ``config.json`` and a resumable checkpoint; returns the run folder."""
         out = Path(run_dir) if run_dir is not None else self.run_dir
         if out is None:
-            raise ValueError("no run folder: pass run_dir to save() or to the trainer")
+            raise InvalidInputError("no run folder: pass run_dir to save() or to the trainer")
         out.mkdir(parents=True, exist_ok=True)
         (out / CONFIG_FILE).write_text(self.config.to_json())
         save_checkpoint(self, out / CHECKPOINT_DIR)
@@ -260,7 +261,7 @@ class SkillTrainer:
         allowed = {"total_steps", "checkpoint_every", "tensorboard"}
         bad = sorted(set(overrides) - allowed)
         if bad:
-            raise ValueError(f"cannot override {', '.join(bad)} on resume")
+            raise InvalidInputError(f"cannot override {', '.join(bad)} on resume")
         data.update(overrides)
         trainer = cls(SkillConfig.from_dict(data), run_dir=run_dir, verbose=verbose)
         load_checkpoint(trainer, run_dir / CHECKPOINT_DIR)

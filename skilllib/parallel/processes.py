@@ -13,7 +13,7 @@ import os
 import signal
 import sys
 
-__all__ = ["die_with_parent"]
+__all__ = ["die_with_parent", "worker_init"]
 
 PR_SET_PDEATHSIG = 1
 
@@ -27,3 +27,14 @@ def die_with_parent() -> None:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
     if os.getppid() == 1:  # the parent died before the request took effect
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+def worker_init(parent_watch: bool = True) -> None:
+    """A worker of a grid: one thread for torch and OpenMP (the networks are small: more threads
+    only contend with the other workers), and, with ``parent_watch``, an end with its parent."""
+    if parent_watch:
+        die_with_parent()
+    os.environ["OMP_NUM_THREADS"] = "1"  # read by torch when it is first imported
+    torch = sys.modules.get("torch")
+    if torch is not None:  # a reused worker (Ray) may have imported it already
+        torch.set_num_threads(1)

@@ -1,0 +1,385 @@
+"""The downstream benchmark as a Python API: does a skill library make a new task cheaper?
+
+``Benchmark`` says what runs (tasks, methods, seeds, budgets, the library), :func:`plan_jobs`
+turns it into (task, method, seed) jobs, checked before any runs, and :func:`run_benchmark`
+runs them on any :class:`~skilllib.parallel.Executor` and writes the report
+(:mod:`evaluation.downstream_report`). Every job trains on the task for its budget of base env
+steps and evaluates its deterministic policy on held-out episodes at fixed checkpoints; a
+master's job reads only the skill version it drives and writes its export into one folder, so
+a Ray cluster without a shared filesystem runs it. ``skilllib downstream`` parses its command
+line into a ``Benchmark`` and calls this module.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from skilllib.downstream import (
+    library_env,
+    master_name,
+    resolve_task,
+    short_name,
+    task_ids,
+    task_name,
+)
+from skilllib.errors import InvalidInputError, VersionNotFoundError
+from skilllib.parallel import Executor, Job, LibraryPart
+from skilllib.store import SkillLibrary, parse_reference
+
+__all__ = ["BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "HELDOUT_SEED", "METHODS", "Benchmark",
+           "coverage_job", "plan_coverage", "plan_jobs", "run_benchmark", "run_job"]
+
+#: base env steps per method, by task (dense and sparse alike)
+BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
+           "PendulumModeSchedule": 100_000, "MountainCarWaypoints": 100_000}
+DEFAULT_BUDGET = 100_000  # base env steps for a task outside BUDGETS
+#: shares of the budget at which every job is evaluated
+CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
+#: the tasks on which SAC from scratch goes on past the budget (``sac_extend`` budgets; its
+#: checkpoints give both figures): does learning from scratch ever catch up?
+EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",)
+#: method -> (library algorithm, master mode); sac learns from scratch
+METHODS = {"sac": (None, None), "diayn-select": ("diayn", "select"),
+           "lts-select": ("lts", "select"), "diayn-weights": ("diayn", "weights"),
+           "lts-weights": ("lts", "weights"), "lts-latent": ("lts", "latent"),
+           "lts-latent-flat": ("lts", "latent-flat")}
+HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e (training: seed + env)
+#: the settings a finished job's saved result must share with a planned job to stand for it
+_SIGNATURE = ("task", "method", "seed", "budget_steps", "train_steps", "checkpoints", "hold",
+              "mode", "skills", "eval_seeds")
+_KEEP = ("task", "method", "seed", "budget_steps", "pretrain_steps", "skills")
+
+
+@dataclass
+class Benchmark:
+    """What one benchmark run covers (the fields of ``skilllib downstream``'s options).
+
+    ``tasks`` and ``methods`` are lists or "all"; a task is a built-in id or bare name, or any
+    gymnasium id of a :class:`~skilllib.downstream.SwitchingTask`. ``budget`` replaces every
+    task's base env steps per job (default: :data:`BUDGETS`, :data:`DEFAULT_BUDGET` for another
+    task); ``quick`` runs the first seed on a quarter of every budget. ``library`` is the root of
+    the skill libraries (None: the shipped one); ``versions`` "latest" drives every seed's
+    master over the latest version, "per-seed" over the version trained with its seed.
+    """
+
+    out: Path = Path("reports/downstream")
+    tasks: list[str] | str = "all"
+    methods: list[str] | str = "all"
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
+    budget: int | None = None
+    library: Path | None = None
+    versions: str = "latest"
+    hold: int = 10
+    episodes: int = 20
+    sac_extend: int = 4
+    quick: bool = False
+    budget_scale: float = 1.0
+    fresh: bool = False
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        if self.versions not in ("latest", "per-seed"):
+            raise InvalidInputError(f"versions {self.versions!r}: latest or per-seed")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise InvalidInputError(f"seeds {self.seeds!r}: expected distinct integers")
+        if self.budget is not None and self.budget < 1000:
+            raise InvalidInputError(f"budget must be >= 1000 base env steps, got {self.budget}")
+        if not self.budget_scale > 0:
+            raise InvalidInputError(f"budget_scale must be > 0, got {self.budget_scale}")
+        for name in ("hold", "episodes", "sac_extend"):
+            if int(getattr(self, name)) < 1:
+                raise InvalidInputError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def library_store(self) -> SkillLibrary:
+        """The skill library, read only (the shipped one by default)."""
+        if self.library is None:
+            from skilllib import pretrained
+
+            return pretrained()
+        lib = SkillLibrary(self.library, read_only=True)
+        lib.require_root()
+        return lib
+
+
+def _pick(given: list[str] | str, known: list[str], what: str) -> list[str]:
+    if given == "all":
+        return list(known)
+    picked = [t.strip() for t in given if t.strip()]
+    bad = [t for t in picked if t not in known]
+    if bad or not picked:
+        raise InvalidInputError(f"{what} {given!r}: unknown {', '.join(map(repr, bad)) or 'none'}"
+                                f"; known: {', '.join(known)}")
+    return picked
+
+
+def _version_for(lib: SkillLibrary, name: str, seed: int, versions: str) -> int:
+    if versions == "latest":
+        return lib.resolve(name)
+    for v in lib.versions(name):
+        if lib.manifest(name, v)["training"]["seed"] == seed:
+            return v
+    raise VersionNotFoundError(f"versions per-seed: {name} has no version trained with seed "
+                               f"{seed}")
+
+
+def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
+    """Every (task, method, seed) job, checked before any runs, the longest first."""
+    tasks = (list(task_ids()) if bench.tasks == "all"
+             else [resolve_task(t.strip()) for t in bench.tasks if t.strip()])
+    methods = _pick(bench.methods, list(METHODS), "methods")
+    seeds = list(bench.seeds[:1] if bench.quick else bench.seeds)
+    scale = (0.25 if bench.quick else 1.0) * bench.budget_scale
+    lib = bench.library_store()
+    jobs = []
+    for task_id in tasks:
+        given = bench.budget or BUDGETS.get(task_name(task_id), DEFAULT_BUDGET)
+        budget = max(1000, int(given * scale))
+        env = library_env(task_id)
+        for method in methods:
+            algorithm, mode = METHODS[method]
+            extend = (bench.sac_extend if method == "sac" and task_id in EXTENDED
+                      and not bench.quick else 1)
+            checkpoints = sorted({int(budget * f) for f in CHECKPOINTS}
+                                 | {budget * k for k in range(2, extend + 1)})
+            for seed in seeds:
+                stem = f"{short_name(task_id)}-{method}-seed{seed}"
+                job = {"task": task_id, "method": method, "seed": seed, "budget_steps": budget,
+                       "train_steps": budget * extend, "checkpoints": checkpoints,
+                       "hold": bench.hold, "mode": mode, "library": str(lib.root),
+                       "eval_seeds": [HELDOUT_SEED + e for e in range(bench.episodes)],
+                       "skills": None, "pretrain_steps": None, "export_dir": None,
+                       "master": None,
+                       "result_path": str(bench.out / "jobs" / f"{stem}.json")}
+                if algorithm is not None:
+                    name = f"{env}/{algorithm}"
+                    job["master"] = master_name(task_id, method, env)
+                    version = _version_for(lib, name, seed, bench.versions)
+                    job["skills"] = f"{name}@{version}"
+                    job["pretrain_steps"] = int(lib.manifest(name, version)["training"]["steps"])
+                    job["export_dir"] = str(bench.out / "masters" / stem)
+                jobs.append(job)
+    # the longest first, so that the workers finish together
+    return sorted(jobs, key=lambda j: -j["train_steps"] * (4 if j["method"] == "sac" else 1))
+
+
+def run_job(job: dict[str, Any], library: str, out: str | None = None) -> dict[str, Any]:
+    """Train and evaluate one (task, method, seed) over the skills in ``library``, a master's
+    export written into ``out``: the job's result for the report."""
+    import torch
+
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    if job["method"] == "sac":
+        from skilllib.train.downstream import train_sac
+
+        result = train_sac(job["task"], job["train_steps"], job["checkpoints"], job["seed"],
+                           job["eval_seeds"])
+    else:
+        from meta.downstream import train_master
+
+        skills = SkillLibrary(library, read_only=True).load(*parse_reference(job["skills"]))
+        result = train_master(skills, job["task"], job["mode"], job["train_steps"],
+                              job["checkpoints"], job["seed"], job["eval_seeds"],
+                              hold=job["hold"], out_dir=out)
+    return {**{k: job[k] for k in _KEEP}, "curve": result["curve"],
+            "trained_steps": result["trained_steps"], "wall_seconds": time.perf_counter() - start}
+
+
+def evaluate_job(job: dict[str, Any], library: str) -> dict[str, Any]:
+    """One published master re-evaluated at the budget (the job's result, no training)."""
+    from meta.downstream import DownstreamMetaEnv, load_downstream_master
+    from skilllib.downstream import run_episodes
+
+    start = time.perf_counter()
+    lib = SkillLibrary(library, read_only=True)
+    skills = lib.load(*parse_reference(job["skills"]))
+    manifest, act = load_downstream_master(lib, job["master"], job["version"], skills)
+    result = run_episodes(lambda: DownstreamMetaEnv(skills, job["task"], job["mode"],
+                                                    job["hold"]), act, job["eval_seeds"])
+    curve = [dict(p) for p in manifest["training"]["curve"]]
+    recorded = next(p for p in curve if p["steps"] == job["budget_steps"])
+    recorded["success"] = sum(result["success"]) / len(result["success"])
+    recorded["return"] = sum(result["return"]) / len(result["return"])
+    return {**{k: job[k] for k in _KEEP}, "curve": curve,
+            "trained_steps": manifest["training"]["steps"],
+            "recorded_success": manifest["metrics"]["heldout_success"],
+            "wall_seconds": time.perf_counter() - start}
+
+
+def coverage_job(job: dict[str, Any], library: str) -> dict[str, Any]:
+    """What one library version holds for one task (``meta.downstream.primitive_coverage``)."""
+    from meta.downstream import primitive_coverage
+
+    skills = SkillLibrary(library, read_only=True).load(*parse_reference(job["skills"]))
+    return {"task": job["task"], "skills": job["skills"],
+            **primitive_coverage(skills, job["task"], job["seeds"], job["hold"])}
+
+
+def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One coverage job per (task family, library version) the results' masters drove (a
+    sparse task has its dense twin's rules, so one measurement serves both)."""
+    wanted = sorted({(r["task"].replace("Sparse-v0", "-v0"), r["skills"]) for r in results
+                     if r.get("skills")})
+    episodes = 5 if bench.quick else bench.episodes
+    library = str(bench.library_store().root)
+    return [{"task": task, "skills": skills, "hold": bench.hold, "library": library,
+             "seeds": [HELDOUT_SEED + e for e in range(episodes)],
+             "result_path": str(bench.out / "jobs" / f"coverage-{short_name(task)}-"
+                                f"{skills.replace('/', '-').replace('@', '-v')}.json")}
+            for task, skills in wanted]
+
+
+def _save(path: str | Path, signature: dict[str, Any], result: dict[str, Any]) -> None:
+    """A finished job's result beside its settings, written whole or not at all."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps({"job": signature, "result": result}))
+    os.replace(tmp, path)
+
+
+def _saved(path: str | Path, signature: dict[str, Any]) -> dict[str, Any] | None:
+    """The result saved by an earlier run with the same settings, else None (an unreadable
+    one is recomputed, never trusted)."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return saved["result"] if saved.get("job") == signature else None
+
+
+def _signature(job: dict[str, Any]) -> dict[str, Any]:
+    return {k: job[k] for k in _SIGNATURE}
+
+
+def _coverage_signature(job: dict[str, Any]) -> dict[str, Any]:
+    return {k: job[k] for k in ("task", "skills", "seeds", "hold")}
+
+
+def _reads(job: dict[str, Any]) -> dict[str, LibraryPart]:
+    refs = [parse_reference(job["skills"])] if job.get("skills") else []
+    if job.get("version") is not None:  # a published master, re-evaluated
+        refs.append((job["master"], job["version"]))
+    return {"library": LibraryPart(job["library"], refs)}
+
+
+def _published_version(lib: SkillLibrary, job: dict) -> int:
+    """The published master of one job: its name's version trained with the job's seed on the
+    job's skills."""
+    name = job["master"]
+    skills_name, skills_version = job["skills"].split("@")
+    for version in lib.versions(name):
+        m = lib.manifest(name, version)
+        if m["training"]["seed"] == job["seed"] and (m["skills"]["name"], m["skills"][
+                "version"]) == (skills_name, int(skills_version)):
+            return version
+    raise VersionNotFoundError(f"evaluate-only: {name} has no version trained with seed "
+                               f"{job['seed']} on {job['skills']} in {lib.root} (publish one "
+                               f"first)")
+
+
+def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
+                  evaluate_only: bool = False, reference: Path | None = None,
+                  include: list[Path] = (), publish: SkillLibrary | None = None,
+                  quiet: bool = False) -> Path:
+    """Run the benchmark and write its report into ``bench.out``; returns report.md.
+
+    A job whose result ``out/jobs`` holds for the same settings is reused (``bench.fresh``
+    retrains), so a stopped run resumes. ``evaluate_only`` trains nothing: it evaluates the
+    published masters of every (task, method, seed) at the budget (SAC's rows from the
+    ``reference`` report.json); ``include`` adds the rows of earlier reports that this run does
+    not train; ``publish`` publishes every trained master into that library.
+    """
+    from evaluation.downstream_report import build_report, read_job_rows, write_downstream_report
+
+    executor = executor or Executor("process", 2)
+    if publish is not None and evaluate_only:
+        raise InvalidInputError("publish and evaluate_only exclude each other")
+    jobs = plan_jobs(bench)
+    reference_rows = []
+    if evaluate_only:
+        lib = bench.library_store()
+        jobs = [j for j in jobs if j["method"] != "sac"]
+        for job in jobs:
+            job["version"] = _published_version(lib, job)
+        if reference is not None:
+            tasks = {j["task"] for j in jobs}
+            reference_rows = read_job_rows(reference,
+                                           lambda task, method: task in tasks and method == "sac")
+    done = {}
+    if not (evaluate_only or bench.fresh):
+        for index, job in enumerate(jobs):
+            saved = _saved(job["result_path"], _signature(job))
+            exported = job["export_dir"] is None or (Path(job["export_dir"]) /
+                                                     "export.json").is_file()
+            if saved is not None and exported:  # a master whose export is gone: trained again
+                done[index] = saved
+    todo = [j for i, j in enumerate(jobs) if i not in done]
+    if done and not quiet:
+        print(f"downstream: {len(done)} of {len(jobs)} jobs already done in "
+              f"{bench.out / 'jobs'}, reused (fresh retrains them)", file=sys.stderr)
+    start = time.perf_counter()
+    work = [Job(evaluate_job if evaluate_only else run_job, {"job": job}, _reads(job),
+                None if evaluate_only else job["export_dir"]) for job in todo]
+
+    def finished(index: int, result: dict) -> None:  # saved as each is done: a stop resumes
+        if not evaluate_only:
+            _save(todo[index]["result_path"], _signature(todo[index]), result)
+
+    results = [*done.values(), *executor.run(work, None if quiet else "downstream", finished)]
+    results += reference_rows
+    ran = {(r["task"], r["method"], r["seed"]) for r in results}
+    for path in include:
+        rows = [r for r in read_job_rows(path, lambda task, method: True)
+                if (r["task"], r["method"], r["seed"]) not in ran]
+        ran |= {(r["task"], r["method"], r["seed"]) for r in rows}
+        results += rows
+    coverage = _run_coverage(bench, results, executor, quiet)
+    report = build_report(results, {
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "wall_seconds": time.perf_counter() - start, "seeds": sorted({r["seed"] for r in results}),
+        "hold": bench.hold, "eval_episodes": bench.episodes, "quick": bool(bench.quick),
+        "executor": executor.kind, "jobs": executor.jobs, "versions": bench.versions,
+        "sac_extend": 1 if bench.quick else bench.sac_extend,
+        "included": [str(p) for p in include]}, coverage)
+    if evaluate_only:
+        # exact for masters whose published figures were measured through onnxruntime;
+        # within rollout noise for those measured through torch (Box actions: ~1e-6 apart)
+        checked = [r for r in results if "recorded_success" in r]
+        diffs = [abs(r["curve"][-1]["success"] - r["recorded_success"]) for r in checked]
+        report["evaluate_only"] = True
+        report["reproduced"] = {"masters": len(checked), "exact": sum(d == 0 for d in diffs),
+                                "max_abs_diff": max(diffs, default=0.0)}
+    md = write_downstream_report(report, bench.out)
+    if publish is not None:
+        for job in jobs:
+            if job["export_dir"] is not None:
+                version = publish.publish(job["export_dir"], job["master"])
+                print(json.dumps({"published": f"{job['master']}@{version}",
+                                  "seed": job["seed"]}))
+    return md
+
+
+def _run_coverage(bench: Benchmark, results: list[dict], executor: Executor,
+                  quiet: bool) -> list[dict]:
+    planned = plan_coverage(bench, results)
+    found = {i: _saved(j["result_path"], _coverage_signature(j)) for i, j in enumerate(planned)}
+    found = {i: r for i, r in found.items() if r is not None and not bench.fresh}
+    todo = [j for i, j in enumerate(planned) if i not in found]
+    work = [Job(coverage_job, {"job": job}, _reads(job)) for job in todo]
+
+    def finished(index: int, result: dict) -> None:
+        _save(todo[index]["result_path"], _coverage_signature(todo[index]), result)
+
+    computed = iter(executor.run(work, None if quiet else "coverage", finished))
+    return [found[i] if i in found else next(computed) for i in range(len(planned))]

@@ -1,0 +1,28 @@
+"""Downstream switching tasks (:mod:`skilllib.downstream.tasks`: the tasks, their rules and
+registration) and their names (:mod:`skilllib.downstream.names`)."""
+
+from skilllib.downstream.names import (
+                                       LIBRARY_ENV,
+                                       SHORT,
+                                       library_env,
+                                       master_name,
+                                       resolve_task,
+                                       short_name,
+                                       task_name,
+)
+from skilllib.downstream.tasks import (
+                                       TASKS,
+                                       CartPolePositionSchedule,
+                                       HalfCheetahVelocitySchedule,
+                                       MountainCarWaypoints,
+                                       PendulumModeSchedule,
+                                       SwitchingTask,
+                                       register_tasks,
+                                       run_episodes,
+                                       task_ids,
+)
+
+__all__ = ["LIBRARY_ENV", "SHORT", "TASKS", "CartPolePositionSchedule",
+           "HalfCheetahVelocitySchedule", "MountainCarWaypoints", "PendulumModeSchedule",
+           "SwitchingTask", "library_env", "master_name", "register_tasks", "resolve_task",
+           "run_episodes", "short_name", "task_ids", "task_name"]
