@@ -40,7 +40,7 @@ def main() -> None:
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
     common = ["train", "--env", args.env, "--algo", args.algo, "--steps", str(args.steps),
-              "--seeds", args.seeds, "--tensorboard", "false", "--progress", "false"]
+              "--seeds", args.seeds, "--no-tensorboard", "--no-progress"]
     walls: dict[str, list[float]] = {"sequential": [], "parallel": []}
     jobs = {"sequential": "1", "parallel": "2"}
     with tempfile.TemporaryDirectory() as tmp:

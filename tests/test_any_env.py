@@ -54,7 +54,7 @@ MODULE = textwrap.dedent('''
     gym.register(id="DictActions-v0", entry_point=f"{__name__}:DictActions")
 ''')
 TINY = ["--steps", "300", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "2",
-        "--buffer-size", "1000", "--tensorboard", "false", "--progress", "false",
+        "--buffer-size", "1000", "--no-tensorboard", "--no-progress",
         "--horizon", "50"]
 
 
@@ -140,7 +140,7 @@ def test_a_user_env_trains_on_worker_processes_and_loads_by_name_in_a_fresh_one(
     # a judged master over it, by the library's name alone (meta ship's spawned worker)
     capsys.readouterr()
     assert main(["meta", "ship", "--env", "drift", "--algo", "diayn", "--library",
-                 str(lib_root), "--steps", "32", "--trials", "1", "--jobs", "2",
+                 str(lib_root), "--decisions", "32", "--trials", "1", "--jobs", "2",
                  "--recipe", "plain"]) == 0
     row = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     master = SkillLibrary(lib_root).manifest("drift/diayn-master")
@@ -219,7 +219,7 @@ def test_writing_commands_never_write_the_installed_package(tmp_path, monkeypatc
     assert main(["ship", "--env", "pendulum", "--algo", "diayn", "--seeds", "0", "--jobs", "1",
                  "--quiet", *tiny]) == 0
     assert SkillLibrary(user).versions("pendulum/diayn") == [1]
-    assert main(["meta", "ship", "--env", "pendulum", "--algo", "diayn", "--steps", "32",
+    assert main(["meta", "ship", "--env", "pendulum", "--algo", "diayn", "--decisions", "32",
                  "--trials", "1", "--jobs", "1", "--recipe", "plain"]) == 0
     assert SkillLibrary(user).versions("pendulum/diayn-master") == [1]
     assert main(["library", "copy", "pendulum/lts", "--from", str(PRETRAINED_ROOT)]) == 0

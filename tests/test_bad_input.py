@@ -110,7 +110,7 @@ def test_ray_executor_without_ray_in_the_api(without_ray):
         run_chunks(len, [[1]], executor="ray")
 
 
-@pytest.mark.parametrize("option", ["--trials", "--workers"])
+@pytest.mark.parametrize("option", ["--trials", "--jobs"])
 def test_table1_counts_must_be_positive(tmp_path, capsys, option):
     assert main(["table1", option, "0", "--out", str(tmp_path / "r"), "--quiet"]) == 2
     _one_line(capsys, "expected an integer > 0, got '0'")

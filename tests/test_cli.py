@@ -6,7 +6,7 @@ from skilllib.cli import main
 from skilllib.store import SkillLibrary
 
 TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "4",
-        "--buffer-size", "1000", "--tensorboard", "false", "--progress", "false"]
+        "--buffer-size", "1000", "--no-tensorboard", "--no-progress"]
 
 
 @pytest.mark.parametrize(
@@ -52,7 +52,7 @@ def test_train_then_resume(tmp_path, capsys):
     # a second plain run into the same folder is refused, --resume continues it
     assert main(["train", "--out", str(out), *TINY]) == 2
     assert "--resume" in capsys.readouterr().err
-    assert main(["train", "--resume", str(out), "--steps", "300", "--progress", "false"]) == 0
+    assert main(["train", "--resume", str(out), "--steps", "300", "--no-progress"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["time/total_timesteps"] == 300
 
 
@@ -136,7 +136,7 @@ def test_meta_train_and_run_commands(tmp_path, capsys, published):
     lib, _ = published
     out = tmp_path / "meta"
     assert main(["meta", "train", "--library", str(lib.root), "--skills", "pendulum/lts@1",
-                 "--mode", "weights", "--steps", "128", "--n-envs", "2", "--hold", "10",
+                 "--mode", "weights", "--decisions", "128", "--n-envs", "2", "--hold", "10",
                  "--horizon", "40", "--window", "20", "--warmup", "10", "--out", str(out),
                  "--pool", "4", "--name", "pendulum/cli-master"]) == 0
     summary = _json_lines(capsys.readouterr().out)[-1]
@@ -161,7 +161,7 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     for _ in range(2):
         lib.publish(exported, "pendulum/lts")
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
-                 str(lib.root), "--versions", "2", "--steps", "64", "--trials", "1",
+                 str(lib.root), "--versions", "2", "--decisions", "64", "--trials", "1",
                  "--jobs", "1"]) == 0
     rows = _json_lines(capsys.readouterr().out)
     assert [(r["name"], r["version"], r["skills"]) for r in rows] == [

@@ -10,7 +10,7 @@ from skilllib.train.config import SkillConfig
 from skilllib.train.recipes import RECIPES, config_from_recipe, recipe
 
 TINY = ["--steps", "200", "--learning-starts", "100", "--batch-size", "32", "--n-envs", "4",
-        "--buffer-size", "1000", "--tensorboard", "false", "--progress", "false"]
+        "--buffer-size", "1000", "--no-tensorboard", "--no-progress"]
 TINY_SET = ["--set", "total_steps=300", "--set", "learning_starts=100", "--set", "batch_size=32",
             "--set", "n_envs=4", "--set", "buffer_size=2000"]
 

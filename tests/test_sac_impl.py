@@ -10,6 +10,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 
 import skilllib.train.fast as fast_path
+from skilllib.errors import InvalidInputError
 from skilllib.train.config import SkillConfig
 from skilllib.train.discrete_sac import DiscreteSAC
 from skilllib.train.fast.discrete_sac import FastDiscreteSAC
@@ -147,13 +148,31 @@ def test_reference_resumes_exactly(tiny, tmp_path):
         assert torch.equal(a, b)
 
 
-def test_a_checkpoint_of_one_implementation_is_refused_by_the_other(tiny, tmp_path):
+def test_a_run_resumes_under_the_implementation_that_wrote_its_checkpoint(tiny, tmp_path,
+                                                                          monkeypatch):
     SkillTrainer(tiny(sac_impl="fast", total_steps=150), run_dir=tmp_path / "r").train()
     config = (tmp_path / "r" / "config.json")
-    config.write_text(config.read_text().replace('"sac_impl": "fast"',
-                                                 '"sac_impl": "reference"'))
-    with pytest.raises(ValueError, match="written by the fast SAC"):
+    config.write_text(config.read_text().replace('"sac_impl": "fast"', '"sac_impl": "auto"'))
+    resumed = SkillTrainer.resume(tmp_path / "r", total_steps=200)
+    assert resumed.sac_impl == "fast" and resumed.num_timesteps == 150
+    with pytest.raises(InvalidInputError, match="resume with --sac-impl fast"):
+        SkillTrainer.resume(tmp_path / "r", sac_impl="reference")
+    # where auto would pick the reference (no kernels), the fast checkpoint says why it cannot
+    monkeypatch.setattr(fast_path, "kernels_ok", lambda: (False, "no threshold_backward"))
+    with pytest.raises(InvalidInputError, match=r"cannot run \(no threshold_backward\).*fast path"):
         SkillTrainer.resume(tmp_path / "r")
+
+
+def test_the_cli_resumes_with_sac_impl_and_refuses_the_other(tiny, tmp_path, capsys):
+    from skilllib.cli import main
+
+    SkillTrainer(tiny(sac_impl="reference", total_steps=150), run_dir=tmp_path / "r").train()
+    assert main(["train", "--resume", str(tmp_path / "r"), "--sac-impl", "fast",
+                 "--steps", "200", "--no-progress"]) == 2
+    assert "--sac-impl reference" in capsys.readouterr().err
+    assert main(["train", "--resume", str(tmp_path / "r"), "--sac-impl", "reference",
+                 "--steps", "200", "--no-progress"]) == 0
+    assert SkillTrainer.resume(tmp_path / "r").num_timesteps == 200
 
 
 def test_auto_falls_back_to_the_reference_with_one_warning(tiny, monkeypatch):

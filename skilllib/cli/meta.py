@@ -15,6 +15,7 @@ from skilllib.cli.usage import (
     deprecated_option,
     executor_from,
     existing_library,
+    in_order,
     positive_int,
 )
 from skilllib.errors import InvalidInputError
@@ -225,10 +226,11 @@ def ship_masters(args: argparse.Namespace) -> int:
         jobs = master_jobs(lib, name, versions, args.algo, args.decisions, args.seed,
                            args.trials, args.recipe, outs)
 
-        def finished(index: int, done: dict) -> None:  # published as each one is done
+        def publish(index: int, done: dict) -> None:
             row = publish_master(lib, name, Path(jobs[index].writes), done)
             print(json.dumps(row, sort_keys=True), flush=True)
 
+        finished = in_order(publish)
         executor.run(jobs, on_done=finished)
     return 0
 

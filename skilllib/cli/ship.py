@@ -22,6 +22,7 @@ from skilllib.cli.usage import (
     UsageError,
     add_executor_options,
     executor_from,
+    in_order,
     writable_library,
 )
 
@@ -49,6 +50,13 @@ def add_ship_command(sub) -> None:
                                                          "the manifest)")
     ship_parser.add_argument("--quiet", action="store_true",
                              help="no progress lines on stderr")
+
+
+def _publish(lib, name: str, out: Path, done: dict) -> None:
+    version = lib.publish(out / "export", name)
+    row = {"name": name, "version": version, "seed": done["seed"],
+           **{k: v for k, v in done["metrics"].items() if not isinstance(v, (list, dict))}}
+    print(json.dumps(row, sort_keys=True), flush=True)
 
 
 def ship(args: argparse.Namespace) -> int:
@@ -87,12 +95,6 @@ def ship(args: argparse.Namespace) -> int:
         jobs = [Job(ship_seed, {"config_json": c.to_json(), "name": name, "recipe": record},
                     writes=out) for c, out in zip(configs, outs)]
 
-        def finished(index: int, done: dict) -> None:  # published as each seed is measured
-            version = lib.publish(outs[index] / "export", name)
-            row = {"name": name, "version": version, "seed": done["seed"],
-                   **{k: v for k, v in done["metrics"].items()
-                      if not isinstance(v, (list, dict))}}
-            print(json.dumps(row, sort_keys=True), flush=True)
-
+        finished = in_order(lambda index, done: _publish(lib, name, outs[index], done))
         executor.run(jobs, on_done=finished)
     return 0

@@ -168,10 +168,12 @@ def run_train_command(args: argparse.Namespace) -> int:
             raise UsageError("--resume continues one run; it takes no --seeds")
         if not (args.resume / CONFIG_FILE).is_file():
             raise UsageError(f"--resume {args.resume}: no {CONFIG_FILE} there")
-        overrides = {k: v for k, v in given.items() if k in ("total_steps", "checkpoint_every")}
+        overrides = {k: v for k, v in given.items()
+                     if k in ("total_steps", "checkpoint_every", "sac_impl")}
         if set(given) - set(overrides):
             bad = ", ".join(sorted(set(given) - set(overrides)))
-            raise UsageError(f"--resume takes only --steps and --checkpoint-every, not {bad}")
+            raise UsageError(f"--resume takes only --steps, --checkpoint-every and --sac-impl, "
+                             f"not {bad}")
         if "total_steps" in overrides:
             SkillConfig(total_steps=overrides["total_steps"])  # validates the value
         from skilllib.train.trainer import SkillTrainer  # torch is only needed from here

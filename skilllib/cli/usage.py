@@ -19,9 +19,10 @@ from skilllib.errors import (
     VersionNotFoundError,
 )
 
-__all__ = ["EXIT_FAILURE", "EXIT_USAGE", "USER_LIBRARY_HELP", "HelpFormatter", "UsageError", "add_executor_options",
-           "add_flag", "deprecated_option", "executor_from", "existing_library", "positive_int",
-           "report_errors", "user_library_root", "writable_library"]
+__all__ = ["EXIT_FAILURE", "EXIT_USAGE", "USER_LIBRARY_HELP", "HelpFormatter", "UsageError",
+           "add_executor_options", "add_flag", "deprecated_option", "executor_from",
+           "existing_library", "in_order", "parse_bool", "positive_int", "report_errors",
+           "user_library_root", "writable_library"]
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
@@ -158,6 +159,22 @@ def executor_from(args: argparse.Namespace):
     if args.ray_address and kind != "ray":
         raise UsageError(f"--ray-address needs --executor ray, not --executor {kind}")
     return Executor(kind, args.jobs, args.ray_address)
+
+
+def in_order(publish: Callable[[int, object], None]) -> Callable[[int, object], None]:
+    """An ``on_done`` that hands finished jobs to ``publish`` in job order, each as soon as
+    every job before it is done: versions are numbered as the jobs are listed (seed order),
+    whichever finishes first."""
+    waiting: dict[int, object] = {}
+    state = {"next": 0}
+
+    def on_done(index: int, result: object) -> None:
+        waiting[index] = result
+        while state["next"] in waiting:
+            publish(state["next"], waiting.pop(state["next"]))
+            state["next"] += 1
+
+    return on_done
 
 
 def existing_library(root: Path | None, read_only: bool = False, create: bool = False):

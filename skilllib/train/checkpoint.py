@@ -168,6 +168,14 @@ def save_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def saved_sac_impl(folder: Path) -> str | None:
+    """The SAC implementation that wrote the checkpoint in ``folder`` (None: no checkpoint)."""
+    path = Path(folder) / "state.json"
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text()).get("sac_impl", "fast")  # before sac_impl: all fast
+
+
 def load_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     """Restore a trainer built from the same config to the state saved in ``folder``."""
     folder = Path(folder)
@@ -178,9 +186,9 @@ def load_checkpoint(trainer: Checkpointable, folder: Path) -> None:
     state = json.loads((folder / "state.json").read_text())
     saved_impl = state.get("sac_impl", "fast")  # checkpoints before sac_impl were all fast
     if saved_impl != trainer.sac_impl:
-        raise InvalidInputError(f"checkpoint {folder} was written by the {saved_impl} SAC, this trainer "
-                         f"runs the {trainer.sac_impl} one (their critics' weights differ); "
-                         f"resume with sac_impl={saved_impl!r}")
+        raise InvalidInputError(f"checkpoint {folder} was written by the {saved_impl} SAC, this "
+                                f"trainer runs the {trainer.sac_impl} one (their critics are "
+                                f"stored differently); resume with sac_impl={saved_impl!r}")
     tensors = torch.load(folder / "model.pt", weights_only=True)
     model.policy.load_state_dict(tensors["policy"])
     model.actor.optimizer.load_state_dict(tensors["actor_optimizer"])

@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from skilllib.envs import SkillObservationWrapper, make_env
 from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
-from skilllib.train.checkpoint import load_checkpoint, save_checkpoint
+from skilllib.train.checkpoint import load_checkpoint, save_checkpoint, saved_sac_impl
 from skilllib.train.config import CONFIG_FILE, SkillConfig
 from skilllib.train.discrete_sac import DiscreteSAC
 from skilllib.train.discriminator import Discriminator
@@ -251,18 +251,38 @@ class SkillTrainer:
         """Rebuild a trainer from its run folder, exactly where its checkpoint left off.
 
         ``overrides`` may change fields that do not alter the networks (``total_steps``,
-        ``checkpoint_every``, ``tensorboard``).
+        ``checkpoint_every``, ``tensorboard``), and ``sac_impl``. A run resumes under the SAC
+        implementation that wrote its checkpoint (so ``auto`` cannot resolve differently on
+        another machine); the other one is refused, its critic being stored differently, and a
+        fast checkpoint on a torch without the fast kernels says so (resume it, or export it,
+        where the fast path runs).
         """
         run_dir = Path(run_dir)
         config_path = run_dir / CONFIG_FILE
         if not config_path.is_file():
             raise FileNotFoundError(f"no {CONFIG_FILE} in run folder {run_dir}")
         data = json.loads(config_path.read_text())
-        allowed = {"total_steps", "checkpoint_every", "tensorboard"}
+        allowed = {"total_steps", "checkpoint_every", "tensorboard", "sac_impl"}
         bad = sorted(set(overrides) - allowed)
         if bad:
             raise InvalidInputError(f"cannot override {', '.join(bad)} on resume")
-        data.update(overrides)
+        saved = saved_sac_impl(run_dir / CHECKPOINT_DIR)
+        asked = overrides.pop("sac_impl", saved or data.get("sac_impl", "auto"))
+        if saved is not None and asked not in (saved, "auto"):
+            raise InvalidInputError(
+                f"{run_dir}: its checkpoint was written by the {saved} SAC and cannot resume "
+                f"under the {asked} one (their critics are stored differently); resume with "
+                f"--sac-impl {saved}")
+        data.update(overrides, sac_impl=saved or asked)
+        if data["sac_impl"] == "fast":
+            from skilllib.train.fast import kernels_ok
+
+            ok, reason = kernels_ok()
+            if not ok:
+                raise InvalidInputError(
+                    f"{run_dir}: its checkpoint was written by the fast SAC, which this torch "
+                    f"{torch.__version__} cannot run ({reason}); resume or export it where the "
+                    f"fast path runs (torch==2.13.0)")
         trainer = cls(SkillConfig.from_dict(data), run_dir=run_dir, verbose=verbose)
         load_checkpoint(trainer, run_dir / CHECKPOINT_DIR)
         return trainer

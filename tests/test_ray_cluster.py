@@ -1,0 +1,106 @@
+"""Grids on a real Ray cluster: ``ray start --head`` on a free port, then ``ship`` and ``table1``
+through ``--ray-address``, and jobs that see only the files sent to them."""
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from skilllib import SkillLibrary, pretrained
+from skilllib.cli import main
+from skilllib.parallel import Executor, Job, LibraryPart
+
+pytest.importorskip("ray")
+
+TINY_SET = ["--set", "total_steps=300", "--set", "learning_starts=100", "--set", "batch_size=32",
+            "--set", "n_envs=2", "--set", "buffer_size=1000"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A local Ray cluster of two CPUs, started as a user would start one, stopped after."""
+    ray_bin = Path(sys.executable).with_name("ray")
+    port = _free_port()
+    temp = tmp_path_factory.mktemp("ray")
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    subprocess.run([str(ray_bin), "start", "--head", f"--port={port}", "--num-cpus=2",
+                    "--include-dashboard=false", f"--temp-dir={temp}", "--disable-usage-stats"],
+                   check=True, capture_output=True, env=env, timeout=120)
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([str(ray_bin), "stop", "--force"], capture_output=True, env=env,
+                       timeout=120)
+
+
+def _where(library_root: str, out: str) -> dict:
+    """A job that reports what it was given: its library copy's contents and its out folder."""
+    Path(out, "made-on-the-worker.txt").write_text("hello")
+    root = Path(library_root)
+    return {"root": library_root, "pid": os.getpid(),
+            "files": sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())}
+
+
+def test_a_job_sees_only_the_versions_sent_and_its_files_come_back(cluster, tmp_path):
+    from ray import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # tests/ is no package
+    source = pretrained()
+    part = LibraryPart(source.root, [("pendulum/lts", source.resolve("pendulum/lts"))])
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "kept.txt").write_text("the driver's")
+    [got] = Executor("ray", 1, cluster).run([Job(_where, reads={"library_root": part},
+                                                 writes=out)])
+    assert got["pid"] != os.getpid()
+    assert not got["root"].startswith(str(source.root))  # a copy, not the driver's path
+    version = source.resolve("pendulum/lts")
+    assert {f.split("/")[2] for f in got["files"] if f.count("/") >= 3} == {str(version)}
+    assert all(f.startswith("pendulum/lts/") for f in got["files"])
+    assert (out / "made-on-the-worker.txt").read_text() == "hello"
+    assert (out / "kept.txt").read_text() == "the driver's"
+
+
+def test_ship_two_seeds_and_table1_on_the_cluster(cluster, tmp_path, capsys):
+    root = tmp_path / "lib"
+    assert main(["ship", "--env", "pendulum", "--algo", "diayn", "--seeds", "0,1",
+                 "--executor", "ray", "--ray-address", cluster, "--jobs", "2", "--quiet",
+                 "--library", str(root), *TINY_SET]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.strip().splitlines()]
+    assert sorted((r["version"], r["seed"]) for r in rows) == [(1, 0), (2, 1)]
+    lib = SkillLibrary(root)
+    for version in (1, 2):
+        assert lib.verify("pendulum/diayn", version)["ok"]
+        manifest = lib.manifest("pendulum/diayn", version)
+        assert manifest["training"]["steps"] == 300
+        assert 0.0 <= manifest["metrics"]["heldout_discriminator_accuracy"] <= 1.0
+        assert manifest["metrics"]["judge_references"] > 0  # measured on the worker
+        assert manifest["metrics"]["env_steps"] == 300
+
+    out = tmp_path / "table1"
+    assert main(["table1", "--envs", "pendulum", "--trials", "1", "--quick", "--quiet",
+                 "--ray-address", cluster, "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    cells = report["envs"]["pendulum"]["cells"]
+    assert {(c["algorithm"], c["controller"]) for c in cells} == {
+        (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
+    assert all(c["trials"] == 12 for c in cells)  # 12 ordered pairs x 1 trial
+    assert report["envs"]["pendulum"]["executor"] == "ray"
+    serial = tmp_path / "serial"
+    assert main(["table1", "--envs", "pendulum", "--trials", "1", "--quick", "--quiet",
+                 "--executor", "serial", "--out", str(serial)]) == 0
+    again = json.loads((serial / "report.json").read_text())["envs"]["pendulum"]["cells"]
+    assert [c["success_pct"] for c in again] == [c["success_pct"] for c in cells]
+    shutil.rmtree(out)
