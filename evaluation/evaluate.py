@@ -43,11 +43,11 @@ def _check_sets(sets: list) -> None:
     for other in rest:
         if other.num_skills != first.num_skills:
             raise InvalidInputError(f"skill set {first.label} has N={first.num_skills} but its "
-                             f"baseline {other.label} has N={other.num_skills}")
+                                    f"baseline {other.label} has N={other.num_skills}")
         mine, theirs = first.env_spec, other.env_spec
         if (mine.key, mine.gym_id) != (theirs.key, theirs.gym_id):
             raise InvalidInputError(f"skill set {first.label} is for {mine.key} ({mine.gym_id}) but "
-                             f"{other.label} is for {theirs.key} ({theirs.gym_id})")
+                                    f"{other.label} is for {theirs.key} ({theirs.gym_id})")
 
 
 def _library_label(skills) -> str:

@@ -72,7 +72,7 @@ class _ClusteredReferences:
             raise InvalidInputError(f"n_skills must be >= 2, got {n_skills}")
         if n_other < 0 or n_neighbors < 1 or not 0 < min_reference_share <= 1:
             raise InvalidInputError(f"bad judge settings: n_other={n_other}, n_neighbors={n_neighbors}, "
-                             f"min_reference_share={min_reference_share}")
+                                    f"min_reference_share={min_reference_share}")
         self.n_skills, self.n_other = int(n_skills), int(n_other)
         self.random_state, self.n_neighbors = int(random_state), int(n_neighbors)
         self.min_reference_share = float(min_reference_share)
@@ -155,7 +155,7 @@ class SpectralJudge(_ClusteredReferences):
         super().__init__(n_skills, n_other, random_state, n_neighbors, min_reference_share)
         if not 0.5 < vote_share <= 1 or not 0 < outlier_quantile <= 1:
             raise InvalidInputError(f"bad judge settings: vote_share={vote_share} must lie in (0.5, 1], "
-                             f"outlier_quantile={outlier_quantile} in (0, 1]")
+                                    f"outlier_quantile={outlier_quantile} in (0, 1]")
         self.vote_share, self.outlier_quantile = float(vote_share), float(outlier_quantile)
 
     def fit(self, reference_features: np.ndarray, reference_labels: np.ndarray) -> SpectralJudge:

@@ -22,7 +22,8 @@ from skilllib.parallel import Executor, Job, LibraryPart
 from skilllib.store import SkillLibrary
 
 __all__ = ["MASTER_MODES", "MASTER_RECIPES", "MASTER_STEPS", "SELECT_PREFERENCE",
-           "VALIDATION_TRIALS", "master_job", "master_jobs", "publish_master", "ship_seed", "train_missing"]
+           "VALIDATION_TRIALS", "master_job", "master_jobs", "publish_master", "ship_seed",
+           "train_missing"]
 
 MASTER_STEPS = 20_000  # decisions per shipped master (docs/results.md: the time it takes)
 #: the paper's LTS-master (a path over the transition latents) and DIAYN-master (weights)
@@ -86,7 +87,7 @@ def master_job(skills: list, algorithm: str, steps: int, seed: int, trials: int,
     torch.set_num_threads(1)
     if recipe != "select" and recipe not in MASTER_RECIPES:
         raise InvalidInputError(f"unknown master recipe {recipe!r}; known: select, "
-                         f"{', '.join(MASTER_RECIPES)}")
+                                f"{', '.join(MASTER_RECIPES)}")
     lib = SkillLibrary(library_root, read_only=True)
     loaded = lib.load(skills[0], skills[1])
     ref = (loaded.name, loaded.version)

@@ -137,7 +137,7 @@ class MasterController(Controller):
     def _act(self, meta_obs: np.ndarray) -> np.ndarray:
         if meta_obs.shape[-1] != self.obs_dim:
             raise InvalidInputError(f"meta observation has {meta_obs.shape[-1]} entries, the policy "
-                             f"takes {self.obs_dim}")
+                                    f"takes {self.obs_dim}")
         return self.act_batch(meta_obs[None])[0]
 
     def act_batch(self, meta_obs: np.ndarray) -> np.ndarray:

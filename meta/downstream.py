@@ -29,12 +29,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
-from skilllib.downstream import run_episodes
+from meta.train import PPO_DEFAULTS
+from skilllib.downstream import CheckpointCurve, run_episodes
 from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 
@@ -68,7 +68,7 @@ def make_task(task_id: str, skills):
         if wanted != skills.env_spec.gym_id:
             task.close()
             raise InvalidInputError(f"{task_id} runs on {wanted}, {skills.label} was trained on "
-                             f"{skills.env_spec.gym_id}: a library of another env")
+                                    f"{skills.env_spec.gym_id}: a library of another env")
     return task
 
 
@@ -104,7 +104,7 @@ class DownstreamMetaEnv(gym.Env):
         self.base_dim = self.task.base_dim
         if self.base_dim != skills.obs_dim:
             raise InvalidInputError(f"{task_id} observes {self.base_dim} base dims, {skills.label} "
-                             f"takes {skills.obs_dim}: a library of another env")
+                                    f"takes {skills.obs_dim}: a library of another env")
         n = skills.num_skills
         self.K = skills.K if K is None else int(K)
         self.observation_space = self.task.observation_space
@@ -187,21 +187,6 @@ def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 1
             "episodes": len(seeds)}
 
 
-class _Checkpoints(BaseCallback):
-    """Evaluate the deterministic policy when training passes each checkpoint's base steps."""
-
-    def __init__(self, evaluate, checkpoints: Sequence[int], hold: int):
-        super().__init__()
-        self.evaluate, self.hold = evaluate, int(hold)
-        self.pending = sorted(int(c) for c in checkpoints)
-        self.points: list[dict[str, Any]] = []
-
-    def _on_step(self) -> bool:
-        while self.pending and self.num_timesteps * self.hold >= self.pending[0]:
-            self.points.append({"steps": self.pending.pop(0), **self.evaluate(self.model)})
-        return True
-
-
 def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints: Sequence[int],
                  seed: int, eval_seeds: Sequence[int], hold: int = 10, n_envs: int = 8,
                  out_dir: str | Path | None = None, **ppo: Any) -> dict[str, Any]:
@@ -213,8 +198,7 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     seed_everything(seed)
     env = DummyVecEnv([lambda: DownstreamMetaEnv(skills, task_id, mode, hold)] * n_envs)
     env.seed(seed)
-    settings = {"n_steps": 64, "batch_size": 128, "n_epochs": 10, "learning_rate": 2e-3,
-                "gamma": 0.99, "ent_coef": 0.01, **ppo}
+    settings = {**PPO_DEFAULTS, **ppo}
     model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [64, 64]}, seed=seed,
                 device="cpu", verbose=0, **settings)
     model.set_logger(Logger(None, []))  # SB3's own would leave an empty /tmp folder behind
@@ -233,7 +217,7 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     rollout = model.n_steps * n_envs
     decisions = max(rollout, int(budget_steps) // hold // rollout * rollout)
     end = decisions * hold
-    callback = _Checkpoints(evaluate, [c for c in checkpoints if c < end], hold)
+    callback = CheckpointCurve(evaluate, [c for c in checkpoints if c < end], hold)
     model.learn(decisions, callback=callback)
     final = [c for c in checkpoints if c >= end]
     if out_dir is None:
@@ -282,17 +266,14 @@ def load_downstream_master(library, name: str, version, skills):
     very skill set ``skills`` (name, version and policy file)."""
     import onnxruntime as ort
 
+    from meta.library import check_trained_on
     from skilllib.errors import ManifestError
 
     manifest, blobs = library.read_files(name, version)
     label = f"{name}@{manifest['version']}"
     if manifest["kind"] != "meta" or "downstream" not in manifest:
         raise ManifestError(f"{label} is no downstream master")
-    trained_on = manifest["skills"]
-    got = (skills.name, skills.version, skills.manifest["files"]["policy.onnx"]["sha256"])
-    if got != (trained_on["name"], trained_on["version"], trained_on["policy_sha256"]):
-        raise ManifestError(f"{label} was trained on skills {trained_on['name']}@"
-                            f"{trained_on['version']}, not {got[0]}@{got[1]}")
+    check_trained_on(label, manifest, skills)
     session = ort.InferenceSession(blobs["policy.onnx"], providers=["CPUExecutionProvider"])
 
     def act(obs: np.ndarray) -> np.ndarray:

@@ -97,7 +97,7 @@ class SkillMetaEnv(gym.Env):
             task.check(skills.num_skills, int(horizon))
         elif mode == "path":
             raise InvalidInputError("path mode walks a transition's path: it needs a TransitionTask, "
-                             f"got {type(task).__name__}")
+                                    f"got {type(task).__name__}")
         self.skills, self.task, self.mode = skills, task, mode
         self.hold, self.K, self.horizon = int(hold), int(K), int(horizon)
         self.discrete_mixture = discrete_mixture
@@ -106,7 +106,7 @@ class SkillMetaEnv(gym.Env):
         if pool is not None and (pool.skills != skills.label
                                  or pool.warmup != task.warmup_steps):
             raise InvalidInputError(f"the pool holds {pool.warmup}-step warmups of {pool.skills}; this "
-                             f"env runs {task.warmup_steps}-step warmups of {skills.label}")
+                                    f"env runs {task.warmup_steps}-step warmups of {skills.label}")
         self.pool = pool
         self._pooled = False
         kwargs = {"max_episode_steps": task.warmup_steps + self.horizon, **(env_kwargs or {})}
@@ -142,7 +142,7 @@ class SkillMetaEnv(gym.Env):
             if a.shape != (1,) or not np.isfinite(a[0]) or a[0] != round(float(a[0])) or not (
                     0 <= a[0] <= self.K):
                 raise InvalidInputError(f"a path-mode action is one integer k in [0, {self.K}], "
-                                 f"got {action!r}")
+                                        f"got {action!r}")
             return "latent", transition(self.task.start, self.task.target, int(a[0]), self.K,
                                         self.n)
         if self.mode == "latent":

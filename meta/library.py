@@ -37,11 +37,10 @@ def load_master_export(folder: str | Path, skills) -> MasterController:
     return _master(str(folder), manifest, (folder / "policy.onnx").read_bytes(), skills)
 
 
-def _master(label: str, manifest: dict, policy: bytes, skills) -> MasterController:
-    layout = manifest.get("observation", ["base", "goal"])
-    if list(layout) != list(OBSERVATION):
-        raise ManifestError(f"{label} observes {'+'.join(layout)}, not today's meta observation "
-                            f"{'+'.join(OBSERVATION)}: retrain it (skilllib meta train)")
+def check_trained_on(label: str, manifest: dict, skills) -> None:
+    """Refuse (:class:`ManifestError`) a master whose manifest says it was trained on another
+    skill set than ``skills``: another name, version or policy file. Every master loader (Table
+    1's and the downstream tasks') runs this one check."""
     trained_on = manifest["skills"]
     got = (skills.name, skills.version, skills.manifest["files"]["policy.onnx"]["sha256"])
     want = (trained_on["name"], trained_on["version"], trained_on["policy_sha256"])
@@ -50,5 +49,13 @@ def _master(label: str, manifest: dict, policy: bytes, skills) -> MasterControll
             f"{label} was trained on skills {want[0]}@{want[1]}, not {got[0]}@{got[1]}"
             + ("" if got[:2] != want[:2] else " (same name and version, different policy file)")
         )
+
+
+def _master(label: str, manifest: dict, policy: bytes, skills) -> MasterController:
+    layout = manifest.get("observation", ["base", "goal"])
+    if list(layout) != list(OBSERVATION):
+        raise ManifestError(f"{label} observes {'+'.join(layout)}, not today's meta observation "
+                            f"{'+'.join(OBSERVATION)}: retrain it (skilllib meta train)")
+    check_trained_on(label, manifest, skills)
     return MasterController(policy, manifest["mode"], skills.num_skills, K=manifest["K"],
                             manifest=manifest)

@@ -114,7 +114,7 @@ class TransitionTask(Task):
         if horizon is not None and (self.reward == "ending" or self.arrive) and (
                 self.window > horizon):
             raise InvalidInputError(f"the ending window={self.window} is longer than the "
-                             f"horizon={horizon}")
+                                    f"horizon={horizon}")
 
     def goal_dim(self, n_skills: int) -> int:
         return 2 * n_skills

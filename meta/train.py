@@ -33,11 +33,17 @@ from meta.vec_env import SkillMetaVecEnv
 from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 
-__all__ = ["POOL_SEED", "MetaConfig", "TransitionEvalCallback", "build_pool", "make_meta_vec_env",
-           "train_meta"]
+__all__ = ["POOL_SEED", "PPO_DEFAULTS", "MetaConfig", "TransitionEvalCallback", "build_pool",
+           "make_meta_vec_env", "train_meta"]
 
 POOL_SEED = 50_000_000  # pool warmups run from POOL_SEED + 100_000 * seed + row
 EVAL_SEED = 60_000_000  # evaluation episodes reset from EVAL_SEED + 100_000 * seed + episode
+
+
+#: the masters' PPO settings, the defaults of :class:`MetaConfig` (Table 1's masters) and of the
+#: downstream masters (``meta.downstream.train_master``) alike
+PPO_DEFAULTS = {"n_steps": 64, "batch_size": 128, "n_epochs": 10, "learning_rate": 2e-3,
+                "gamma": 0.99, "ent_coef": 0.01}
 
 
 @dataclass(frozen=True)
@@ -60,18 +66,18 @@ class MetaConfig:
     """steps along a transition path in latent mode"""
     horizon: int = 500
     """base steps of meta control per episode (after the task's warmup)"""
-    n_steps: int = 64
+    n_steps: int = PPO_DEFAULTS["n_steps"]
     """PPO rollout length per env"""
-    batch_size: int = 128
+    batch_size: int = PPO_DEFAULTS["batch_size"]
     """PPO minibatch size"""
-    n_epochs: int = 10
+    n_epochs: int = PPO_DEFAULTS["n_epochs"]
     """PPO epochs per rollout"""
-    learning_rate: float = 2e-3
+    learning_rate: float = PPO_DEFAULTS["learning_rate"]
     """PPO learning rate (3e-4, SB3's, took 20k decisions to move a weights-mode master off the
     uniform mixture on Pendulum; 2e-3 reaches a final target posterior of 0.97 by 12k)"""
-    gamma: float = 0.99
+    gamma: float = PPO_DEFAULTS["gamma"]
     """discount per decision"""
-    ent_coef: float = 0.01
+    ent_coef: float = PPO_DEFAULTS["ent_coef"]
     """PPO entropy bonus"""
     hidden: tuple[int, ...] = (64, 64)
     """PPO policy and value hidden layers"""
@@ -99,14 +105,14 @@ class MetaConfig:
                 raise InvalidInputError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if self.steps < 0 or (self.steps == 0 and not self.residual):
             raise InvalidInputError(f"steps must be > 0 (0 only with residual=True: the untrained "
-                             f"residual master is the smooth controller), got {self.steps!r}")
+                                    f"residual master is the smooth controller), got {self.steps!r}")
         if self.keep_best and not self.eval_every:
             raise InvalidInputError("keep_best selects among evaluations: it needs eval_every > 0")
         if not self.prior_bias > 0:
             raise InvalidInputError(f"prior_bias must be > 0, got {self.prior_bias!r}")
         if self.pool_size < 0 or self.eval_every < 0:
             raise InvalidInputError(f"pool_size and eval_every must be >= 0, got {self.pool_size!r} "
-                             f"and {self.eval_every!r}")
+                                    f"and {self.eval_every!r}")
 
 
 def make_meta_vec_env(skills, task: Task, config: MetaConfig, pool: WarmStartPool | None = None,
@@ -258,7 +264,7 @@ def train_meta(
 
         if not isinstance(task, TransitionTask):
             raise InvalidInputError("a residual master corrects the smooth transition: it needs a "
-                             f"TransitionTask, got {type(task).__name__}")
+                                    f"TransitionTask, got {type(task).__name__}")
         policy = ResidualPolicy
         policy_kwargs.update(residual_policy_kwargs(
             config.mode, skills.num_skills, config.K, config.hold, config.horizon, task.window,

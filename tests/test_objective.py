@@ -9,8 +9,9 @@ from gymnasium import spaces
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from skilllib.latents import sample_latents
+from skilllib.train.buffer import SkillReplayBuffer
 from skilllib.train.discriminator import Discriminator, soft_cross_entropy
-from skilllib.train.objective import SkillObjective, SkillReplayBuffer
+from skilllib.train.objective import SkillObjective
 from skilllib.train.rewards import REWARDS
 
 OBS, N = 3, 4

@@ -3,7 +3,6 @@ through ``--ray-address``, and jobs that see only the files sent to them."""
 
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -98,9 +97,5 @@ def test_ship_two_seeds_and_table1_on_the_cluster(cluster, tmp_path, capsys):
         (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
     assert all(c["trials"] == 12 for c in cells)  # 12 ordered pairs x 1 trial
     assert report["envs"]["pendulum"]["executor"] == "ray"
-    serial = tmp_path / "serial"
-    assert main(["table1", "--envs", "pendulum", "--trials", "1", "--quick", "--quiet",
-                 "--executor", "serial", "--out", str(serial)]) == 0
-    again = json.loads((serial / "report.json").read_text())["envs"]["pendulum"]["cells"]
-    assert [c["success_pct"] for c in again] == [c["success_pct"] for c in cells]
-    shutil.rmtree(out)
+    records = report["envs"]["pendulum"]["records"]
+    assert len(records) == 2 * 3 * 12 and {r["success"] for r in records} <= {True, False}

@@ -9,7 +9,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 
-import skilllib.train.fast as fast_path
+import skilllib.train.impl as fast_path
 from skilllib.errors import InvalidInputError
 from skilllib.train.config import SkillConfig
 from skilllib.train.discrete_sac import DiscreteSAC
@@ -111,29 +111,49 @@ def test_fast_discrete_sac_step_equals_one_written_here_with_autograd():
     assert abs(float(log_alpha) - float(model.log_ent_coef)) < 1e-6
 
 
-def test_the_fast_kernels_exist_and_agree_on_this_torch():
-    assert fast_path.kernels_ok() == (True, "")
+@pytest.mark.parametrize("env, fast_cls, reference_cls, same", [
+    ("pendulum", FastSAC, ReferenceSAC, True), ("cartpole", FastDiscreteSAC, DiscreteSAC, False)])
+def test_both_implementations_train_the_same_library(tiny, env, fast_cls, reference_cls, same):
+    """The same seed trains the same networks on either path: the fast path's gradients are
+    autograd's up to float rounding, so what training moved (the actor's and the
+    discriminator's parameters, from the same initial values) points the same way on both, each
+    on its own class. Over a Discrete action space a rounding flips a sampled action now and
+    then and the runs part ways (their single steps are compared in test_sac.py): there, each
+    trains from the same start."""
+    moves = {}
+    for impl in ("fast", "reference"):
+        trainer = SkillTrainer(tiny(env=env, sac_impl=impl, deterministic_envs=1))
+        assert type(trainer.model) is (fast_cls if impl == "fast" else reference_cls)
+        assert trainer.objective.fast is (impl == "fast")
+        nets = (trainer.model.actor, trainer.discriminator)
+        before = [torch.cat([p.detach().flatten() for p in net.parameters()]) for net in nets]
+        trainer.train()
+        # (300 - 100) / 2 envs gradient steps, each updating the discriminator once
+        assert trainer.objective.totals.counts["train/discriminator_loss"] == 100
+        after = [torch.cat([p.detach().flatten() for p in net.parameters()]) for net in nets]
+        moves[impl] = ([b - a for a, b in zip(before, after)], before)
+    (fast, start_f), (reference, start_r) = moves["fast"], moves["reference"]
+    for a, b, x, y in zip(fast, reference, start_f, start_r):
+        assert torch.equal(x, y)  # the same initial networks
+        assert a.abs().max() > 1e-4  # training moved them
+        cosine = float(torch.nn.functional.cosine_similarity(a, b, dim=0))
+        assert cosine > 0.95 or not same, cosine
 
 
-@pytest.mark.parametrize("env, fast_cls, reference_cls", [
-    ("pendulum", FastSAC, ReferenceSAC), ("cartpole", FastDiscreteSAC, DiscreteSAC)])
-@pytest.mark.parametrize("impl", ["fast", "reference"])
-def test_each_implementation_trains_a_skill_library(tiny, env, fast_cls, reference_cls, impl):
-    trainer = SkillTrainer(tiny(env=env, sac_impl=impl, deterministic_envs=1))
-    assert trainer.sac_impl == impl
-    assert type(trainer.model) is (fast_cls if impl == "fast" else reference_cls)
-    assert trainer.objective.fast is (impl == "fast")
-    before = [p.detach().clone() for p in trainer.model.policy.parameters()]
-    disc_before = [p.detach().clone() for p in trainer.discriminator.parameters()]
-    metrics = trainer.train()
-    assert trainer.num_timesteps == 300
-    # (300 - 100) / 2 envs gradient steps, each updating the discriminator once
-    assert trainer.objective.totals.counts["train/discriminator_loss"] == 100
-    assert 0.0 <= metrics["train/discriminator_accuracy"] <= 1.0
-    after = list(trainer.model.policy.parameters())
-    assert all(not torch.equal(a, b) for a, b in zip(before, after))
-    assert all(not torch.equal(a, b) for a, b in zip(disc_before,
-                                                     trainer.discriminator.parameters()))
+def test_the_reference_path_imports_nothing_of_fast(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from skilllib.train import SkillConfig, SkillTrainer\n"
+            "SkillTrainer(SkillConfig(env='pendulum', total_steps=200, learning_starts=100, "
+            "batch_size=32, n_envs=2, buffer_size=500, tensorboard=False, "
+            "sac_impl='reference')).train()\n"
+            "print(sorted(m for m in sys.modules if m.startswith('skilllib.train.fast')))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip() == "[]"
 
 
 def test_reference_resumes_exactly(tiny, tmp_path):

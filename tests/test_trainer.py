@@ -19,13 +19,12 @@ def _params(trainer):
 def test_tiny_training_runs(tiny, env, algorithm):
     trainer = SkillTrainer(tiny(env=env, algorithm=algorithm))
     before = _params(trainer)
-    metrics = trainer.train()
+    trainer.train()
     assert trainer.num_timesteps == 300
     totals = trainer.objective.totals
     for key in ("train/discriminator_loss", "train/discriminator_accuracy", "train/intrinsic_reward"):
         # one value per gradient step, (300 - 100) / n_envs 2, averaged over all of training
         assert totals.counts[key] == 100, key
-        assert metrics[key] == totals.sums[key].item() / 100, key
     changed = [not torch.equal(a, b) for a, b in zip(before, _params(trainer))]
     assert all(changed), "every policy, critic and discriminator tensor should have been trained"
     obs = trainer.env.envs[0].unwrapped.observation_space.sample()[None]

@@ -1,6 +1,7 @@
 """Downstream switching tasks (:mod:`skilllib.downstream.tasks`: the tasks, their rules and
 registration) and their names (:mod:`skilllib.downstream.names`)."""
 
+from skilllib.downstream.curves import CheckpointCurve
 from skilllib.downstream.names import (
                                        LIBRARY_ENV,
                                        SHORT,
@@ -22,7 +23,7 @@ from skilllib.downstream.tasks import (
                                        task_ids,
 )
 
-__all__ = ["LIBRARY_ENV", "SHORT", "TASKS", "CartPolePositionSchedule",
+__all__ = ["LIBRARY_ENV", "SHORT", "TASKS", "CartPolePositionSchedule", "CheckpointCurve",
            "HalfCheetahVelocitySchedule", "MountainCarWaypoints", "PendulumModeSchedule",
            "SwitchingTask", "library_env", "master_name", "register_tasks", "resolve_task",
            "run_episodes", "short_name", "task_ids", "task_name"]

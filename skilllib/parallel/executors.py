@@ -74,7 +74,7 @@ class Executor:
             raise InvalidInputError(f"jobs must be an integer >= 1, got {self.jobs!r}")
         if self.address is not None and self.kind != "ray":
             raise InvalidInputError(f"a Ray address ({self.address!r}) needs the ray executor, "
-                             f"not {self.kind!r}")
+                                    f"not {self.kind!r}")
 
     def run(self, jobs: Sequence[Job], progress: str | None = None,
             on_done: Callable[[int, Any], None] | None = None) -> list[Any]:

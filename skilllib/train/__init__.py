@@ -35,7 +35,7 @@ _WHERE = {
     "ReferenceSAC": "sac",
     "SkillConfig": "config",
     "SkillObjective": "objective",
-    "SkillReplayBuffer": "objective",
+    "SkillReplayBuffer": "buffer",
     "SkillTrainer": "trainer",
     "make_skill_vec_env": "trainer",
     "train_seeds": "parallel",

@@ -18,7 +18,8 @@ from skilllib.errors import InvalidInputError
 from skilllib.latents import validate_mixes
 from skilllib.train.rewards import REWARDS
 
-__all__ = ["ALGORITHMS", "CONFIG_FILE", "SkillConfig", "default_width", "field_docs"]
+__all__ = ["ALGORITHMS", "CONFIG_FILE", "SkillConfig", "check_discriminator_settings",
+           "default_width", "field_docs", "finite_at_least"]
 
 ALGORITHMS = ("lts", "diayn")
 SAC_IMPLS = ("auto", "fast", "reference")  # SkillConfig.sac_impl
@@ -169,7 +170,7 @@ class SkillConfig:
             raise InvalidInputError(f"unknown sac_impl {self.sac_impl!r}; known: {', '.join(SAC_IMPLS)}")
         if self.disc_norm not in DISC_NORMS:
             raise InvalidInputError(f"unknown disc_norm {self.disc_norm!r}; known: "
-                             f"{', '.join(DISC_NORMS)}")
+                                    f"{', '.join(DISC_NORMS)}")
         self.sac_ent_coef  # validates ent_coef  # noqa: B018
         # one spelling: --set ent_coef=0.05 parses as a number, a recipe writes "0.05"
         object.__setattr__(self, "ent_coef", str(self.ent_coef).strip())
@@ -189,43 +190,26 @@ class SkillConfig:
             raise InvalidInputError(f"reward_scale must be a finite number > 0, got {self.reward_scale!r}")
         if not math.isfinite(self.reward_shift):
             raise InvalidInputError(f"reward_shift must be a finite number, got {self.reward_shift!r}")
-        if not (self.disc_noise >= 0 and math.isfinite(self.disc_noise)):
-            raise InvalidInputError(f"disc_noise must be a finite number >= 0, got {self.disc_noise!r}")
         if not 0 <= self.disc_noise_ramp <= 1:
-            raise InvalidInputError(f"disc_noise_ramp must be a share of total_steps in [0, 1], got "
-                             f"{self.disc_noise_ramp!r}")
+            raise InvalidInputError(f"disc_noise_ramp must be a share of total_steps in [0, 1], "
+                                    f"got {self.disc_noise_ramp!r}")
         if self.disc_noise_ramp and not self.disc_noise:
-            raise InvalidInputError(f"disc_noise_ramp {self.disc_noise_ramp!r} ramps disc_noise, which "
-                             f"is 0: set disc_noise too")
-        if not (self.disc_mixup >= 0 and math.isfinite(self.disc_mixup)):
-            raise InvalidInputError(f"disc_mixup must be a finite number >= 0 (a Beta concentration; "
-                             f"0: off), got {self.disc_mixup!r}")
-        if self.disc_mixup and self.disc_primitive_only:
-            raise InvalidInputError(f"disc_mixup {self.disc_mixup!r} needs disc_primitive_only false "
-                             f"(mixed rows are not primitive ones)")
-        if not (self.disc_still >= 0 and math.isfinite(self.disc_still)):
-            raise InvalidInputError(f"disc_still must be a finite number >= 0, got {self.disc_still!r}")
-        if isinstance(self.disc_still_steps, bool) or int(self.disc_still_steps) != (
-                self.disc_still_steps) or self.disc_still_steps < 1:
-            raise InvalidInputError(f"disc_still_steps must be an integer >= 1, got "
-                             f"{self.disc_still_steps!r}")
-        if self.disc_still_steps > 1 and self.disc_updates > 1:
-            raise InvalidInputError(f"disc_still_steps {self.disc_still_steps} > 1 needs disc_updates "
-                             f"1, got {self.disc_updates}")
-        if not (self.disc_still_penalty >= 0 and math.isfinite(self.disc_still_penalty)):
-            raise InvalidInputError(f"disc_still_penalty must be a finite number >= 0, got "
-                             f"{self.disc_still_penalty!r}")
+            raise InvalidInputError(f"disc_noise_ramp {self.disc_noise_ramp!r} ramps disc_noise, "
+                                    f"which is 0: set disc_noise too")
+        check_discriminator_settings(self.disc_noise, self.disc_mixup, self.disc_primitive_only,
+                                     self.disc_still, self.disc_still_penalty,
+                                     self.disc_still_steps, self.disc_updates, _DISC_NAMES)
         if isinstance(self.deterministic_envs, bool) or int(self.deterministic_envs) != (
                 self.deterministic_envs) or not 0 <= self.deterministic_envs < self.n_envs:
             raise InvalidInputError(f"deterministic_envs must be an integer in [0, n_envs - 1] (one env "
-                             f"at least samples), got {self.deterministic_envs!r} with n_envs "
-                             f"{self.n_envs}")
+                                    f"at least samples), got {self.deterministic_envs!r} with n_envs "
+                                    f"{self.n_envs}")
         if not (self.latent_smoothness >= 0 and math.isfinite(self.latent_smoothness)):
             raise InvalidInputError(f"latent_smoothness must be a finite number >= 0, got "
-                             f"{self.latent_smoothness!r}")
+                                    f"{self.latent_smoothness!r}")
         if self.latent_smoothness and self.algorithm != "lts":
             raise InvalidInputError(f"latent_smoothness {self.latent_smoothness!r} smooths transition "
-                             f"paths: it needs algorithm lts, got {self.algorithm!r}")
+                                    f"paths: it needs algorithm lts, got {self.algorithm!r}")
         if not (self.alpha >= 0 and math.isfinite(self.alpha)):
             raise InvalidInputError(f"alpha must be a finite number >= 0, got {self.alpha!r}")
         for name in ("p_transition", "relabel_fraction", "gamma", "tau", "target_entropy_ratio"):
@@ -262,7 +246,7 @@ class SkillConfig:
             value = float("nan")
         if not (value > 0 and math.isfinite(value)):
             raise InvalidInputError(f"ent_coef must be auto, auto_X (X > 0) or a number > 0, "
-                             f"got {self.ent_coef!r}")
+                                    f"got {self.ent_coef!r}")
         return value
 
     @property
@@ -304,6 +288,46 @@ class SkillConfig:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+
+def finite_at_least(name: str, value: Any, low: float = 0.0, note: str = "") -> float:
+    """``value`` as a float, refused unless finite and >= ``low`` (``note`` says what it is)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not (math.isfinite(value) and value >= low):
+        raise InvalidInputError(f"{name} must be a finite number >= {low:g}{note}, got {value!r}")
+    return float(value)
+
+
+def check_discriminator_settings(noise: float, mixup: float, primitive_only: bool,
+                                 still: float, still_penalty: float, still_steps: int,
+                                 updates: int, names: dict[str, str] | None = None) -> None:
+    """The rules of the discriminator's training options, in one place: the config's fields
+    (``disc_*``) and :class:`~skilllib.train.objective.SkillObjective`'s arguments obey the
+    same ones (``names`` maps each rule's argument to the name the caller knows it by)."""
+    n = {"noise": "noise", "mixup": "mixup", "primitive_only": "primitive_only",
+         "still": "still", "still_penalty": "still_penalty", "still_steps": "still_steps",
+         "updates": "updates", **(names or {})}
+    finite_at_least(n["noise"], noise)
+    finite_at_least(n["mixup"], mixup, note=" (a Beta concentration; 0: off)")
+    if mixup and primitive_only:
+        raise InvalidInputError(f"{n['mixup']} {mixup!r} needs {n['primitive_only']} false "
+                                f"(mixed rows are not primitive ones)")
+    finite_at_least(n["still"], still)
+    finite_at_least(n["still_penalty"], still_penalty)
+    if isinstance(still_steps, bool) or int(still_steps) != still_steps or still_steps < 1:
+        raise InvalidInputError(f"{n['still_steps']} must be an integer >= 1, got "
+                                f"{still_steps!r}")
+    if still_steps > 1 and updates > 1:
+        raise InvalidInputError(f"{n['still_steps']} {still_steps} > 1 needs {n['updates']} 1 "
+                                f"(extra discriminator batches carry no earlier states), got "
+                                f"{updates}")
+
+
+#: SkillConfig's names for :func:`check_discriminator_settings`' arguments
+_DISC_NAMES = {"noise": "disc_noise", "mixup": "disc_mixup",
+               "primitive_only": "disc_primitive_only", "still": "disc_still",
+               "still_penalty": "disc_still_penalty", "still_steps": "disc_still_steps",
+               "updates": "disc_updates"}
 
 
 def default_width(observation_space, action_space) -> int:

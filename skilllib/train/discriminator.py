@@ -63,11 +63,11 @@ class Discriminator(nn.Module):
         n = len(self.input_dims)
         if shift.shape != (n,) or scale.shape != (n,):
             raise InvalidInputError(f"normalisation needs {n} shifts and scales, got {tuple(shift.shape)}"
-                             f" and {tuple(scale.shape)}")
+                                    f" and {tuple(scale.shape)}")
         if not bool(torch.isfinite(shift).all()) or not bool((scale > 0).all()) or not bool(
                 torch.isfinite(scale).all()):
             raise InvalidInputError(f"normalisation shift must be finite and scale finite and > 0, "
-                             f"got {shift.tolist()} and {scale.tolist()}")
+                                    f"got {shift.tolist()} and {scale.tolist()}")
         self.shift.copy_(shift)
         self.scale.copy_(scale)
         self.normalised.fill_(True)

@@ -15,16 +15,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from skilllib.downstream import run_episodes
+from skilllib.downstream import CheckpointCurve, run_episodes
 from skilllib.seeding import seed_everything
 from skilllib.train.config import default_width
-from skilllib.train.fast import resolve_sac_impl
-from skilllib.train.trainer import SAC_CLASSES
+from skilllib.train.impl import resolve_sac_impl, sac_class
 
 __all__ = ["SAC_SETTINGS", "train_sac"]
 
@@ -32,19 +30,6 @@ __all__ = ["SAC_SETTINGS", "train_sac"]
 SAC_SETTINGS = {"learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": 5000,
                 "batch_size": 256, "tau": 0.005, "gamma": 0.99, "train_freq": 1,
                 "gradient_steps": 1, "ent_coef": "auto"}
-
-
-class _Checkpoints(BaseCallback):
-    def __init__(self, evaluate, checkpoints: Sequence[int]):
-        super().__init__()
-        self.evaluate = evaluate
-        self.pending = sorted(int(c) for c in checkpoints)
-        self.points: list[dict[str, Any]] = []
-
-    def _on_step(self) -> bool:
-        while self.pending and self.num_timesteps >= self.pending[0]:
-            self.points.append({"steps": self.pending.pop(0), **self.evaluate(self.model)})
-        return True
 
 
 def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed: int,
@@ -63,7 +48,7 @@ def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed:
     env.seed(seed)
     settings = {**SAC_SETTINGS, **overrides}
     extra = {"target_entropy_ratio": 0.5} if discrete else {}
-    model = SAC_CLASSES[resolve_sac_impl(sac_impl), discrete](
+    model = sac_class(resolve_sac_impl(sac_impl), discrete)(
         "MlpPolicy", env, policy_kwargs={"net_arch": [hidden] * 3}, seed=seed, device="cpu",
         verbose=0, **settings, **extra)
     model.set_logger(Logger(None, []))  # SB3's own would leave an empty /tmp folder behind
@@ -75,7 +60,7 @@ def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed:
         return {"success": float(np.mean(result["success"])),
                 "return": float(np.mean(result["return"]))}
 
-    callback = _Checkpoints(evaluate, checkpoints)
+    callback = CheckpointCurve(evaluate, checkpoints)
     model.learn(int(budget_steps), callback=callback)
     while callback.pending:
         callback.points.append({"steps": callback.pending.pop(0), **evaluate(model)})

@@ -31,23 +31,18 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from skilllib.errors import InvalidInputError
 from skilllib.latents import LatentTable, validate_mixes
+from skilllib.train.autograd import graph_free
+from skilllib.train.buffer import SkillReplayBuffer
+from skilllib.train.config import check_discriminator_settings
 from skilllib.train.discriminator import Discriminator, soft_cross_entropy
-from skilllib.train.fast.adam import FusedAdamStep
-from skilllib.train.fast.passes import (
-    graph_free,
-    linear_stack_backward,
-    linear_stack_forward,
-    linears,
-)
 from skilllib.train.metrics import MetricSums
-from skilllib.train.rewards import REWARDS, lts_reward
+from skilllib.train.rewards import REWARDS
 
-__all__ = ["SkillObjective", "SkillReplayBuffer"]
+__all__ = ["SkillObjective"]
 
 
 def _discriminator_metrics(log_q: torch.Tensor, logits: torch.Tensor, z: torch.Tensor
@@ -72,73 +67,6 @@ def _reward_metrics(reward: torch.Tensor) -> dict[str, torch.Tensor]:
 def _still_metrics(still: torch.Tensor) -> dict[str, torch.Tensor]:
     """The share of each step's batch whose transition is still, from a (K, B) stack."""
     return {"train/still_share": still.float().mean(dim=1)}
-
-
-class SkillReplayBuffer(ReplayBuffer):
-    """SB3's replay buffer whose sampled batches pass through ``batch_hook`` when one is set.
-
-    The hook (a :class:`SkillObjective`) first relabels the sampled numpy rows in place
-    (``relabel(obs, next_obs) -> collected z``), then gets the tensor batch and the collected
-    latents (``hook(batch, collected)``). Sampling draws the same random numbers as SB3's.
-    """
-
-    batch_hook: SkillObjective | None = None
-
-    def _indices(self, batch_size: int) -> np.ndarray:
-        # BaseBuffer.sample's draw (this buffer never uses optimize_memory_usage)
-        return np.random.randint(0, self.buffer_size if self.full else self.pos, size=batch_size)
-
-    def sample_raw(self, batch_size: int, env=None) -> ReplayBufferSamples:
-        """A batch exactly as stored, without the hook."""
-        return super()._get_samples(self._indices(batch_size), env=env)
-
-    def sample(self, batch_size: int, env=None) -> ReplayBufferSamples:
-        if self.optimize_memory_usage:
-            raise InvalidInputError("SkillReplayBuffer does not support optimize_memory_usage")
-        return self._get_samples(self._indices(batch_size), env=env)
-
-    def earlier_states(self, batch_inds: np.ndarray, env_indices: np.ndarray, steps: int,
-                       env=None) -> tuple[np.ndarray, np.ndarray]:
-        """The observations ``steps - 1`` transitions before the rows' own (s_{t-k+1} for
-        ``steps`` k; k = 1 gives the rows' s), and whether each lies in the same episode as its
-        row and is still in the buffer (not overwritten, not before the first row)."""
-        back = int(steps) - 1
-        oldest = self.pos if self.full else 0
-        valid = (batch_inds - oldest) % self.buffer_size >= back
-        # transitions t-1 .. t-k+1 must not end an episode
-        window = (batch_inds[:, None] - np.arange(1, back + 1)) % self.buffer_size
-        valid &= ~self.dones[window, env_indices[:, None]].any(axis=1)
-        earlier = self.observations[(batch_inds - back) % self.buffer_size, env_indices, :]
-        return self._normalize_obs(earlier, env), valid
-
-    def _rows(self, array: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Rows ``rows`` of the (buffer_size * n_envs, ...) view of a buffer ``array``: the same
-        values as indexing it by (batch index, env index), a fresh copy, and several times
-        faster (one ``take`` of whole rows instead of fancy indexing over two axes)."""
-        if not array.flags.c_contiguous:  # a reshape would copy the whole buffer
-            return array[np.divmod(rows, self.n_envs)]
-        return array.reshape(-1, *array.shape[2:]).take(rows, axis=0)
-
-    def _get_samples(self, batch_inds: np.ndarray, env=None) -> ReplayBufferSamples:
-        if self.batch_hook is None:
-            return super()._get_samples(batch_inds, env=env)
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        earlier = None
-        if self.batch_hook.still_steps > 1:
-            earlier = self.earlier_states(batch_inds, env_indices, self.batch_hook.still_steps,
-                                          env)
-        rows = batch_inds * self.n_envs + env_indices
-        # copies (take): relabelling these rows leaves the buffer as it is
-        obs = self._normalize_obs(self._rows(self.observations, rows), env)
-        next_obs = self._normalize_obs(self._rows(self.next_observations, rows), env)
-        collected = self.batch_hook.relabel(obs, next_obs)
-        dones = self._rows(self.dones, rows) * (1 - self._rows(self.timeouts, rows))
-        # every array here is a fresh copy: shared with torch, not copied again
-        batch = ReplayBufferSamples(
-            *(torch.from_numpy(a) for a in (
-                obs, self._rows(self.actions, rows), next_obs, dones.reshape(-1, 1),
-                self._rows(self.rewards, rows).reshape(-1, 1))), None)
-        return self.batch_hook(batch, collected, earlier)
 
 
 class SkillObjective:
@@ -182,40 +110,30 @@ class SkillObjective:
         self.fit_normalisation = bool(fit_normalisation)
         self.reward_shift = float(reward_shift)
         self.reward_scale = float(reward_scale)
+        check_discriminator_settings(input_noise, mixup, primitive_only, still_below,
+                                     still_penalty, still_steps, disc_updates,
+                                     {"noise": "input_noise", "still": "still_below",
+                                      "updates": "disc_updates"})
         # Gaussian noise on the discriminator's normalised input, in training only
         self.input_noise = float(input_noise)
-        if not (self.input_noise >= 0 and np.isfinite(self.input_noise)):
-            raise InvalidInputError(f"input_noise must be a finite number >= 0, got {input_noise!r}")
         # a factor in [0, 1] on that std, asked at each forward (None: 1)
         self.noise_scale = noise_scale
         # mixup's Beta concentration (0: off)
         self.mixup = float(mixup)
-        if not (self.mixup >= 0 and np.isfinite(self.mixup)):
-            raise InvalidInputError(f"mixup must be a finite number >= 0, got {mixup!r}")
-        if self.mixup and primitive_only:
-            raise InvalidInputError(f"mixup {mixup!r} needs primitive_only False (mixed rows are not "
-                             f"primitive ones)")
         # a transition that moves the discriminator's input less than this in every dim is still
         self.still_below = float(still_below)
-        if not (self.still_below >= 0 and np.isfinite(self.still_below)):
-            raise InvalidInputError(f"still_below must be a finite number >= 0, got {still_below!r}")
         # still over this many transitions: s' against the state steps - 1 before s
-        if int(still_steps) != still_steps or still_steps < 1:
-            raise InvalidInputError(f"still_steps must be an integer >= 1, got {still_steps!r}")
         self.still_steps = int(still_steps)
-        if self.still_steps > 1 and disc_updates > 1:
-            raise InvalidInputError(f"still_steps {still_steps!r} > 1 needs disc_updates 1 (extra "
-                             f"discriminator batches carry no earlier states), got "
-                             f"{disc_updates!r}")
         # a still transition's log-posterior: the uniform one's, lowered by still_penalty
         self.still_penalty = float(still_penalty)
-        if not (self.still_penalty >= 0 and np.isfinite(self.still_penalty)):
-            raise InvalidInputError(f"still_penalty must be a finite number >= 0, got "
-                             f"{still_penalty!r}")
         self.optimizer = torch.optim.Adam(discriminator.parameters(), lr=disc_lr,
                                           fused=self.fast)
-        self._step = FusedAdamStep(self.optimizer) if self.fast else None
-        self._layers = linears(discriminator.net)
+        self._step = self._layers = None
+        if self.fast:  # the fast modules only for the fast path
+            from skilllib.train.fast.adam import FusedAdamStep
+            from skilllib.train.fast.passes import linears
+
+            self._step, self._layers = FusedAdamStep(self.optimizer), linears(discriminator.net)
         self.buffer = buffer
         self.n_skills = int(n_skills)
         self.obs_dim = discriminator.obs_dim
@@ -223,7 +141,7 @@ class SkillObjective:
         self.mixes = validate_mixes(mixes)
         if self.n_skills < 2 or not 0.0 <= self.p_transition <= 1.0:
             raise InvalidInputError(f"n_skills={n_skills!r} must be >= 2 and p_transition="
-                             f"{p_transition!r} lie in [0, 1]")
+                                    f"{p_transition!r} lie in [0, 1]")
         self._latents = LatentTable(self.n_skills, self.p_transition, self.mixes)
         self.alpha = float(alpha)
         self.reward_fn = REWARDS[reward]
@@ -282,7 +200,12 @@ class SkillObjective:
             noise = self.rng.standard_normal(tuple(x.shape), dtype=np.float32)
             scale = 1.0 if self.noise_scale is None else float(self.noise_scale())
             x = x + torch.from_numpy(noise).mul_(self.input_noise * scale)
-        logits, inputs = linear_stack_forward(self._layers, x, relu_last=False)
+        if self.fast:
+            from skilllib.train.fast.passes import linear_stack_forward
+
+            logits, inputs = linear_stack_forward(self._layers, x, relu_last=False)
+        else:  # the module's own forward: autograd computes the update's gradient
+            logits, inputs = self.discriminator.net(x), [x]
         return torch.log_softmax(logits, dim=-1), logits, inputs
 
     def still(self, prev_state: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
@@ -307,7 +230,7 @@ class SkillObjective:
         if earlier is None:
             if self.still_steps > 1:
                 raise InvalidInputError(f"still_steps {self.still_steps} needs the earlier states of "
-                                 f"the batch's rows (SkillReplayBuffer.earlier_states)")
+                                        f"the batch's rows (SkillReplayBuffer.earlier_states)")
             return self._still(self.split(batch.observations)[0], features)
         states, valid = earlier
         still = self._still(torch.from_numpy(states[:, : self.obs_dim]), features)
@@ -361,6 +284,8 @@ class SkillObjective:
                 loss.backward()
             self.optimizer.step()
             return
+        from skilllib.train.fast.passes import linear_stack_backward
+
         rows = len(z)
         # d/dlogits of -Σ z log softmax(logits) is softmax·Σz - z, and Σz = 1 (latents
         # lie on the simplex), per row / rows
@@ -394,13 +319,7 @@ class SkillObjective:
             # the penalty (a still primitive is paid -still_penalty)
             log_q = torch.where(still[:, None], -self._log_n - self.still_penalty, log_q)
             self._defer(_still_metrics, still)
-        if self.reward_fn is lts_reward:
-            # lts_reward in three fused ops: log N + Σ (z log q - α z log z)
-            reward = torch.sub(z * log_q, torch.special.xlogy(z, z),
-                               alpha=self.alpha).sum(dim=1, keepdim=True)
-            reward.add_(self._log_n)
-        else:
-            reward = self.reward_fn(log_q, z, self.alpha).reshape(-1, 1)
+        reward = self.reward_fn(log_q, z, self.alpha).reshape(-1, 1)
         if self.reward_scale != 1.0:
             reward.mul_(self.reward_scale)
         if self.reward_shift:

@@ -146,8 +146,8 @@ def recipe(env: str, algorithm: str) -> Recipe:
         return RECIPES[env][algorithm]
     except KeyError:
         raise InvalidInputError(f"no recipe for env {env!r} and algorithm {algorithm!r}; recipes: "
-                         f"{', '.join(f'{e}/{a}' for e in RECIPES for a in RECIPES[e])}"
-                         ) from None
+                                f"{', '.join(f'{e}/{a}' for e in RECIPES for a in RECIPES[e])}"
+                                ) from None
 
 
 def default_recipe(env: str, algorithm: str, **env_options: Any) -> Recipe:
@@ -205,4 +205,4 @@ def config_from_recipe(env: str, algorithm: str, **overrides: Any) -> SkillConfi
             raise
         given = ", ".join(f"{k}={settings[k]!r}" for k in named)
         raise InvalidInputError(f"{error} ({given} from recipe {env}/{algorithm}: override it with "
-                         f"--set, or start from --recipe none)") from None
+                                f"--set, or start from --recipe none)") from None

@@ -37,8 +37,12 @@ def lts_reward(log_q: Any, z: Any, alpha: float = 1.0) -> Any:
     prior, whatever ``α``.
     """
     n = log_q.shape[-1]
-    cross = (z * log_q).sum(-1) if _is_torch(log_q) else np.sum(z * log_q, axis=-1)
-    return math.log(n) + cross + alpha * entropy(z)
+    if _is_torch(log_q):  # three fused ops: Σ (z log q - α z log z), then + log N
+        import torch
+
+        reward = torch.sub(z * log_q, torch.special.xlogy(z, z), alpha=alpha).sum(dim=-1)
+        return reward.add_(math.log(n))
+    return math.log(n) + np.sum(z * log_q, axis=-1) + alpha * entropy(z)
 
 
 def paper_eq10_reward(log_q: Any, z: Any, alpha: float = 1.0) -> Any:

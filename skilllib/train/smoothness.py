@@ -24,9 +24,9 @@ from __future__ import annotations
 import torch
 
 from skilllib.errors import InvalidInputError
+from skilllib.train.autograd import graph_free
 from skilllib.train.fast.passes import (
     BoundLinear,
-    graph_free,
     linear_stack_backward,
     linear_stack_forward,
 )

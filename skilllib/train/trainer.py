@@ -25,21 +25,16 @@ from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 from skilllib.train.checkpoint import load_checkpoint, save_checkpoint, saved_sac_impl
 from skilllib.train.config import CONFIG_FILE, SkillConfig
-from skilllib.train.discrete_sac import DiscreteSAC
 from skilllib.train.discriminator import Discriminator
-from skilllib.train.fast import resolve_sac_impl
-from skilllib.train.fast.discrete_sac import FastDiscreteSAC
-from skilllib.train.fast.sac import FastSAC
+from skilllib.train.impl import resolve_sac_impl, sac_class
 from skilllib.train.metrics import folderless_logger
 from skilllib.train.objective import SkillObjective, SkillReplayBuffer
-from skilllib.train.sac import ReferenceSAC
 
-__all__ = ["SAC_CLASSES", "SkillTrainer", "SkillVecEnv", "bounds_normalisation",
+__all__ = ["SkillTrainer", "SkillVecEnv", "bounds_normalisation",
            "make_skill_vec_env"]
 
 #: (implementation, discrete action space) -> the SAC class the trainer runs
-SAC_CLASSES = {("fast", False): FastSAC, ("fast", True): FastDiscreteSAC,
-               ("reference", False): ReferenceSAC, ("reference", True): DiscreteSAC}
+
 
 CHECKPOINT_DIR = "checkpoint"
 METRICS_FILE = "metrics.json"
@@ -108,7 +103,7 @@ class SkillTrainer:
         discrete = isinstance(self.env.action_space, spaces.Discrete)
         #: the SAC implementation this trainer runs: "fast" or "reference" (``sac_impl`` resolved)
         self.sac_impl = resolve_sac_impl(config.sac_impl)
-        algo_cls = SAC_CLASSES[self.sac_impl, discrete]
+        algo_cls = sac_class(self.sac_impl, discrete)
         extra = {"target_entropy_ratio": config.target_entropy_ratio} if discrete else {}
         tb = None
         if self.run_dir is not None and config.tensorboard:
@@ -174,8 +169,8 @@ class SkillTrainer:
 
             if discrete or self.sac_impl != "fast":
                 raise InvalidInputError(f"latent_smoothness runs on the fast SAC over a Box action "
-                                 f"space; this run has {'a discrete' if discrete else 'a Box'} "
-                                 f"action space and the {self.sac_impl} SAC")
+                                        f"space; this run has {'a discrete' if discrete else 'a Box'} "
+                                        f"action space and the {self.sac_impl} SAC")
             self.model.actor_penalty = LatentSmoothness(config.latent_smoothness,
                                                         config.n_skills, self.obs_dim,
                                                         record=self.objective._defer)
@@ -275,7 +270,7 @@ class SkillTrainer:
                 f"--sac-impl {saved}")
         data.update(overrides, sac_impl=saved or asked)
         if data["sac_impl"] == "fast":
-            from skilllib.train.fast import kernels_ok
+            from skilllib.train.impl import kernels_ok
 
             ok, reason = kernels_ok()
             if not ok:

@@ -13,10 +13,10 @@ import math
 import torch
 from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, Actor
 
+from skilllib.train.autograd import graph_free
 from skilllib.train.fast.passes import (
     BoundLinear,
     bind,
-    graph_free,
     linear_stack_backward,
     linear_stack_forward,
     linears,

@@ -15,14 +15,15 @@ Weights follow ``nn.Linear`` (out, in) for :func:`linear_stack_forward`, and are
 
 from __future__ import annotations
 
-import functools
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
 from torch import nn
+
+from skilllib.train.autograd import graph_free
 
 # a stacked layer with at most this many outputs runs as the transposed product (stacked_forward)
 NARROW = 3
@@ -52,19 +53,6 @@ __all__ = [
 ]
 
 
-def graph_free(fn: Callable) -> Callable:
-    """``fn`` run without autograd: under ``torch.no_grad()`` when the caller has gradients
-    enabled, as it is when the caller already disabled them (the training steps do, once);
-    entering the context costs a few microseconds, a dozen times per gradient step otherwise."""
-
-    @functools.wraps(fn)
-    def run(*args, **kwargs):
-        if torch.is_grad_enabled():
-            with torch.no_grad():
-                return fn(*args, **kwargs)
-        return fn(*args, **kwargs)
-
-    return run
 
 
 def stacked_parameters(sizes: Sequence[int], n: int) -> tuple[nn.ParameterList,
