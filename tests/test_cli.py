@@ -140,7 +140,8 @@ def test_meta_train_and_run_commands(tmp_path, capsys, published):
                  "--horizon", "40", "--window", "20", "--warmup", "10", "--out", str(out),
                  "--pool", "4", "--name", "pendulum/cli-master"]) == 0
     summary = _json_lines(capsys.readouterr().out)[-1]
-    assert summary["skills"] == "pendulum/lts@1" and summary["version"] >= 1
+    assert summary["skills"] == "pendulum/lts@1" and summary["version"] == 1  # a new name
+    assert summary["steps"] == 128 and lib.manifest("pendulum/cli-master", 1)["mode"] == "weights"
     assert main(["meta", "run", "--library", str(lib.root), "--skills", "pendulum/lts@1",
                  "--meta", "pendulum/cli-master", "--episodes", "2", "--hold", "10",
                  "--horizon", "40", "--window", "20", "--warmup", "10", "--start", "0",

@@ -298,6 +298,16 @@ def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
         assert len(cover["best"]) == 3 and sum(cover["segments"]) == 2 * 3
     assert "primitives held alone" in (out / "report.md").read_text()
     assert len(list((out / "jobs").glob("coverage-*.json"))) == 2
+    # the report's figures are the jobs' own: each seed's success at every checkpoint and its
+    # return at the budget, as the job that trained it saved them
+    for name, m in task["methods"].items():
+        for s, seed in enumerate(m["seeds"]):
+            saved = json.loads((out / "jobs" / f"pendulum-mode-sparse-{name}-seed{seed}.json")
+                               .read_text())["result"]
+            assert [p["success"] for p in saved["curve"]] == [row[s] for row in
+                                                              m["curve"]["success"]]
+            assert saved["curve"][-1]["return"] == m["return"][s]
+            assert saved["skills"] == m["skills"][s]
 
 
 def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):

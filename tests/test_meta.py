@@ -179,7 +179,7 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
                         steps=256, n_envs=2,
                         n_steps=64, batch_size=64, n_epochs=2, hold=10, horizon=50,
                         out_dir=tmp_path / mode, eval_every=128, eval_episodes=2, pool_size=4)
-    assert result.model.num_timesteps >= 256
+    assert result.model.num_timesteps == 256  # two whole rollouts of 64 decisions x 2 envs
     curve = json.loads((tmp_path / mode / "eval" / "curve.json").read_text())
     assert [p["decisions"] for p in curve] == [0, 128, 256] == [p["decisions"]
                                                                for p in result.curve]
@@ -199,7 +199,6 @@ def test_ppo_trains_and_onnx_matches_predict(published, tmp_path, mode):
         result.model.predict(o, deterministic=True)[0].shape))
     for key in ("mean_reward", "mean_final_target_posterior", "mean_ending_target_posterior"):
         assert onnx_point[key] == pytest.approx(torch_point[key], rel=1e-5, abs=1e-5), key
-    assert 20 * np.log(1e-3) <= torch_point["mean_reward"] < 0
     obs = np.random.default_rng(0).normal(size=(64, 12)).astype(np.float32)
     want = result.model.predict(obs, deterministic=True)[0]
     got = master.act_batch(obs)

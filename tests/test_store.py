@@ -441,18 +441,44 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
     assert not (root / ".staging").exists()
 
 
-def test_error_hierarchy():
-    """Every error skilllib exports derives from SkillLibraryError, and the bad-input ones are
-    ValueErrors too (what the command line maps to exit 2)."""
+@pytest.mark.parametrize("name, code", [
+    ("InvalidNameError", 2), ("VersionNotFoundError", 2), ("InvalidInputError", 2),
+    ("LibraryNotFoundError", 2), ("MissingDependencyError", 2), ("EnvSpecError", 2),
+    ("IntegrityError", 1), ("ManifestError", 1), ("ModelFormatError", 1),
+    ("LockTimeoutError", 1), ("ReadOnlyLibraryError", 1), ("SkillLibraryError", 1)])
+def test_every_error_maps_to_its_exit_code_on_one_line(name, code, capsys):
+    """Bad input exits 2, a library failing its checks 1, each as one line naming it; every
+    error skilllib exports is a SkillLibraryError, so one ``except`` catches them all."""
     import skilllib
     import skilllib.errors
+    from skilllib.cli.usage import report_errors
 
-    exported = [getattr(skilllib.errors, name) for name in skilllib.errors.__all__]
-    assert len(exported) == 12 and set(skilllib.errors.__all__) <= set(skilllib.__all__)
-    for cls in exported:
-        assert issubclass(cls, SkillLibraryError), cls
-    for cls in (InvalidNameError, InvalidInputError, skilllib.EnvSpecError):
-        assert issubclass(cls, ValueError), cls
+    assert sorted(skilllib.errors.__all__) == sorted(
+        ["EnvSpecError", "IntegrityError", "InvalidInputError", "InvalidNameError",
+         "LibraryNotFoundError", "LockTimeoutError", "ManifestError", "MissingDependencyError",
+         "ModelFormatError", "ReadOnlyLibraryError", "SkillLibraryError",
+         "VersionNotFoundError"])
+    cls = getattr(skilllib, name)
+
+    def fail() -> int:
+        raise cls(f"the {name} message")
+
+    with pytest.raises(SkillLibraryError):
+        fail()
+    assert report_errors(fail) == code
+    assert capsys.readouterr().err == f"skilllib: error: the {name} message\n"
+
+
+def test_a_bug_is_not_reported_as_bad_input():
+    """A plain ValueError (or any other exception) is a bug, not user input: it propagates
+    with its traceback (exit 1), never one line and exit 2."""
+    from skilllib.cli.usage import report_errors
+
+    def bug() -> int:
+        raise ValueError("an internal invariant broke")
+
+    with pytest.raises(ValueError, match="internal invariant"):
+        report_errors(bug)
 
 
 def test_shipped_library_verifies_and_masters_match_their_skills():

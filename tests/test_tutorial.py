@@ -19,7 +19,8 @@ def test_the_downstream_tutorial_runs(tmp_path, monkeypatch, capsys):
     assert "pretraining steps" in out and "master success" in out
     curve = namespace["result"]["curve"]
     assert [p["steps"] for p in curve] == [2000, 8000]
-    assert all(0.0 <= p["success"] <= 1.0 for p in curve)
+    # a success is the share of 10 episodes' segments (4 each) that succeeded
+    assert all(abs(p["success"] * 40 - round(p["success"] * 40)) < 1e-9 for p in curve)
     # the evaluation of section 3 is the curve's last point: the same policy, the same seeds
     assert abs(sum(namespace["trained"]["success"]) / 10 - curve[-1]["success"]) < 1e-9
     # section 4: each target's best primitive alone, one line per target

@@ -331,6 +331,8 @@ class SkillLibrary:
         if recipe is not None:
             fields["copied_from"]["recipe"] = manifest.get("recipe")
             fields["recipe"] = recipe
+        for filename, data in blobs.items():  # every publish runs the full checker
+            check_onnx(data, f"{name}@{manifest['version']}/{filename} in {source.root}")
         return self._publish(name, fields, blobs, aliases)
 
     def _publish(self, name: str, fields: dict, blobs: dict[str, bytes], aliases: list[str]) -> int:
