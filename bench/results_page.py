@@ -251,13 +251,19 @@ def speed_section() -> list[str]:
     runtime = _record("runtime_overhead")
     if runtime is not None:
         lines += [f"`SkillSet.act` and `discriminate` with every input check, against the bare "
-                  f"onnxruntime call on the same feed (median call; {_provenance(runtime)}):",
-                  "", "| skills | batch | bare act µs | act µs | act ratio | discriminate ratio |",
-                  "|---|---|---|---|---|---|"]
+                  f"onnxruntime call on the same feed (median call; {_provenance(runtime)}). "
+                  f"The latent: made by `SkillSet.latent` (made), the caller's own float32 "
+                  f"(B, N), (N,) and float64 arrays of the same values each call (own, 1-D, "
+                  f"f64: a small latent whose bytes passed is not checked again), and new "
+                  f"values every call (new: checked every call). Ratios to the bare call:",
+                  "", "| skills | batch | bare act µs | made | own | 1-D | f64 | new | "
+                  "discriminate |", "|---|---|---|---|---|---|---|---|---|"]
         for row in runtime["result"]["rows"]:
+            cells = [row["act_ratio"], row.get("act_own_z_ratio"),
+                     row.get("act_own_1d_z_ratio"), row.get("act_own_f64_z_ratio"),
+                     row.get("act_new_z_ratio"), row["discriminate_ratio"]]
             lines.append(f"| {row['skills']} | {row['batch']} | {row['bare_act_us']:.1f} | "
-                         f"{row['act_us']:.1f} | {row['act_ratio']:.2f} | "
-                         f"{row['discriminate_ratio']:.2f} |")
+                         + " | ".join("—" if c is None else f"{c:.2f}" for c in cells) + " |")
         lines.append("")
     return lines
 

@@ -5,15 +5,17 @@ calls interleaved).
     python bench/runtime_overhead.py [--skills pendulum/lts,halfcheetah/lts] [--calls 20000]
 
 Two paths of ``act``: a latent the skill set made (``skills.latent``, checked once and its
-rows reused), as a rollout passes it, and the caller's own latent (a writable array, checked
-on every call), as a master hands one each step: (B, N) float32, (N,) float32 and (B, N)
-float64. Prints one JSON line with the microseconds per call and the ratios. Targets: ``act``
+rows reused), as a rollout passes it, and the caller's own latent (a writable array), as a
+master hands one each step: (B, N) float32, (N,) float32 and (B, N) float64 of the same values
+each call (a small latent whose bytes passed once is not checked again), and ``new_z``, a latent
+of new values every call (checked every call). Prints one JSON line with the microseconds per call and the ratios. Targets: ``act``
 <= 1.3x the bare call at batch 1 for every path, <= 1.1x at batch 64 for a made latent.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -50,10 +52,14 @@ def measure(reference: str, batch: int, calls: int) -> dict:
     policy, disc = skills._policy, skills._discriminator  # the bare sessions
     feed = {"obs": obs, "z": z_rows}
     own, own_1d, own_f64 = z_rows.copy(), np.array(z, np.float32), z_rows.astype(np.float64)
-    bare_act, act, act_own, act_1d, act_f64, bare_disc, discriminate = _us(
+    # a latent of new values every call (a latent-mode master's continuous choice): a draw
+    # from 4096 points of the simplex, more than the checked-latent cache keeps
+    points = rng.dirichlet(np.ones(skills.num_skills), size=(4096, batch)).astype(np.float32)
+    fresh = itertools.cycle([np.array(p) for p in points])
+    bare_act, act, act_own, act_1d, act_f64, act_new, bare_disc, discriminate = _us(
         [lambda: policy.run(["action"], feed), lambda: skills.act(obs, z),
          lambda: skills.act(obs, own), lambda: skills.act(obs, own_1d),
-         lambda: skills.act(obs, own_f64),
+         lambda: skills.act(obs, own_f64), lambda: skills.act(obs, next(fresh)),
          lambda: disc.run(None, {"obs": obs}), lambda: skills.discriminate(obs)], calls)
     return {"skills": skills.label, "batch": batch,
             "bare_act_us": round(bare_act, 2), "act_us": round(act, 2),
@@ -61,6 +67,7 @@ def measure(reference: str, batch: int, calls: int) -> dict:
             "act_own_z_us": round(act_own, 2), "act_own_z_ratio": round(act_own / bare_act, 3),
             "act_own_1d_z_ratio": round(act_1d / bare_act, 3),
             "act_own_f64_z_ratio": round(act_f64 / bare_act, 3),
+            "act_new_z_ratio": round(act_new / bare_act, 3),
             "bare_discriminate_us": round(bare_disc, 2),
             "discriminate_us": round(discriminate, 2),
             "discriminate_ratio": round(discriminate / bare_disc, 3)}

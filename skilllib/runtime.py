@@ -71,6 +71,8 @@ class SkillSet:
             self._low = np.asarray(action["low"], dtype=np.float32)
             self._high = np.asarray(action["high"], dtype=np.float32)
         self.rng = np.random.default_rng(seed)
+        # (bytes, dtype, shape, batch) of small latents that passed the checks -> float32 rows
+        self._checked_z: dict[tuple, np.ndarray] = {}
         self._tiny: dict[int, np.ndarray] = {}  # size -> _TINY weights, for the finiteness test
         self._own_latents: dict[int, np.ndarray] = {}  # id -> a latent this set made
         self._latent_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
@@ -155,6 +157,13 @@ class SkillSet:
             )
         if not check_finite:  # the caller checks it (a small latent, with its simplex test)
             return array, single
+        if array.size <= _SMALL_Z:
+            # a small batch (a master's one observation): summed in Python floats, which no
+            # finite float32 entries can overflow; measured, a numpy reduction here makes the
+            # onnxruntime call after it ~10 µs slower at batch 1, Python's arithmetic does not
+            if not math.isfinite(sum(map(sum, array.tolist()))):
+                raise InvalidInputError(f"{self.label}: input {name} contains NaN or inf")
+            return array, single
         flat = array.ravel()
         weights = self._tiny.get(flat.size)
         if weights is None:
@@ -174,6 +183,9 @@ class SkillSet:
             return cached[1]  # made read-only by latent() and still so: its check holds
         # a master hands its own small latent every step: checked in Python floats, whose
         # few operations cost less than numpy's per-call overhead; a large batch in numpy
+        if type(z) is np.ndarray and z.size <= _SMALL_Z and z.dtype.kind == "f" and (
+                0 < z.ndim <= 2):
+            return self._small_z(z, batch)
         small = np.size(z) <= _SMALL_Z
         array, _ = self._float_batch(z, "z", self.num_skills, check_finite=not small)
         if len(array) != batch and len(array) != 1:
@@ -192,6 +204,42 @@ class SkillSet:
                 self._latent_rows.clear()
             self._latent_rows[id(z), batch] = (z, array)
         return array
+
+    def _small_z(self, z: np.ndarray, batch: int) -> np.ndarray:
+        """:meth:`_z` for a small 1-D or 2-D floating-point latent, every check in one Python
+        pass over its rows (measured: numpy reductions here make the onnxruntime call after them
+        ~10 µs slower at batch 1; Python's own arithmetic does not). A latent whose bytes (with
+        its dtype and shape) passed before passes again without a check: a master hands a fresh
+        array of the same few latents every step. A float32 latent of ``batch`` rows is fed as
+        it is; any other, through the float32 rows kept for its bytes."""
+        fits = z.ndim == 2 and len(z) == batch and z.dtype == _F32 and z.flags.c_contiguous
+        key = (z.tobytes(), z.dtype.char, z.shape, batch, fits)
+        kept = self._checked_z.get(key)
+        if kept is not None:
+            return z if fits else kept
+        rows = z.tolist() if z.ndim == 2 else [z.tolist()]
+        if len(rows[0]) != self.num_skills if rows else True:
+            raise InvalidInputError(f"{self.label}: input z must have {self.num_skills} columns, "
+                                    f"got shape {z.shape}")
+        if len(rows) != batch and len(rows) != 1:
+            raise InvalidInputError(f"{self.label}: input z has {len(rows)} rows but obs has "
+                                    f"{batch}")
+        for row, values in enumerate(rows):
+            total = sum(values)
+            if not math.isfinite(total):
+                raise InvalidInputError(f"{self.label}: input z contains NaN or inf")
+            if min(values) < -SIMPLEX_ATOL or abs(total - 1.0) > SIMPLEX_ATOL:
+                raise InvalidInputError(f"{self.label}: input z row {row} is off the "
+                                        f"probability simplex: {rows[row]}")
+        if len(self._checked_z) >= _LATENT_CACHE:
+            self._checked_z.clear()
+        if fits:  # fed as it is: the cache only says these bytes passed
+            self._checked_z[key] = z[:0]
+            return z
+        feed = np.array(rows * (batch if len(rows) == 1 else 1), dtype=np.float32)
+        feed.setflags(write=False)
+        self._checked_z[key] = feed
+        return feed
 
     def _off_simplex_small(self, array: np.ndarray) -> int | None:
         """The first row off the simplex, or None; NaN or inf raise (checked here, not by

@@ -238,6 +238,32 @@ def test_the_callers_own_latent_is_checked_on_every_path(library, batch):
         skills.act(obs, huge)
 
 
+def test_a_latent_that_passed_is_checked_again_once_its_values_change(library):
+    """Small latents whose bytes passed are not checked again; changed in place, or seen as a
+    strided view or in another dtype, they are checked (and fed) anew."""
+    lib, _ = library
+    skills = lib.load("pendulum/lts", 1)
+    obs = np.zeros((2, 3), np.float32)
+    z = np.array([[0.3, 0.7, 0.0, 0.0], [0.0, 0.0, 0.5, 0.5]], np.float32)
+    first = skills.act(obs, z)
+    assert np.array_equal(skills.act(obs, z), first)
+    z[1, 2] = 0.9  # the same array, off the simplex now
+    with pytest.raises(InvalidInputError, match="z row 1 is off"):
+        skills.act(obs, z)
+    z[1, 2] = 0.5
+    wide = np.zeros((2, 8), np.float32)
+    wide[:, ::2] = z  # the same values as a strided view: fed as float32 rows of its own
+    assert np.array_equal(skills.act(obs, wide[:, ::2]), first)
+    assert np.array_equal(skills.act(obs, z[:1]), skills.act(obs, np.repeat(z[:1], 2, 0)))
+    with pytest.raises(InvalidInputError, match="has 3 rows but obs has 2"):
+        skills.act(obs, np.repeat(z[:1], 3, 0))
+    one = np.array([0.0, 1.0, 0.0, 0.0])  # float64, one latent for the whole batch
+    assert np.array_equal(skills.act(obs, one), skills.act(obs, skills.latent(1)))
+    one[0] = np.nan
+    with pytest.raises(InvalidInputError, match="z contains NaN or inf"):
+        skills.act(obs, one)
+
+
 @pytest.mark.parametrize("batch", [1, 7, 64, 300])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_every_non_finite_entry_is_found_wherever_it_lies(library, batch, bad):
