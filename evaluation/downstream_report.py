@@ -78,7 +78,7 @@ def build_report(results: list[dict], meta: dict[str, Any],
             m["success_mean"] = float(np.mean(m["success"]))
             m["success_interval95"] = list(interval95(m["success"]))
         used = {ref for m in task["methods"].values() for ref in m["skills"] if ref}
-        family = task_id.replace("Sparse-v0", "-v0")  # a sparse task has its dense twin's rules
+        family = re.sub(r"Sparse(-v\d+)$", r"\1", task_id)  # a sparse task: its dense twin's rules
         held = {c["skills"]: {k: v for k, v in c.items() if k not in ("task", "skills")}
                 for c in coverage or () if c["task"] == family and c["skills"] in used}
         if held:
@@ -232,7 +232,7 @@ def _extended(report: dict) -> str:
 def short_name(task_id: str) -> str:
     """``skilllib/CartPolePositionSchedule-v0`` -> ``CartPolePositionSchedule`` (a user's
     ``my_pkg.tasks:MyTask-v0`` -> ``MyTask``)."""
-    return re.sub(r"-v\d+$", "", task_id.rpartition(":")[2].split("/")[-1])
+    return re.sub(r"-v0$", "", task_id.rpartition(":")[2].split("/")[-1])  # -v1 kept
 
 
 def jobs_seconds(report: dict) -> float:

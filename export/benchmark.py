@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from skilllib.downstream import (
+    EDITION,
     library_env,
     master_name,
     resolve_task,
@@ -44,7 +46,8 @@ DEFAULT_BUDGET = 100_000  # base env steps for a task outside BUDGETS
 CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
 #: the tasks on which SAC from scratch goes on past the budget (``sac_extend`` budgets; its
 #: checkpoints give both figures): does learning from scratch ever catch up?
-EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",)
+EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
+            "skilllib/HalfCheetahVelocityScheduleSparse-v1")
 #: method -> (library algorithm, master mode); sac learns from scratch
 METHODS = {"sac": (None, None), "diayn-select": ("diayn", "select"),
            "lts-select": ("lts", "select"), "diayn-weights": ("diayn", "weights"),
@@ -131,7 +134,7 @@ def _version_for(lib: SkillLibrary, name: str, seed: int, versions: str) -> int:
 
 def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
     """Every (task, method, seed) job, checked before any runs, the longest first."""
-    tasks = (list(task_ids()) if bench.tasks == "all"
+    tasks = (task_ids(EDITION) if bench.tasks == "all"
              else [resolve_task(t.strip()) for t in bench.tasks if t.strip()])
     methods = _pick(bench.methods, list(METHODS), "methods")
     seeds = list(bench.seeds[:1] if bench.quick else bench.seeds)
@@ -225,8 +228,8 @@ def coverage_job(job: dict[str, Any], library: str) -> dict[str, Any]:
 def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One coverage job per (task family, library version) the results' masters drove (a
     sparse task has its dense twin's rules, so one measurement serves both)."""
-    wanted = sorted({(r["task"].replace("Sparse-v0", "-v0"), r["skills"]) for r in results
-                     if r.get("skills")})
+    wanted = sorted({(re.sub(r"Sparse(-v\d+)$", r"\1", r["task"]), r["skills"])
+                     for r in results if r.get("skills")})
     episodes = 5 if bench.quick else bench.episodes
     library = str(bench.library_store().root)
     return [{"task": task, "skills": skills, "hold": bench.hold, "library": library,

@@ -171,8 +171,9 @@ def test_every_task_passes_gymnasiums_and_sb3s_checks(task_id):
         sb3_check_env(env.unwrapped)
     obs, info = env.reset(seed=1)
     base_dim = env.unwrapped.base_dim
-    assert obs.shape == (base_dim + len(env.unwrapped.feature_low) + 1,)
-    assert obs[-1] == 1.0 and "target" in info
+    clocks = 1 + env.unwrapped.edition  # the second edition adds the episode's share left
+    assert obs.shape == (base_dim + len(env.unwrapped.feature_low) + clocks,)
+    assert obs[-1] == 1.0 and "target" in info  # a segment's (an episode's) share left
 
 
 @pytest.mark.parametrize("cls", [HalfCheetahVelocitySchedule, CartPolePositionSchedule,

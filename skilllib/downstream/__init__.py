@@ -12,6 +12,7 @@ from skilllib.downstream.names import (
                                        task_name,
 )
 from skilllib.downstream.tasks import (
+                                       EDITION,
                                        TASKS,
                                        CartPolePositionSchedule,
                                        HalfCheetahVelocitySchedule,
@@ -23,7 +24,8 @@ from skilllib.downstream.tasks import (
                                        task_ids,
 )
 
-__all__ = ["LIBRARY_ENV", "SHORT", "TASKS", "CartPolePositionSchedule", "CheckpointCurve",
+__all__ = ["EDITION", "LIBRARY_ENV", "SHORT", "TASKS", "CartPolePositionSchedule",
+           "CheckpointCurve",
            "HalfCheetahVelocitySchedule", "MountainCarWaypoints", "PendulumModeSchedule",
            "SwitchingTask", "library_env", "master_name", "register_tasks", "resolve_task",
            "run_episodes", "short_name", "task_ids", "task_name"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import re
 
-from skilllib.downstream.tasks import TASKS, SwitchingTask, task_ids
+from skilllib.downstream.tasks import EDITION, TASKS, SwitchingTask, task_ids
 from skilllib.errors import InvalidInputError
 
 __all__ = ["LIBRARY_ENV", "SHORT", "library_env", "master_name", "resolve_task", "short_name",
@@ -27,10 +27,10 @@ def resolve_task(text: str) -> str:
     ``my_pkg.tasks`` first); anything else is an :class:`InvalidInputError` naming it."""
     if text in task_ids():
         return text
-    for name in TASKS:  # a bare name like HalfCheetahVelocitySchedule or ...Sparse
+    for name in TASKS:  # a bare name (HalfCheetahVelocitySchedule, ...Sparse): this edition's
         for variant in ("", "Sparse"):
             if text == f"{name}{variant}":
-                return f"skilllib/{name}{variant}-v0"
+                return f"skilllib/{name}{variant}-v{EDITION}"
     import gymnasium as gym
 
     try:
@@ -56,11 +56,14 @@ def task_name(task_id: str) -> str:
 
 
 def short_name(task_id: str) -> str:
-    """``skilllib/HalfCheetahVelocityScheduleSparse-v0`` -> ``halfcheetah-velocity-sparse``; a
-    user's task: its name in lower case, e.g. ``mytask``."""
+    """``skilllib/HalfCheetahVelocityScheduleSparse-v0`` -> ``halfcheetah-velocity-sparse``,
+    its second edition ``...-v1`` -> ``halfcheetah-velocity-sparse-v1``; a user's task: its
+    name in lower case, e.g. ``mytask``."""
     if task_id in task_ids():
         sparse = bool(re.search(r"Sparse-v\d+$", task_id))
-        return SHORT[task_name(task_id)] + ("-sparse" if sparse else "")
+        edition = task_id.rsplit("-v", 1)[1]
+        return (SHORT[task_name(task_id)] + ("-sparse" if sparse else "")
+                + ("" if edition == "0" else f"-v{edition}"))
     bare = re.sub(r"-v\d+$", "", task_id.rpartition(":")[2].split("/")[-1])
     return re.sub(r"[^a-z0-9._-]", "", bare.lower())
 

@@ -47,7 +47,7 @@ import numpy as np
 
 from skilllib.envs import EnvSpec, env_spec
 
-__all__ = ["TASKS", "CartPolePositionSchedule", "HalfCheetahVelocitySchedule",
+__all__ = ["EDITION", "TASKS", "CartPolePositionSchedule", "HalfCheetahVelocitySchedule",
            "MountainCarWaypoints", "PendulumModeSchedule", "SwitchingTask", "register_tasks",
            "run_episodes", "task_ids"]
 
@@ -67,6 +67,10 @@ class SwitchingTask(gym.Env):
     targets: tuple = ()
     feature_low: tuple = ()
     feature_high: tuple = ()
+    #: the second edition's rules (``-v1`` ids): the episode's share left in the observation
+    #: (after the segment's share left), so every end — the schedule's, a fall, time — is
+    #: ``terminated``, never truncated (a learner bootstraps nothing past the end)
+    edition: int = 0
 
     def __init__(self, sparse: bool = False, env: str | EnvSpec | dict | None = None):
         self.sparse = bool(sparse)
@@ -80,8 +84,9 @@ class SwitchingTask(gym.Env):
         self._env = self.env_spec.make(max_episode_steps=self.horizon).unwrapped
         base = self._env.observation_space
         self.base_dim = int(base.shape[0])
-        low = np.concatenate([base.low, self.feature_low, [0.0]]).astype(np.float32)
-        high = np.concatenate([base.high, self.feature_high, [1.0]]).astype(np.float32)
+        clocks = 2 if self.edition else 1
+        low = np.concatenate([base.low, self.feature_low, [0.0] * clocks]).astype(np.float32)
+        high = np.concatenate([base.high, self.feature_high, [1.0] * clocks]).astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = self._env.action_space
         self.n_segments = self.horizon // self.segment_steps
@@ -118,12 +123,20 @@ class SwitchingTask(gym.Env):
 
     # -- gymnasium ----------------------------------------------------------------------------
 
+    def _clocks(self, left: float) -> list[float]:
+        """The time features: the share of the segment left (of the episode for a waypoint
+        task), and in the second edition the share of the episode left."""
+        clocks = [max(left, 0.0)]
+        if self.edition:
+            clocks.append(max(1.0 - self._t / self.horizon, 0.0))
+        return clocks
+
     def _obs(self) -> np.ndarray:
         segment = min(self._segment, len(self._schedule) - 1)
         left = 1.0 - self._seg_t / self.segment_steps
         return np.concatenate([np.asarray(self._base_obs, np.float32),
                                self.features(self._schedule[segment]),
-                               [max(left, 0.0)]]).astype(np.float32)
+                               self._clocks(left)]).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -157,8 +170,13 @@ class SwitchingTask(gym.Env):
             self._segment += 1
             self._seg_t = 0
             self._measures = []
-        truncated = not terminated and self._t >= self.horizon
-        terminated = terminated or (self._segment >= self.n_segments and not truncated)
+        done = self._segment >= self.n_segments
+        if self.edition:  # the clock is in the observation: every end is the task's end
+            terminated = terminated or done or self._t >= self.horizon
+            truncated = False
+        else:
+            truncated = not terminated and self._t >= self.horizon
+            terminated = terminated or (done and not truncated)
         if terminated or truncated:
             info["success"] = sum(self._successes) / self.n_segments
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
@@ -264,7 +282,7 @@ class MountainCarWaypoints(SwitchingTask):
         left = 1.0 - self._t / self.horizon
         segment = min(self._segment, self.n_waypoints - 1)
         return np.concatenate([np.asarray(self._base_obs, np.float32),
-                               self.features(self._schedule[segment]), [left]]
+                               self.features(self._schedule[segment]), self._clocks(left)]
                               ).astype(np.float32)
 
     @staticmethod
@@ -308,19 +326,35 @@ TASKS: dict[str, type[SwitchingTask]] = {
 }
 
 
-def task_ids() -> list[str]:
-    """Every registered task id, dense then sparse for each task."""
-    return [f"skilllib/{name}{variant}-v0" for name in TASKS for variant in ("", "Sparse")]
+#: the benchmark's current edition of the tasks: ``-v1`` (tasks_v1.py); ``-v0`` stays registered
+EDITION = 1
+
+
+def _classes(edition: int) -> dict[str, str]:
+    """Task name -> the entry point of its class in ``edition``."""
+    if edition == 0:
+        return {name: f"skilllib.downstream.tasks:{name}" for name in TASKS}
+    return {name: f"skilllib.downstream.tasks_v1:{name}V1" for name in TASKS}
+
+
+def task_ids(edition: int | None = None) -> list[str]:
+    """The registered task ids of ``edition`` (0 or 1; None: both, the first edition's first),
+    dense then sparse for each task."""
+    editions = (0, 1) if edition is None else (edition,)
+    return [f"skilllib/{name}{variant}-v{e}" for e in editions for name in TASKS
+            for variant in ("", "Sparse")]
 
 
 def register_tasks() -> None:
-    """Register every task with gymnasium (once; importing ``skilllib`` does it)."""
-    for name in TASKS:
-        for variant, sparse in (("", False), ("Sparse", True)):
-            task_id = f"skilllib/{name}{variant}-v0"
-            if task_id not in gym.registry:
-                gym.register(id=task_id, entry_point=f"skilllib.downstream:{name}",
-                             kwargs={"sparse": sparse}, disable_env_checker=True)
+    """Register every task of both editions with gymnasium (once; importing ``skilllib`` does
+    it)."""
+    for edition in (0, 1):
+        for name, entry_point in _classes(edition).items():
+            for variant, sparse in (("", False), ("Sparse", True)):
+                task_id = f"skilllib/{name}{variant}-v{edition}"
+                if task_id not in gym.registry:
+                    gym.register(id=task_id, entry_point=entry_point, kwargs={"sparse": sparse},
+                                 disable_env_checker=True)
 
 
 def run_episodes(make: Callable[[], gym.Env], act: Callable[[np.ndarray], np.ndarray],
