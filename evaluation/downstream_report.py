@@ -2,17 +2,24 @@
 results of its (task, method, seed) jobs.
 
 A job result is ``{"task", "method", "seed", "budget_steps", "pretrain_steps", "skills",
-"trained_steps", "wall_seconds", "curve": [{"steps", "success", "return"}, ...]}``; a master
-trains whole PPO rollouts, so its ``trained_steps`` may fall short of the budget by less than
-one rollout (512 decisions), never over it. ``report.json`` holds
-``"tasks"`` → task id → ``"methods"`` → method → ``"success"`` and ``"return"`` (per seed at
-the budget), ``"curve"`` (``{"steps": [...], "success": [[per seed] per checkpoint]}``),
-``"steps_to_80"`` (per seed, the first checkpoint at which held-out success reached 0.8, None
-if none did), ``"budget_steps"``, ``"pretrain_steps"``; and ``"coverage"`` → library version →
-what it holds for the task (``meta.downstream.primitive_coverage``: each primitive held alone,
-its share of successful segments per target, the best primitive's per target).
+"learner", "trained_steps", "wall_seconds", "validation", "curve": [{"steps", "success",
+"return", "episode_success"}, ...]}``; a PPO master trains whole rollouts, so its
+``trained_steps`` may fall short of the budget by less than one rollout, never over it; a
+baseline (``LIB-random``, ``LIB-best-primitive``, ``LIB-oracle``) has one point, at the budget,
+and trains nothing. ``report.json`` holds ``"tasks"`` → task id → ``"methods"`` → method →
+``"success"`` and ``"return"`` (per seed at the budget), ``"episode_success"`` (per seed, each
+held-out episode's), ``"validation_success"`` (per seed, a master's), ``"success_mean"``,
+``"success_interval95"``, ``"iqm"`` and ``"iqm_interval95"`` (over seeds × episodes, rliable's
+stratified bootstrap: :mod:`evaluation.downstream_stats`), ``"curve"`` (``{"steps": [...],
+"success": [[per seed] per checkpoint]}``), ``"steps_to_80"`` (per seed, the first checkpoint
+at which held-out success reached 0.8, None if none did), ``"budget_steps"``,
+``"pretrain_steps"``; per task ``"best"`` (library → its master chosen on validation
+episodes), ``"comparisons"`` (the paired comparisons with their probability of improvement and
+verdict), ``"shortcuts"`` (the scripted shortcuts' success and the bar) and ``"coverage"`` →
+library version → what it holds for the task (``meta.downstream.primitive_coverage``: each
+primitive held alone, its share of successful segments per target, the best primitive's per
+target).
 """
-
 from __future__ import annotations
 
 import json
@@ -28,36 +35,24 @@ __all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "jobs_secon
 
 SUCCESS_BAR = 0.8
 COVERED = 0.5  # a target is covered when some primitive alone succeeds on this share of them
-# Student's t, two-sided 95 %, by degrees of freedom (seeds - 1)
-_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-        9: 2.262}
-
-
-def interval95(values: list[float]) -> tuple[float, float]:
-    """Student-t 95 % interval of the mean over seeds (the mean itself for one seed),
-    clipped to [0, 1]."""
-    v = np.asarray(values, dtype=np.float64)
-    if len(v) < 2:
-        return float(v.mean()), float(v.mean())
-    half = _T95.get(len(v) - 1, 1.96) * v.std(ddof=1) / math.sqrt(len(v))
-    return max(0.0, float(v.mean() - half)), min(1.0, float(v.mean() + half))
-
-
 def _steps_to(curve: list[dict], bar: float) -> int | None:
     return next((p["steps"] for p in curve if p["success"] >= bar), None)
 
 
 def build_report(results: list[dict], meta: dict[str, Any],
-                 coverage: list[dict] | None = None) -> dict[str, Any]:
-    """The report document from every job's result and the libraries' coverage (see the
-    module docstring)."""
+                 coverage: list[dict] | None = None,
+                 shortcuts: list[dict] | None = None) -> dict[str, Any]:
+    """The report document from every job's result, the libraries' coverage and the tasks'
+    shortcuts (see the module docstring)."""
+    from evaluation.downstream_stats import analyse
+
     tasks: dict[str, Any] = {}
     for r in sorted(results, key=lambda r: (r["task"], r["method"], r["seed"])):
         task = tasks.setdefault(r["task"], {"budget_steps": r["budget_steps"], "methods": {}})
         m = task["methods"].setdefault(r["method"], {
             "seeds": [], "success": [], "return": [], "steps_to_80": [], "wall_seconds": [],
-            "trained_steps": [],
-            "skills": [], "budget_steps": r["budget_steps"],
+            "trained_steps": [], "episode_success": [], "validation_success": [],
+            "learner": r.get("learner"), "skills": [], "budget_steps": r["budget_steps"],
             "pretrain_steps": r["pretrain_steps"], "curve": {"steps": [], "success": []}})
         at_budget = next(p for p in r["curve"] if p["steps"] == r["budget_steps"])
         m["seeds"].append(r["seed"])
@@ -67,6 +62,8 @@ def build_report(results: list[dict], meta: dict[str, Any],
         m["wall_seconds"].append(r["wall_seconds"])
         m["trained_steps"].append(r["trained_steps"])
         m["skills"].append(r["skills"])
+        m["episode_success"].append(at_budget.get("episode_success"))
+        m["validation_success"].append((r.get("validation") or {}).get("success"))
         steps = [p["steps"] for p in r["curve"]]
         if not m["curve"]["steps"]:
             m["curve"]["steps"] = steps
@@ -76,13 +73,16 @@ def build_report(results: list[dict], meta: dict[str, Any],
     for task_id, task in tasks.items():
         for m in task["methods"].values():
             m["success_mean"] = float(np.mean(m["success"]))
-            m["success_interval95"] = list(interval95(m["success"]))
+        task.update(analyse(task["methods"]))
         used = {ref for m in task["methods"].values() for ref in m["skills"] if ref}
         family = re.sub(r"Sparse(-v\d+)$", r"\1", task_id)  # a sparse task: its dense twin's rules
         held = {c["skills"]: {k: v for k, v in c.items() if k not in ("task", "skills")}
                 for c in coverage or () if c["task"] == family and c["skills"] in used}
         if held:
             task["coverage"] = dict(sorted(held.items()))
+        found = [c for c in shortcuts or () if c["task"] == family]
+        if found:
+            task["shortcuts"] = {"bar": found[0]["bar"], "success": found[0]["success"]}
     return {**meta, "tasks": tasks}
 
 
@@ -92,12 +92,16 @@ def covered(entry: dict) -> list[str]:
             if best is not None and best >= COVERED]
 
 
-def _best(methods: dict, prefix: str) -> tuple[str | None, dict | None]:
-    named = {k: v for k, v in methods.items() if k.startswith(prefix)}
-    if not named:
-        return None, None
-    name = max(named, key=lambda k: named[k]["success_mean"])
-    return name, named[name]
+def _best(task: dict, library: str) -> tuple[str | None, dict | None]:
+    """The best master of ``library`` on a task: the one chosen on validation episodes; in a
+    report without validation figures (the first edition's), the highest held-out mean."""
+    methods = task["methods"]
+    name = task.get("best", {}).get(library)
+    if name is None and not task.get("best"):
+        named = [k for k in methods if k.startswith(f"{library}-") and not k.endswith(
+            ("-random", "-best-primitive", "-oracle"))]
+        name = max(named, key=lambda k: methods[k]["success_mean"], default=None)
+    return name, methods.get(name)
 
 
 def _median_steps(m: dict) -> float:
@@ -105,46 +109,58 @@ def _median_steps(m: dict) -> float:
     return float(np.median(steps))
 
 
+#: the targets of the second edition (issue 43): a library's best master within ORACLE_GAP of
+#: its scripted oracle; on HalfCheetah's sparse task the best LTS master at HC_TARGET and SAC +
+#: HC_MARGIN
+ORACLE_GAP, HC_TARGET, HC_MARGIN = 0.05, 0.8, 0.3
+
+
 def expectations(report: dict) -> list[str]:
-    """The benchmark's questions answered from its numbers (misses stated as misses)."""
+    """The benchmark's questions answered from its numbers: a claim only where the 95 %
+    intervals separate, a tie printed as a tie, a target's miss stated as a miss."""
     lines = []
     for task_id, task in report["tasks"].items():
         methods = task["methods"]
-        lts_name, lts = _best(methods, "lts-")
-        diayn_name, diayn = _best(methods, "diayn-")
-        sac = methods.get("sac")
-        if lts is None:
-            continue
         head = f"- `{task_id}`:"
-        if sac is not None and math.isinf(_median_steps(lts)) and math.isinf(
-                _median_steps(sac)):
-            lines.append(f"{head} neither the best LTS master `{lts_name}` nor SAC from "
-                         f"scratch reaches {SUCCESS_BAR:.0%} (median over seeds); at the "
-                         f"budget {lts['success_mean']:.2f} against SAC's "
-                         f"{sac['success_mean']:.2f} "
-                         f"({lts['success_mean'] - sac['success_mean']:+.2f})")
-        elif sac is not None:
-            a, b = _median_steps(lts), _median_steps(sac)
-            faster = not math.isinf(a) and a <= b / 2
-            lines.append(f"{head} best LTS master `{lts_name}` reaches {SUCCESS_BAR:.0%} at "
-                         f"{_fmt_steps(a)} (median over seeds), SAC from scratch at "
-                         f"{_fmt_steps(b)}: {'at most half' if faster else 'not half'} the "
-                         f"env steps ({'met' if faster else 'missed'}); at the budget "
+        for c in task.get("comparisons", ()):
+            a, b = c["methods"]
+            lines.append(f"{head} {c['a']} (`{a}`) {c['a_mean']:.2f} vs {c['b']} (`{b}`) "
+                         f"{c['b_mean']:.2f}: P({c['a']} > {c['b']}) = {c['p_improvement']:.2f} "
+                         f"[{c['ci'][0]:.2f}, {c['ci'][1]:.2f}]; {_claim(c)}")
+        lts_name, lts = _best(task, "lts")
+        sac = methods.get("sac")
+        for library in ("lts", "diayn"):
+            name, best = _best(task, library)
+            oracle = methods.get(f"{library}-oracle")
+            if best is not None and oracle is not None:
+                ok = best["success_mean"] >= oracle["success_mean"] - ORACLE_GAP
+                trivial = (" — the oracle itself is at the trivial level: the library holds "
+                           "nothing to select for this task" if oracle["success_mean"]
+                           <= ORACLE_GAP else "")
+                lines.append(f"{head} target best {library.upper()} master ≥ its oracle − "
+                             f"{ORACLE_GAP}: `{name}` {best['success_mean']:.2f} against "
+                             f"{oracle['success_mean']:.2f} ({'met' if ok else 'missed'}"
+                             f"{trivial})")
+        if lts is not None and sac is not None and "HalfCheetah" in task_id and \
+                "Sparse" in task_id:
+            ok = lts["success_mean"] >= max(HC_TARGET, sac["success_mean"] + HC_MARGIN)
+            lines.append(f"{head} target best LTS master ≥ {HC_TARGET} and ≥ SAC + {HC_MARGIN}: "
                          f"{lts['success_mean']:.2f} against SAC's {sac['success_mean']:.2f} "
-                         f"({lts['success_mean'] - sac['success_mean']:+.2f})")
+                         f"({'met' if ok else 'missed'})")
+        if lts is not None and sac is not None:
+            a, b = _median_steps(lts), _median_steps(sac)
+            if not (math.isinf(a) and math.isinf(b)):
+                lines.append(f"{head} steps to {SUCCESS_BAR:.0%} success (median over seeds): "
+                             f"best LTS master `{lts_name}` {_fmt_steps(a)}, SAC from scratch "
+                             f"{_fmt_steps(b)}")
         last = sac_past_budget(task)
-        if last:
+        if last and lts is not None:
             final = float(np.mean(sac["curve"]["success"][sac["curve"]["steps"].index(last)]))
             caught = final >= lts["success_mean"]
             lines.append(f"{head} SAC from scratch at {last / task['budget_steps']:g}× the "
                          f"budget ({_fmt_steps(last)}): {final:.2f} against the best LTS "
                          f"master's {lts['success_mean']:.2f} at 1× "
                          f"({'caught up' if caught else 'not caught up'})")
-        if diayn is not None:
-            ok = lts["success_mean"] >= diayn["success_mean"]
-            lines.append(f"{head} best LTS master {lts['success_mean']:.2f} vs best DIAYN "
-                         f"master `{diayn_name}` {diayn['success_mean']:.2f} "
-                         f"({'met' if ok else 'missed'}: LTS ≥ DIAYN)")
         for algorithm in ("lts", "diayn"):
             held = {ref: c for ref, c in task.get("coverage", {}).items()
                     if ref.split("@")[0].endswith(f"/{algorithm}")}
@@ -154,12 +170,22 @@ def expectations(report: dict) -> list[str]:
                 lines.append(f"{head} targets a {algorithm.upper()} primitive performs alone "
                              f"(≥ {COVERED:.0%} of its segments), of {n}: {counts} (per "
                              f"library: {', '.join(held)})")
-        if "lts-latent" in methods and "lts-select" in methods:
-            a, b = methods["lts-latent"]["success_mean"], methods["lts-select"]["success_mean"]
-            lines.append(f"{head} `lts-latent` {a:.2f} vs `lts-select` {b:.2f} "
-                         f"({'met' if a >= b else 'missed'}: transitional skills ≥ primitives "
-                         f"alone)")
+        passed = {k: v for k, v in task.get("shortcuts", {}).get("success", {}).items()
+                  if v > task["shortcuts"]["bar"]}
+        if passed:
+            lines.append(f"{head} shortcuts above the bar {task['shortcuts']['bar']}: "
+                         + ", ".join(f"{k} {v:.2f}" for k, v in passed.items()))
     return lines
+
+
+def _claim(c: dict) -> str:
+    """A comparison's words: a claim where the intervals separate, else a tie."""
+    a, b = c["methods"]
+    if c["verdict"].startswith(f"{a} > "):
+        return f"**{c['a']} better** (the 95 % intervals separate)"
+    if c["verdict"].startswith(f"{b} > "):
+        return f"**{c['b']} better** (the 95 % intervals separate)"
+    return "a tie (the 95 % intervals overlap)"
 
 
 def _fmt_steps(steps: float | None) -> str:
@@ -179,25 +205,51 @@ def markdown(report: dict) -> str:
                  "; --quick (one seed, a quarter of the budgets)" if report.get("quick") else ""),
              ""]
     for task_id, task in report["tasks"].items():
+        steps_cols = _all_steps(task)
         lines += [f"## {task_id}", "", f"Budget: {task['budget_steps']} base env steps per "
-                  f"method.", "",
-                  "| method | library pretraining steps | trained steps | success at budget "
-                  "[95% CI] | per seed | return | steps to 80% (per seed) | wall s a seed | " +
-                  " | ".join(f"@{s / 1000:g}k" for s in _all_steps(task)) + " |",
-                  "|---|---|---|---|---|---|---|---|" + "---|" * len(_all_steps(task))]
+                  f"method. Success at the budget: the mean and the interquartile mean over "
+                  f"seeds × held-out episodes, each with its 95 % stratified bootstrap interval "
+                  f"(rliable); validation: the mean over the seeds' own validation episodes "
+                  f"(what `best` chooses on).", "",
+                  "| method | learner | library pretraining steps | trained steps | success at "
+                  "budget [95% CI] | IQM [95% CI] | per seed | validation | return | steps to "
+                  "80% (per seed) | wall s a seed | "
+                  + " | ".join(f"@{s / 1000:g}k" for s in steps_cols) + " |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(steps_cols)]
         for name, m in task["methods"].items():
             low, high = m["success_interval95"]
+            iqm = (f"{m['iqm']:.2f} [{m['iqm_interval95'][0]:.2f}, "
+                   f"{m['iqm_interval95'][1]:.2f}]" if "iqm" in m else "—")
+            validation = [v for v in m.get("validation_success", ()) if v is not None]
             curve = dict(zip(m["curve"]["steps"], m["curve"]["success"]))
-            cells = [f"{np.mean(curve[s]):.2f}" if s in curve else "" for s in _all_steps(task)]
+            cells = [f"{np.mean(curve[s]):.2f}" if s in curve else "" for s in steps_cols]
+            checked = f"{np.mean(validation):.2f}" if validation else "—"
             lines.append(
-                f"| {name} | {m['pretrain_steps'] or '—'} | "
-                f"{max(m['trained_steps'])} | "
-                f"{m['success_mean']:.2f} "
-                f"[{low:.2f}, {high:.2f}] | {', '.join(f'{v:.2f}' for v in m['success'])} | "
+                f"| {name} | {m.get('learner') or '—'} | {m['pretrain_steps'] or '—'} | "
+                f"{max(m['trained_steps'])} | {m['success_mean']:.2f} [{low:.2f}, {high:.2f}] | "
+                f"{iqm} | {', '.join(f'{v:.2f}' for v in m['success'])} | {checked} | "
                 f"{np.mean(m['return']):.1f} | "
                 f"{', '.join(_fmt_steps(s) for s in m['steps_to_80'])} | "
-                f"{np.mean(m['wall_seconds']):.0f} | " + " | ".join(cells)
-                + " |")
+                f"{np.mean(m['wall_seconds']):.0f} | " + " | ".join(cells) + " |")
+        if task.get("best"):
+            lines += ["", "Best master of each library, chosen on validation episodes: "
+                      + ", ".join(f"{lib.upper()} `{name}`" for lib, name in task["best"].items())
+                      + "."]
+        if task.get("comparisons"):
+            lines += ["", "| comparison | means | P(a > b) [95% CI] | verdict |",
+                      "|---|---|---|---|"]
+            for c in task["comparisons"]:
+                a, b = c["methods"]
+                lines.append(f"| {c['a']} (`{a}`) vs {c['b']} (`{b}`) | {c['a_mean']:.2f} vs "
+                             f"{c['b_mean']:.2f} | {c['p_improvement']:.2f} [{c['ci'][0]:.2f}, "
+                             f"{c['ci'][1]:.2f}] | {_claim(c)} |")
+        if task.get("shortcuts"):
+            bar = task["shortcuts"]["bar"]
+            lines += ["", f"Scripted shortcuts (no library, never reading the schedule) on the "
+                      f"held-out episodes; the rules hold each at or below {bar}:", "",
+                      "| shortcut | success |", "|---|---|"]
+            lines += [f"| {k} | {v:.2f}{' (above the bar)' if v > bar else ''} |"
+                      for k, v in task["shortcuts"]["success"].items()]
         if task.get("coverage"):
             first = next(iter(task["coverage"].values()))
             lines += ["", "Each library's primitives held alone (a master that never switches): "
@@ -208,7 +260,7 @@ def markdown(report: dict) -> str:
             for ref, c in task["coverage"].items():
                 lines.append(f"| {ref} | " + " | ".join(
                     "—" if b is None else f"{b:.2f}" for b in c["best"]) + " |")
-        lines += ["", f"![learning curves]({_curve_file(task_id)})", ""]
+        lines += ["", f"![learning curves]({curve_file(task_id)})", ""]
     lines += ["## What the numbers say", "", *expectations(report), "",
               "![final success](final_success.png)", ""]
     return "\n".join(lines)
@@ -245,59 +297,8 @@ def _all_steps(task: dict) -> list[int]:
     return sorted({s for m in task["methods"].values() for s in m["curve"]["steps"]})
 
 
-def _curve_file(task_id: str) -> str:
+def curve_file(task_id: str) -> str:
     return "curves_" + short_name(task_id) + ".png"
-
-
-def draw_figures(report: dict, out: Path) -> list[str]:
-    """Learning curves per task (mean over seeds, the seeds' range shaded) and a bar chart of
-    the success at the budget with 95 % intervals; returns the file names."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    files = []
-    for task_id, task in report["tasks"].items():
-        fig, ax = plt.subplots(figsize=(6.4, 4))
-        for name, m in task["methods"].items():
-            steps = np.asarray(m["curve"]["steps"]) / 1000
-            values = np.asarray(m["curve"]["success"], dtype=np.float64)
-            ax.plot(steps, values.mean(axis=1), marker="o", label=name)
-            ax.fill_between(steps, values.min(axis=1), values.max(axis=1), alpha=0.15)
-        ax.axvline(task["budget_steps"] / 1000, color="grey", lw=0.8, ls=":")
-        ax.set(xlabel="base env steps (thousands)", ylabel="held-out success", ylim=(-0.02, 1.02),
-               title=task_id)
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out / _curve_file(task_id), dpi=110)
-        plt.close(fig)
-        files.append(_curve_file(task_id))
-    tasks = list(report["tasks"])
-    methods = sorted({m for t in report["tasks"].values() for m in t["methods"]})
-    fig, ax = plt.subplots(figsize=(max(6.4, 1.3 * len(tasks)), 4))
-    width = 0.8 / max(1, len(methods))
-    for k, name in enumerate(methods):
-        xs, ys, errs = [], [], [[], []]
-        for t, task_id in enumerate(tasks):
-            m = report["tasks"][task_id]["methods"].get(name)
-            if m is None:
-                continue
-            low, high = m["success_interval95"]
-            xs.append(t + (k - (len(methods) - 1) / 2) * width)
-            ys.append(m["success_mean"])
-            errs[0].append(m["success_mean"] - low)
-            errs[1].append(high - m["success_mean"])
-        ax.bar(xs, ys, width, yerr=errs, capsize=2, label=name)
-    ax.set_xticks(range(len(tasks)))
-    ax.set_xticklabels([short_name(t) for t in tasks], rotation=20,
-                       ha="right", fontsize=7)
-    ax.set(ylabel="held-out success at the budget", ylim=(0, 1.05))
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(out / "final_success.png", dpi=110)
-    plt.close(fig)
-    return [*files, "final_success.png"]
 
 
 def write_downstream_report(report: dict, out_dir: str | Path) -> Path:
@@ -305,6 +306,8 @@ def write_downstream_report(report: dict, out_dir: str | Path) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
+    from evaluation.downstream_figures import draw_figures
+
     draw_figures(report, out)
     (out / "report.md").write_text(markdown(report))
     return out / "report.md"
@@ -312,7 +315,8 @@ def write_downstream_report(report: dict, out_dir: str | Path) -> Path:
 
 def read_job_rows(path: str | Path, wanted) -> list[dict[str, Any]]:
     """The per-seed results of an earlier report.json, as job results, for the (task, method)
-    pairs ``wanted(task, method)`` accepts (the report keeps the return at the budget only)."""
+    pairs ``wanted(task, method)`` accepts (the report keeps the return and each episode's
+    success at the budget only)."""
     from skilllib.errors import InvalidInputError
 
     path = Path(path)
@@ -328,12 +332,19 @@ def read_job_rows(path: str | Path, wanted) -> list[dict[str, Any]]:
             if not wanted(task_id, method):
                 continue
             for s, seed in enumerate(m["seeds"]):
+                episodes = (m.get("episode_success") or [None] * len(m["seeds"]))[s]
+                checked = (m.get("validation_success") or [None] * len(m["seeds"]))[s]
+                curve = [{"steps": st, "success": row[s],
+                          "return": m["return"][s] if st == m["budget_steps"] else None}
+                         for st, row in zip(m["curve"]["steps"], m["curve"]["success"])]
+                for point in curve:
+                    if point["steps"] == m["budget_steps"] and episodes is not None:
+                        point["episode_success"] = episodes
                 rows.append({
                     "task": task_id, "method": method, "seed": seed,
                     "budget_steps": m["budget_steps"], "pretrain_steps": m["pretrain_steps"],
                     "skills": m["skills"][s], "trained_steps": m["trained_steps"][s],
-                    "wall_seconds": m["wall_seconds"][s],
-                    "curve": [{"steps": st, "success": row[s],
-                               "return": m["return"][s] if st == m["budget_steps"] else None}
-                              for st, row in zip(m["curve"]["steps"], m["curve"]["success"])]})
+                    "wall_seconds": m["wall_seconds"][s], "learner": m.get("learner"),
+                    "validation": None if checked is None else {"success": checked},
+                    "curve": curve})
     return rows

@@ -2,10 +2,12 @@
 2021, "Deep RL at the edge of the statistical precipice").
 
 A method's scores on a task are a (seeds, episodes) matrix of held-out episode successes at the
-budget. Its point estimates are the mean and the interquartile mean (IQM) of all of them; its
-95 % intervals are stratified bootstrap intervals: rows (seeds) resampled with replacement
-within each column (episode), so that both the seeds' and the episodes' noise widen them. A
-comparison of two methods is the probability of improvement P(X > Y) with its interval; a
+budget (every method meets the same held-out episodes). Its point estimates are the mean and
+the interquartile mean (IQM) of all of them; its 95 % intervals are rliable's stratified
+bootstrap intervals with ``task_bootstrap``: the episodes (columns) resampled with replacement,
+then the seeds (rows) within each, so that both the seeds' and the episodes' noise widen them. A
+comparison of two methods is the probability of improvement P(X > Y) with its interval
+(rliable's independent stratified bootstrap of each method's seeds per episode); a
 claim ("A beats B") stands only where the two methods' intervals do not overlap, and anything
 else is printed as a tie.
 """
@@ -18,7 +20,8 @@ import numpy as np
 
 from skilllib.errors import MissingDependencyError
 
-__all__ = ["BOOTSTRAP_REPS", "compare", "estimates", "verdict"]
+__all__ = ["BOOTSTRAP_REPS", "analyse", "compare", "estimates", "iqm", "probability_of_improvement",
+           "verdict"]
 
 BOOTSTRAP_REPS = 2000
 CONFIDENCE = 0.95
@@ -34,6 +37,20 @@ def _rliable():
     return library, metrics
 
 
+def _bootstrap(library, data, func, seed: int):
+    """rliable's stratified bootstrap, reproducible from ``seed``: its resampling draws from
+    numpy's global generator (its ``random_state`` argument is passed to arch and unused), so
+    that generator is seeded for the call and given back as it was."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        return library.get_interval_estimates(data, func, task_bootstrap=True,
+                                              reps=BOOTSTRAP_REPS,
+                                              confidence_interval_size=CONFIDENCE)
+    finally:
+        np.random.set_state(state)
+
+
 def _matrix(scores) -> np.ndarray:
     matrix = np.asarray(scores, dtype=np.float64)
     if matrix.ndim != 2 or not matrix.size:
@@ -45,15 +62,13 @@ def _matrix(scores) -> np.ndarray:
 def estimates(scores: dict[str, Any], seed: int = 0) -> dict[str, dict[str, Any]]:
     """Per method: ``mean`` and ``iqm`` with their 95 % stratified bootstrap intervals
     (``mean_ci``, ``iqm_ci``), and ``n`` (seeds, episodes)."""
-    library, metrics = _rliable()
+    library, _ = _rliable()
     matrices = {name: _matrix(s) for name, s in scores.items()}
 
     def both(x: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_mean(x), metrics.aggregate_iqm(x)])
+        return np.array([np.mean(x), iqm(x)])
 
-    np.random.seed(seed)  # rliable draws from numpy's global generator
-    points, intervals = library.get_interval_estimates(
-        matrices, both, reps=BOOTSTRAP_REPS, confidence_interval_size=CONFIDENCE)
+    points, intervals = _bootstrap(library, matrices, both, seed)
     return {name: {"mean": float(points[name][0]), "iqm": float(points[name][1]),
                    "mean_ci": [float(intervals[name][0][0]), float(intervals[name][1][0])],
                    "iqm_ci": [float(intervals[name][0][1]), float(intervals[name][1][1])],
@@ -61,20 +76,37 @@ def estimates(scores: dict[str, Any], seed: int = 0) -> dict[str, dict[str, Any]
             for name in matrices}
 
 
+def iqm(x: np.ndarray) -> float:
+    """The interquartile mean of every score: rliable's ``metrics.aggregate_iqm`` (scipy's
+    ``trim_mean(x.ravel(), 0.25)``) without scipy's per-call overhead (~2 ms, 2000 times per
+    interval)."""
+    flat = np.sort(np.asarray(x, dtype=np.float64).ravel())
+    cut = int(0.25 * flat.size)
+    return float(flat[cut:flat.size - cut].mean())
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X > Y) + ½ P(X = Y), X a seed of one method and Y of the other on the same episode,
+    averaged over the episodes: rliable's ``metrics.probability_of_improvement`` (a
+    Mann-Whitney U per episode over the seeds, divided by the pairs), vectorised (rliable's
+    calls scipy once per episode per bootstrap replicate: ~60 s a comparison here; this one the
+    same to 1e-12, ``tests/test_downstream_stats.py``)."""
+    pairs = x[:, None, :] - y[None, :, :]
+    return float(np.mean((pairs > 0).mean(axis=(0, 1)) + 0.5 * (pairs == 0).mean(axis=(0, 1))))
+
+
 def compare(x, y, seed: int = 0) -> dict[str, Any]:
     """P(X > Y) of two methods' score matrices on one task (rliable's probability of
     improvement, ties counting half) with its 95 % stratified bootstrap interval. The two
     need the same number of episodes (the same held-out episodes)."""
-    library, metrics = _rliable()
+    library, _ = _rliable()
     a, b = _matrix(x), _matrix(y)
     if a.shape[1] != b.shape[1]:
         raise ValueError(f"compare needs the same episodes: {a.shape[1]} against {b.shape[1]}")
-    np.random.seed(seed)
-    points, intervals = library.get_interval_estimates(
-        {"pair": (a, b)}, metrics.probability_of_improvement, reps=BOOTSTRAP_REPS,
-        confidence_interval_size=CONFIDENCE)
-    return {"p_improvement": float(points["pair"]),
-            "ci": [float(intervals["pair"][0]), float(intervals["pair"][1])]}
+    points, intervals = _bootstrap(library, {"pair": [a, b]}, probability_of_improvement, seed)
+    low, high = np.asarray(intervals["pair"], dtype=np.float64).ravel()[:2]
+    return {"p_improvement": float(np.asarray(points["pair"]).ravel()[0]),
+            "ci": [float(low), float(high)]}
 
 
 def verdict(a: str, b: str, stats: dict[str, dict[str, Any]], key: str = "iqm_ci") -> str:
@@ -86,3 +118,60 @@ def verdict(a: str, b: str, stats: dict[str, dict[str, Any]], key: str = "iqm_ci
     if lo_b > hi_a:
         return f"{b} > {a}"
     return f"{a} ≈ {b} (tie: the intervals overlap)"
+
+
+#: the paired comparisons of every task, where both sides ran: (a, b), a "best-LIB" the master
+#: of that library chosen on validation episodes
+PAIRS = (("best-lts", "sac"), ("best-diayn", "sac"), ("best-lts", "best-diayn"),
+         ("lts-latent", "lts-select"), ("best-lts", "lts-oracle"),
+         ("best-diayn", "diayn-oracle"))
+#: the master methods of each library that "best" chooses among
+MASTER_PREFIX = {"lts": "lts-", "diayn": "diayn-"}
+BASELINE_SUFFIXES = ("-random", "-best-primitive", "-oracle")
+
+
+def score_matrix(m: dict[str, Any]) -> np.ndarray:
+    """A method's (seeds, episodes) held-out successes at the budget; a report row without
+    per-episode figures (an older report) gives (seeds, 1) of its per-seed means."""
+    if m.get("episode_success") and all(m["episode_success"]):
+        return np.asarray(m["episode_success"], dtype=np.float64)
+    return np.asarray(m["success"], dtype=np.float64)[:, None]
+
+
+def best_master(methods: dict[str, dict], library: str) -> str | None:
+    """The master of ``library`` with the highest mean validation success over its seeds (the
+    first in the report's order on a tie); None where no master of it has validation
+    figures."""
+    named = [k for k, m in methods.items() if k.startswith(MASTER_PREFIX[library])
+             and not k.endswith(BASELINE_SUFFIXES) and m.get("validation_success")
+             and None not in m["validation_success"]]
+    return max(named, key=lambda k: float(np.mean(methods[k]["validation_success"])),
+               default=None)
+
+
+def analyse(methods: dict[str, dict], seed: int = 0) -> dict[str, Any]:
+    """One task's statistics: each method's IQM and intervals are written into its row
+    (``iqm``, ``iqm_interval95``, ``success_interval95``: stratified bootstrap over seeds and
+    episodes); returns ``{"best": {library: method}, "comparisons": [...]}``, a comparison
+    ``{"a", "b", "methods", "a_mean", "b_mean", "p_improvement", "ci", "verdict"}`` with the
+    verdict on the mean's intervals."""
+    matrices = {name: score_matrix(m) for name, m in methods.items()}
+    found = estimates(matrices, seed)
+    for name, m in methods.items():
+        m["iqm"] = found[name]["iqm"]
+        m["iqm_interval95"] = found[name]["iqm_ci"]
+        m["success_interval95"] = found[name]["mean_ci"]
+    best = {lib: b for lib in MASTER_PREFIX if (b := best_master(methods, lib)) is not None}
+    comparisons = []
+    for a, b in PAIRS:
+        name_a, name_b = (best.get(x[5:]) if x.startswith("best-") else x for x in (a, b))
+        if name_a not in methods or name_b not in methods:
+            continue
+        x, y = matrices[name_a], matrices[name_b]
+        if x.shape[1] != y.shape[1]:
+            continue  # not the same held-out episodes (an older report joined)
+        poi = compare(x, y, seed)
+        comparisons.append({"a": a, "b": b, "methods": [name_a, name_b],
+                            "a_mean": found[name_a]["mean"], "b_mean": found[name_b]["mean"],
+                            **poi, "verdict": verdict(name_a, name_b, found, "mean_ci")})
+    return {"best": best, "comparisons": comparisons}

@@ -13,7 +13,6 @@ line into a ``Benchmark`` and calls this module.
 from __future__ import annotations
 
 import json
-import os
 import re
 import sys
 import time
@@ -22,6 +21,15 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from export.benchmark_jobs import (
+    baseline_job,
+    coverage_job,
+    evaluate_job,
+    run_job,
+    save_result,
+    saved_result,
+    shortcut_job,
+)
 from skilllib.downstream import (
     EDITION,
     library_env,
@@ -35,8 +43,9 @@ from skilllib.errors import InvalidInputError, VersionNotFoundError
 from skilllib.parallel import Executor, Job, LibraryPart
 from skilllib.store import SkillLibrary, parse_reference
 
-__all__ = ["BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "HELDOUT_SEED", "METHODS", "Benchmark",
-           "coverage_job", "plan_coverage", "plan_jobs", "run_benchmark", "run_job"]
+__all__ = ["BASELINE_METHODS", "BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "HELDOUT_SEED",
+           "LEARNER", "METHODS", "Benchmark", "plan_coverage", "plan_jobs", "plan_shortcuts",
+           "run_benchmark", "validation_seeds"]
 
 #: base env steps per method, by task (dense and sparse alike)
 BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
@@ -49,15 +58,31 @@ CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
 EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
             "skilllib/HalfCheetahVelocityScheduleSparse-v1")
 #: method -> (library algorithm, master mode); sac learns from scratch
-METHODS = {"sac": (None, None), "diayn-select": ("diayn", "select"),
-           "lts-select": ("lts", "select"), "diayn-weights": ("diayn", "weights"),
-           "lts-weights": ("lts", "weights"), "lts-latent": ("lts", "latent"),
-           "lts-latent-flat": ("lts", "latent-flat")}
-HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e (training: seed + env)
+MASTER_METHODS = {"sac": (None, None), "diayn-select": ("diayn", "select"),
+                  "lts-select": ("lts", "select"), "diayn-weights": ("diayn", "weights"),
+                  "lts-weights": ("lts", "weights"), "lts-latent": ("lts", "latent"),
+                  "lts-latent-flat": ("lts", "latent-flat")}
+#: a library's baselines (``meta.baselines``), methods of no learning: LIB-random,
+#: LIB-best-primitive, LIB-oracle
+BASELINE_METHODS = {f"{lib}-{name}": (lib, None) for lib in ("lts", "diayn")
+                    for name in ("random", "best-primitive", "oracle")}
+METHODS = {**MASTER_METHODS, **BASELINE_METHODS}
+#: the learner of each master mode (``meta.learners``; docs/downstream.md has the search)
+LEARNER = {"select": "ppo", "weights": "ppo", "latent": "ppo", "latent-flat": "ppo"}
+HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e
+#: a training seed's own validation episodes reset from VALIDATION_SEED + 1000 · seed + e (its
+#: training envs from 1000 · seed + i): the episodes a best master is chosen on
+VALIDATION_SEED = 2_000_000
+
+
+def validation_seeds(seed: int, episodes: int) -> list[int]:
+    """The validation episodes of training seed ``seed`` (never the held-out ones)."""
+    return [VALIDATION_SEED + 1000 * int(seed) + e for e in range(int(episodes))]
+
+
 #: the settings a finished job's saved result must share with a planned job to stand for it
 _SIGNATURE = ("task", "method", "seed", "budget_steps", "train_steps", "checkpoints", "hold",
-              "mode", "skills", "eval_seeds")
-_KEEP = ("task", "method", "seed", "budget_steps", "pretrain_steps", "skills")
+              "mode", "skills", "eval_seeds", "validation_seeds", "learner")
 
 
 @dataclass
@@ -145,84 +170,64 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
         given = bench.budget or BUDGETS.get(task_name(task_id), DEFAULT_BUDGET)
         budget = max(1000, int(given * scale))
         env = library_env(task_id)
+        baselines = {}  # library -> the baseline methods picked, run as one job per seed
         for method in methods:
             algorithm, mode = METHODS[method]
+            if method in BASELINE_METHODS:
+                baselines.setdefault(algorithm, []).append(method)
+                continue
             extend = (bench.sac_extend if method == "sac" and task_id in EXTENDED
                       and not bench.quick else 1)
             checkpoints = sorted({int(budget * f) for f in CHECKPOINTS}
                                  | {budget * k for k in range(2, extend + 1)})
             for seed in seeds:
-                stem = f"{short_name(task_id)}-{method}-seed{seed}"
-                job = {"task": task_id, "method": method, "seed": seed, "budget_steps": budget,
-                       "train_steps": budget * extend, "checkpoints": checkpoints,
-                       "hold": bench.hold, "mode": mode, "library": str(lib.root),
-                       "eval_seeds": [HELDOUT_SEED + e for e in range(bench.episodes)],
-                       "skills": None, "pretrain_steps": None, "export_dir": None,
-                       "master": None,
-                       "result_path": str(bench.out / "jobs" / f"{stem}.json")}
+                job = _job(bench, lib, task_id, method, seed, budget, checkpoints,
+                           budget * extend)
                 if algorithm is not None:
                     name = f"{env}/{algorithm}"
                     job["master"] = master_name(task_id, method, env)
-                    version = _version_for(lib, name, seed, bench.versions)
-                    job["skills"] = f"{name}@{version}"
-                    job["pretrain_steps"] = int(lib.manifest(name, version)["training"]["steps"])
-                    job["export_dir"] = str(bench.out / "masters" / stem)
+                    job["learner"] = LEARNER[mode]
+                    _drive(job, lib, name, seed, bench.versions)
+                    job["export_dir"] = str(bench.out / "masters" / Path(job["result_path"]).stem)
+                jobs.append(job)
+        for algorithm, picked in baselines.items():
+            for seed in seeds:
+                job = _job(bench, lib, task_id, f"{algorithm}-baselines", seed, budget, [budget],
+                           0)
+                job["library_kind"], job["picked"] = algorithm, picked
+                _drive(job, lib, f"{env}/{algorithm}", seed, bench.versions)
                 jobs.append(job)
     # the longest first, so that the workers finish together
     return sorted(jobs, key=lambda j: -j["train_steps"] * (4 if j["method"] == "sac" else 1))
 
 
-def run_job(job: dict[str, Any], library: str, out: str | None = None) -> dict[str, Any]:
-    """Train and evaluate one (task, method, seed) over the skills in ``library``, a master's
-    export written into ``out``: the job's result for the report."""
-    import torch
-
-    torch.set_num_threads(1)
-    start = time.perf_counter()
-    if job["method"] == "sac":
-        from skilllib.train.downstream import train_sac
-
-        result = train_sac(job["task"], job["train_steps"], job["checkpoints"], job["seed"],
-                           job["eval_seeds"])
-    else:
-        from meta.downstream import train_master
-
-        skills = SkillLibrary(library, read_only=True).load(*parse_reference(job["skills"]))
-        result = train_master(skills, job["task"], job["mode"], job["train_steps"],
-                              job["checkpoints"], job["seed"], job["eval_seeds"],
-                              hold=job["hold"], out_dir=out)
-    return {**{k: job[k] for k in _KEEP}, "curve": result["curve"],
-            "trained_steps": result["trained_steps"], "wall_seconds": time.perf_counter() - start}
+def _job(bench: Benchmark, lib: SkillLibrary, task_id: str, method: str, seed: int, budget: int,
+         checkpoints: list[int], train_steps: int) -> dict[str, Any]:
+    episodes = 5 if bench.quick else bench.episodes
+    stem = f"{short_name(task_id)}-{method}-seed{seed}"
+    return {"task": task_id, "method": method, "seed": seed, "budget_steps": budget,
+            "train_steps": train_steps, "checkpoints": checkpoints, "hold": bench.hold,
+            "mode": METHODS.get(method, (None, None))[1], "library": str(lib.root),
+            "eval_seeds": [HELDOUT_SEED + e for e in range(bench.episodes)],
+            "validation_seeds": validation_seeds(seed, episodes), "learner": None,
+            "skills": None, "pretrain_steps": None, "export_dir": None, "master": None,
+            "result_path": str(bench.out / "jobs" / f"{stem}.json")}
 
 
-def evaluate_job(job: dict[str, Any], library: str) -> dict[str, Any]:
-    """One published master re-evaluated at the budget (the job's result, no training)."""
-    from meta.downstream import DownstreamMetaEnv, load_downstream_master
-    from skilllib.downstream import run_episodes
-
-    start = time.perf_counter()
-    lib = SkillLibrary(library, read_only=True)
-    skills = lib.load(*parse_reference(job["skills"]))
-    manifest, act = load_downstream_master(lib, job["master"], job["version"], skills)
-    result = run_episodes(lambda: DownstreamMetaEnv(skills, job["task"], job["mode"],
-                                                    job["hold"]), act, job["eval_seeds"])
-    curve = [dict(p) for p in manifest["training"]["curve"]]
-    recorded = next(p for p in curve if p["steps"] == job["budget_steps"])
-    recorded["success"] = sum(result["success"]) / len(result["success"])
-    recorded["return"] = sum(result["return"]) / len(result["return"])
-    return {**{k: job[k] for k in _KEEP}, "curve": curve,
-            "trained_steps": manifest["training"]["steps"],
-            "recorded_success": manifest["metrics"]["heldout_success"],
-            "wall_seconds": time.perf_counter() - start}
+def _drive(job: dict[str, Any], lib: SkillLibrary, name: str, seed: int, versions: str) -> None:
+    """The job drives library ``name``: the version for its seed, and its pretraining."""
+    version = _version_for(lib, name, seed, versions)
+    job["skills"] = f"{name}@{version}"
+    job["pretrain_steps"] = int(lib.manifest(name, version)["training"]["steps"])
 
 
-def coverage_job(job: dict[str, Any], library: str) -> dict[str, Any]:
-    """What one library version holds for one task (``meta.downstream.primitive_coverage``)."""
-    from meta.downstream import primitive_coverage
-
-    skills = SkillLibrary(library, read_only=True).load(*parse_reference(job["skills"]))
-    return {"task": job["task"], "skills": job["skills"],
-            **primitive_coverage(skills, job["task"], job["seeds"], job["hold"])}
+def plan_shortcuts(bench: Benchmark, tasks: list[str]) -> list[dict[str, Any]]:
+    """One shortcut job per task family (a sparse task has its dense twin's rules) of the
+    built-in tasks (a user's task has no shortcuts written down)."""
+    families = sorted({re.sub(r"Sparse(-v\d+)$", r"\1", t) for t in tasks} & set(task_ids()))
+    return [{"task": task, "seeds": [HELDOUT_SEED + e for e in range(bench.episodes)],
+             "result_path": str(bench.out / "jobs" / f"shortcuts-{short_name(task)}.json")}
+            for task in families]
 
 
 def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -239,34 +244,11 @@ def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[
             for task, skills in wanted]
 
 
-def _save(path: str | Path, signature: dict[str, Any], result: dict[str, Any]) -> None:
-    """A finished job's result beside its settings, written whole or not at all."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps({"job": signature, "result": result}))
-    os.replace(tmp, path)
-
-
-def _saved(path: str | Path, signature: dict[str, Any]) -> dict[str, Any] | None:
-    """The result saved by an earlier run with the same settings, else None (an unreadable
-    one is recomputed, never trusted)."""
-    path = Path(path)
-    if not path.is_file():
-        return None
-    try:
-        saved = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    return saved["result"] if saved.get("job") == signature else None
-
-
 def _signature(job: dict[str, Any]) -> dict[str, Any]:
-    return {k: job[k] for k in _SIGNATURE}
+    return {k: job.get(k) for k in _SIGNATURE}
 
 
-def _coverage_signature(job: dict[str, Any]) -> dict[str, Any]:
-    return {k: job[k] for k in ("task", "skills", "seeds", "hold")}
+_COVERAGE_SIGNATURE = ("task", "skills", "seeds", "hold")
 
 
 def _reads(job: dict[str, Any]) -> dict[str, LibraryPart]:
@@ -314,7 +296,8 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
         lib = bench.library_store()
         jobs = [j for j in jobs if j["method"] != "sac"]
         for job in jobs:
-            job["version"] = _published_version(lib, job)
+            if job["master"] is not None:
+                job["version"] = _published_version(lib, job)
         if reference is not None:
             tasks = {j["task"] for j in jobs}
             reference_rows = read_job_rows(reference,
@@ -322,7 +305,7 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     done = {}
     if not (evaluate_only or bench.fresh):
         for index, job in enumerate(jobs):
-            saved = _saved(job["result_path"], _signature(job))
+            saved = saved_result(job["result_path"], _signature(job))
             exported = job["export_dir"] is None or (Path(job["export_dir"]) /
                                                      "export.json").is_file()
             if saved is not None and exported:  # a master whose export is gone: trained again
@@ -332,14 +315,25 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
         print(f"downstream: {len(done)} of {len(jobs)} jobs already done in "
               f"{bench.out / 'jobs'}, reused (fresh retrains them)", file=sys.stderr)
     start = time.perf_counter()
-    work = [Job(evaluate_job if evaluate_only else run_job, {"job": job}, _reads(job),
-                None if evaluate_only else job["export_dir"]) for job in todo]
+
+    def body(job: dict[str, Any]):
+        if job["method"].endswith("-baselines"):
+            return baseline_job
+        return evaluate_job if evaluate_only else run_job
+
+    work = [Job(body(job), {"job": job}, _reads(job),
+                job["export_dir"] if body(job) is run_job else None) for job in todo]
 
     def finished(index: int, result: dict) -> None:  # saved as each is done: a stop resumes
-        if not evaluate_only:
-            _save(todo[index]["result_path"], _signature(todo[index]), result)
+        if body(todo[index]) is not evaluate_job:
+            save_result(todo[index]["result_path"], _signature(todo[index]), result)
 
-    results = [*done.values(), *executor.run(work, None if quiet else "downstream", finished)]
+    computed = executor.run(work, None if quiet else "downstream", finished)
+    results = []
+    for job, result in zip([*(jobs[i] for i in done), *todo], [*done.values(), *computed]):
+        # a baseline job's rows: the methods picked of its library's three
+        results += ([r for r in result["rows"] if r["method"] in job["picked"]]
+                    if "rows" in result else [result])
     results += reference_rows
     ran = {(r["task"], r["method"], r["seed"]) for r in results}
     for path in include:
@@ -347,14 +341,18 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
                 if (r["task"], r["method"], r["seed"]) not in ran]
         ran |= {(r["task"], r["method"], r["seed"]) for r in rows}
         results += rows
-    coverage = _run_coverage(bench, results, executor, quiet)
+    coverage = _run_cached(bench, plan_coverage(bench, results), coverage_job,
+                           _COVERAGE_SIGNATURE, executor, None if quiet else "coverage")
+    shortcuts = _run_cached(bench, plan_shortcuts(bench, sorted({r["task"] for r in results})),
+                            shortcut_job, ("task", "seeds"), executor,
+                            None if quiet else "shortcuts")
     report = build_report(results, {
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "wall_seconds": time.perf_counter() - start, "seeds": sorted({r["seed"] for r in results}),
         "hold": bench.hold, "eval_episodes": bench.episodes, "quick": bool(bench.quick),
         "executor": executor.kind, "jobs": executor.jobs, "versions": bench.versions,
         "sac_extend": 1 if bench.quick else bench.sac_extend,
-        "included": [str(p) for p in include]}, coverage)
+        "included": [str(p) for p in include]}, coverage, shortcuts)
     if evaluate_only:
         # exact for masters whose published figures were measured through onnxruntime;
         # within rollout noise for those measured through torch (Box actions: ~1e-6 apart)
@@ -373,16 +371,20 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     return md
 
 
-def _run_coverage(bench: Benchmark, results: list[dict], executor: Executor,
-                  quiet: bool) -> list[dict]:
-    planned = plan_coverage(bench, results)
-    found = {i: _saved(j["result_path"], _coverage_signature(j)) for i, j in enumerate(planned)}
+def _run_cached(bench: Benchmark, planned: list[dict], fn, signature: tuple[str, ...],
+                executor: Executor, progress: str | None) -> list[dict]:
+    """Run the planned auxiliary jobs (coverage, shortcuts) that ``out/jobs`` does not hold
+    for the same settings; every result, in plan order."""
+    def sign(job: dict) -> dict:
+        return {k: job[k] for k in signature}
+
+    found = {i: saved_result(j["result_path"], sign(j)) for i, j in enumerate(planned)}
     found = {i: r for i, r in found.items() if r is not None and not bench.fresh}
     todo = [j for i, j in enumerate(planned) if i not in found]
-    work = [Job(coverage_job, {"job": job}, _reads(job)) for job in todo]
+    work = [Job(fn, {"job": job}, _reads(job) if "skills" in job else {}) for job in todo]
 
     def finished(index: int, result: dict) -> None:
-        _save(todo[index]["result_path"], _coverage_signature(todo[index]), result)
+        save_result(todo[index]["result_path"], sign(todo[index]), result)
 
-    computed = iter(executor.run(work, None if quiet else "coverage", finished))
+    computed = iter(executor.run(work, progress, finished))
     return [found[i] if i in found else next(computed) for i in range(len(planned))]

@@ -1,8 +1,11 @@
-"""Export an SB3 PPO meta-policy to ONNX: ``obs -> action``, the deterministic action.
+"""Export an SB3 meta-policy (PPO, DQN or SAC) to ONNX: ``obs -> action``, the deterministic
+action, as SB3's ``predict(deterministic=True)`` returns it.
 
-MultiDiscrete actions (latent mode) are the argmax of each dimension's logits, int64 (B, 3);
-Box actions (weights mode) are the Gaussian mean clipped to the space, as SB3's
-``predict(deterministic=True)`` returns them.
+PPO: MultiDiscrete actions (latent mode) are the argmax of each dimension's logits, int64
+(B, 3); Box actions (weights mode) the Gaussian mean clipped to the space. DQN: the argmax of
+the Q-values, int64 (B, 1). SAC: the squashed mean, tanh(μ), scaled to the space. A master
+trained on normalised observations (``VecNormalize``) carries the frozen statistics in its
+graph, so it takes the task's raw observation.
 """
 
 from __future__ import annotations
@@ -19,7 +22,8 @@ from torch import nn
 from export.onnx_graphs import to_onnx
 from export.skills import EXPORT_FILE, check_parity, package_versions, space_to_json
 
-__all__ = ["PPOPolicyGraph", "export_ppo"]
+__all__ = ["DQNPolicyGraph", "ObsNormalizer", "PPOPolicyGraph", "SACPolicyGraph", "export_master",
+           "export_ppo"]
 
 META_POLICY_FILE = "policy.onnx"
 
@@ -51,6 +55,47 @@ class PPOPolicyGraph(nn.Module):
         return torch.maximum(torch.minimum(out, self.high), self.low)
 
 
+class DQNPolicyGraph(nn.Module):
+    """The greedy action of an SB3 DQN's Q-network, as (B, 1) int64."""
+
+    def __init__(self, q_net: nn.Module):
+        super().__init__()
+        self.q_net = q_net
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.q_net(obs).argmax(dim=-1, keepdim=True)
+
+
+class SACPolicyGraph(nn.Module):
+    """The deterministic action of an SB3 SAC actor: tanh(μ) scaled to the Box."""
+
+    def __init__(self, actor: nn.Module, action_space: spaces.Box):
+        super().__init__()
+        self.actor = actor
+        self.register_buffer("low", torch.as_tensor(action_space.low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(action_space.high, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        mean, _, _ = self.actor.get_action_dist_params(obs)
+        return self.low + 0.5 * (torch.tanh(mean) + 1.0) * (self.high - self.low)
+
+
+class ObsNormalizer(nn.Module):
+    """``clip((obs − mean) / sqrt(var + eps), ±clip)`` before a policy graph (VecNormalize's
+    frozen statistics)."""
+
+    def __init__(self, graph: nn.Module, mean, var, eps: float, clip: float):
+        super().__init__()
+        self.graph = graph
+        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
+        self.register_buffer("scale", torch.as_tensor(1.0 / np.sqrt(np.asarray(var) + eps),
+                                                      dtype=torch.float32))
+        self.clip = float(clip)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.graph(torch.clamp((obs - self.mean) * self.scale, -self.clip, self.clip))
+
+
 def _example(obs_dim: int, batch: int, seed: int) -> tuple[torch.Tensor]:
     rng = np.random.default_rng(seed)
     return (torch.from_numpy(rng.normal(size=(batch, obs_dim)).astype(np.float32)),)
@@ -58,9 +103,30 @@ def _example(obs_dim: int, batch: int, seed: int) -> tuple[torch.Tensor]:
 
 def export_ppo(model, out_dir: str | Path, fields: dict[str, Any]) -> dict[str, Any]:
     """Write the PPO model's ``policy.onnx`` and an ``export.json`` of kind ``meta``."""
+    return export_master(model, out_dir, fields)
+
+
+def _policy_graph(model) -> nn.Module:
+    from stable_baselines3 import DQN, SAC
+
+    if isinstance(model, DQN):
+        return DQNPolicyGraph(model.q_net)
+    if isinstance(model, SAC):
+        return SACPolicyGraph(model.actor, model.action_space)
+    return PPOPolicyGraph(model.policy, model.action_space)
+
+
+def export_master(model, out_dir: str | Path, fields: dict[str, Any],
+                  normalizer: tuple | None = None) -> dict[str, Any]:
+    """Write an SB3 master's (PPO, DQN or SAC) ``policy.onnx`` and an ``export.json`` of kind
+    ``meta``; ``normalizer`` (``meta.learners.obs_normalizer``'s mean, var, eps, clip) goes
+    into the graph."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    graph = PPOPolicyGraph(model.policy, model.action_space).eval()
+    graph = _policy_graph(model)
+    if normalizer is not None:
+        graph = ObsNormalizer(graph, *normalizer)
+    graph = graph.eval()
     obs_dim = int(model.observation_space.shape[0])
     data = to_onnx(graph, _example(obs_dim, 4, 0), ["obs"], ["action"])
     parity = check_parity(graph, data, lambda b: _example(obs_dim, b, b), ["obs"])

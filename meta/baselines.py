@@ -58,8 +58,7 @@ def library_baselines(skills, task_id: str, train_seeds: Sequence[int],
         return DownstreamMetaEnv(skills, task_id, "select", hold)
 
     coverage = primitive_coverage(skills, task_id, train_seeds, hold)
-    alone = [float(np.mean(run_episodes(make, lambda obs, i=i: np.full(len(obs), i),
-                                        train_seeds)["success"])) for i in range(n)]
+    alone = coverage["success"]
     best = int(np.argmax(alone))
     per_target = {}
     for k, target in enumerate(coverage["targets"]):

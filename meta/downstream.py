@@ -16,8 +16,9 @@ target, the share of the segment left), and the last step's ``info`` carries the
 - ``latent-flat``: MultiDiscrete([N, N, K+1]) = (i, j, k) → z_{i,j,k}, the flat form (kept to
   measure against ``latent``: its N·N·(K+1) joint choices explore worse).
 
-:func:`train_master` trains PPO (stable-baselines3) for a number of base env steps and
-evaluates the deterministic policy on held-out episodes at given checkpoints.
+:func:`train_master` trains a master (``meta.learners``: PPO, DQN or SAC of stable-baselines3)
+for a number of base env steps and evaluates the deterministic policy on held-out episodes at
+given checkpoints.
 """
 
 from __future__ import annotations
@@ -28,12 +29,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3 import PPO
-from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.vec_env import DummyVecEnv
 
 from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
-from meta.train import PPO_DEFAULTS
 from skilllib.downstream import CheckpointCurve, run_episodes
 from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
@@ -163,14 +160,15 @@ def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 1
     always picks it) on the episodes of ``seeds``, and the share of the segments of each
     target it succeeds on. ``{"targets": [str], "per_primitive": [[share per target] per
     primitive], "best": [max over primitives per target], "segments": [count per target],
-    "labels": [a readable name per target], "episodes"}``;
+    "labels": [a readable name per target], "episodes", "success": [each primitive's mean
+    episode success]}``;
     a target no primitive ever met in a segment has share None. A target whose best share is
     low is one no skill of the library performs by itself (only a mixture, a transitional
     skill or a sequence could)."""
     task = make_task(task_id, skills)
     targets = [str(t) for t in task.targets]
     names = getattr(task, "MODES", None)  # a target that indexes named modes
-    per_primitive, counts = [], None
+    per_primitive, counts, alone = [], None, []
     for i in range(skills.num_skills):
         result = run_episodes(lambda: DownstreamMetaEnv(skills, task_id, "select", hold),
                               lambda obs, i=i: np.full(len(obs), i), seeds)
@@ -179,84 +177,102 @@ def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 1
             for target, succeeded in episode:
                 won[str(target)].append(bool(succeeded))
         per_primitive.append([float(np.mean(won[t])) if won[t] else None for t in targets])
+        alone.append(float(np.mean(result["success"])))
         counts = [len(won[t]) for t in targets] if counts is None else counts
     best = [max((row[k] for row in per_primitive if row[k] is not None), default=None)
             for k in range(len(targets))]
     return {"targets": targets, "per_primitive": per_primitive, "best": best,
             "segments": counts, "labels": [names[int(t)] if names else t for t in targets],
-            "episodes": len(seeds)}
+            "episodes": len(seeds), "success": alone}
 
 
 def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints: Sequence[int],
-                 seed: int, eval_seeds: Sequence[int], hold: int = 10, n_envs: int = 8,
-                 out_dir: str | Path | None = None, **ppo: Any) -> dict[str, Any]:
-    """PPO over ``skills`` on ``task_id`` for at most ``budget_steps`` base env steps (whole
-    rollouts of decisions of ``hold`` steps); the deterministic policy's held-out success and
-    return on ``eval_seeds`` at every checkpoint (base steps; those at or past the end of
-    training are the final policy's). With ``out_dir`` the policy is exported to ONNX there
-    (``export.json``, kind meta). Returns ``{"curve": [...], "model": PPO}``."""
+                 seed: int, eval_seeds: Sequence[int], hold: int = 10,
+                 out_dir: str | Path | None = None, learner: str = "ppo",
+                 validation_seeds: Sequence[int] = (), **settings: Any) -> dict[str, Any]:
+    """A master over ``skills`` on ``task_id`` trained by ``learner`` (``meta.learners``:
+    ppo, dqn for select, sac for weights / latent; ``settings`` override its
+    :data:`~meta.learners.MASTER_LEARNERS` entry) for at most ``budget_steps`` base env steps;
+    the deterministic policy's held-out success and return on ``eval_seeds`` at every
+    checkpoint (base steps; those at or past the end of training are the final policy's), each
+    episode's success beside the mean. ``validation_seeds``: episodes of the training seed's
+    own, on which the final policy is also evaluated (to choose among masters without the
+    held-out ones). With ``out_dir`` the policy is exported to ONNX there (``export.json``, kind
+    meta) and its final figures are measured through it. Returns ``{"curve": [...], "model",
+    "trained_steps", "validation"}``."""
+    from meta.learners import build_learner, check_learner, obs_normalizer, policy_act, settings_of
+
+    check_learner(learner, mode)
+    settings = settings_of(learner, settings)
     seed_everything(seed)
-    env = DummyVecEnv([lambda: DownstreamMetaEnv(skills, task_id, mode, hold)] * n_envs)
-    env.seed(seed)
-    settings = {**PPO_DEFAULTS, **ppo}
-    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [64, 64]}, seed=seed,
-                device="cpu", verbose=0, **settings)
-    model.set_logger(Logger(None, []))  # SB3's own would leave an empty /tmp folder behind
+    model, env = build_learner(learner, lambda: DownstreamMetaEnv(skills, task_id, mode, hold),
+                               seed, settings)
+    n_envs = int(settings["n_envs"])
 
-    def evaluate_act(act) -> dict[str, float]:
+    def evaluate_act(act, seeds) -> dict[str, Any]:
         result = run_episodes(lambda: DownstreamMetaEnv(skills, task_id, mode, hold), act,
-                              eval_seeds)
+                              seeds)
         return {"success": float(np.mean(result["success"])),
-                "return": float(np.mean(result["return"]))}
+                "return": float(np.mean(result["return"])),
+                "episode_success": [float(x) for x in result["success"]]}
 
-    def evaluate(m) -> dict[str, float]:
-        return evaluate_act(lambda obs: m.predict(obs, deterministic=True)[0])
+    def evaluate(m) -> dict[str, Any]:
+        return evaluate_act(policy_act(m, env), eval_seeds)
 
-    # whole rollouts, at most the budget: the trained model has used no more base steps than
-    # it is reported at; checkpoints before the end are evaluated as training passes them
-    rollout = model.n_steps * n_envs
+    # whole rollouts (whole vector steps off-policy), at most the budget: the trained model has
+    # used no more base steps than it is reported at; checkpoints before the end are evaluated
+    # as training passes them
+    rollout = model.n_steps * n_envs if learner == "ppo" else n_envs
     decisions = max(rollout, int(budget_steps) // hold // rollout * rollout)
     end = decisions * hold
     callback = CheckpointCurve(evaluate, [c for c in checkpoints if c < end], hold)
     model.learn(decisions, callback=callback)
     final = [c for c in checkpoints if c >= end]
-    if out_dir is None:
-        points = callback.points + [{"steps": c, **evaluate(model)} for c in final]
-    else:
+    normalizer = obs_normalizer(env)
+    act = policy_act(model, env)
+    if out_dir is not None:
         # the final policy is evaluated as it ships, through onnxruntime, so that its published
         # figures are exactly what --evaluate-only finds (torch and onnxruntime differ by ~1e-6,
         # which a 1000-step MuJoCo rollout amplifies)
-        import json
-
         import onnxruntime as ort
 
-        from export.meta import export_ppo
+        from export.meta import export_master
 
-        task = env.envs[0].task
+        meta_env = getattr(env, "venv", env).envs[0]  # under VecNormalize, its inner env
         fields = {
             "mode": mode, "task": {"name": "downstream", "id": task_id}, "hold": hold,
-            "K": env.envs[0].K, "horizon": task.horizon, "observation": ["task"],
+            "K": meta_env.K, "horizon": meta_env.task.horizon,
+            "observation": ["task"],
             "downstream": {"task": task_id, "mode": mode, "budget_steps": int(budget_steps)},
             "skills": {"name": skills.name, "version": skills.version,
                        "policy_sha256": skills.manifest["files"]["policy.onnx"]["sha256"]},
-            "training": {"algorithm": "ppo", "steps": int(model.num_timesteps) * hold,
+            "training": {"algorithm": learner, "steps": int(model.num_timesteps) * hold,
                          "decisions": int(model.num_timesteps), "seed": seed,
-                         "ppo": settings, "n_envs": n_envs}}
-        export_ppo(model, out_dir, fields)
+                         learner: dict(settings), "n_envs": n_envs}}
+        export_master(model, out_dir, fields, normalizer)
         session = ort.InferenceSession(str(Path(out_dir) / "policy.onnx"),
                                        providers=["CPUExecutionProvider"])
-        points = callback.points + [{"steps": c, **evaluate_act(
-            lambda obs: session.run(None, {"obs": np.asarray(obs, np.float32)})[0])}
-            for c in final]
+
+        def act(obs):
+            return session.run(None, {"obs": np.asarray(obs, np.float32)})[0]
+
+    points = callback.points + [{"steps": c, **evaluate_act(act, eval_seeds)} for c in final]
+    validation = evaluate_act(act, validation_seeds) if len(validation_seeds) else None
+    if out_dir is not None:
+        import json
+
         path = Path(out_dir) / "export.json"
         info = json.loads(path.read_text())
         info["training"]["curve"] = points
         info["metrics"] = {"heldout_episodes": len(eval_seeds),
                            "heldout_success": points[-1]["success"],
                            "heldout_return": points[-1]["return"], "evaluated_by": "onnxruntime"}
+        if validation is not None:
+            info["metrics"]["validation_success"] = validation["success"]
         path.write_text(json.dumps(info, indent=2, sort_keys=True))
     env.close()
-    return {"curve": points, "model": model, "trained_steps": int(model.num_timesteps) * hold}
+    return {"curve": points, "model": model, "trained_steps": int(model.num_timesteps) * hold,
+            "validation": validation}
 
 
 def load_downstream_master(library, name: str, version, skills):

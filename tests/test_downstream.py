@@ -276,39 +276,60 @@ def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
 
     out = tmp_path / "report"
     assert main(["downstream", "--tasks", "PendulumModeScheduleSparse", "--methods",
-                 "sac,lts-latent,diayn-select", "--seeds", "0,1", "--budget-scale", "0.01",
-                 "--episodes", "2", "--executor", "serial", "--quiet", "--out", str(out)]) == 0
+                 "sac,lts-latent,diayn-select,lts-oracle,lts-random", "--seeds", "0,1",
+                 "--budget-scale", "0.01", "--episodes", "2", "--executor", "serial", "--quiet",
+                 "--out", str(out)]) == 0
     assert "# Downstream tasks" in capsys.readouterr().out
     report = json.loads((out / "report.json").read_text())
-    task = report["tasks"]["skilllib/PendulumModeScheduleSparse-v0"]
+    task = report["tasks"]["skilllib/PendulumModeScheduleSparse-v1"]  # a bare name: -v1
     assert task["budget_steps"] == 1000 and sorted(task["methods"]) == [
-        "diayn-select", "lts-latent", "sac"]
+        "diayn-select", "lts-latent", "lts-oracle", "lts-random", "sac"]
     for name, m in task["methods"].items():
         assert m["seeds"] == [0, 1] and len(m["success"]) == len(m["return"]) == 2
+        # every seed's held-out episodes, each episode's success; the mean is theirs
+        assert [len(e) for e in m["episode_success"]] == [2, 2]
+        assert m["success"] == [float(np.mean(e)) for e in m["episode_success"]]
+        assert m["success_interval95"][0] <= m["success_mean"] <= m["success_interval95"][1]
+        assert m["iqm_interval95"][0] <= m["iqm"] <= m["iqm_interval95"][1]
+        if name.endswith(("-oracle", "-random")):  # a baseline trains nothing: one point
+            assert m["curve"]["steps"] == [1000] and m["trained_steps"] == [0, 0]
+            assert m["validation_success"] == [None, None]
+            continue
         assert m["curve"]["steps"] == [50, 125, 250, 500, 1000]
         assert [len(row) for row in m["curve"]["success"]] == [2] * 5
         assert m["success"] == m["curve"]["success"][-1]  # the budget is the last checkpoint
         assert len(m["steps_to_80"]) == 2 and m["budget_steps"] == 1000
         assert m["pretrain_steps"] == (None if name == "sac" else 100_000)
-    for name in ("report.md", "final_success.png", "curves_PendulumModeScheduleSparse.png"):
+        masters = name != "sac"
+        assert all((v is not None) == masters for v in m["validation_success"])
+    assert task["best"] == {"lts": "lts-latent", "diayn": "diayn-select"}  # the only ones
+    pairs = [(c["a"], c["b"]) for c in task["comparisons"]]
+    assert pairs == [("best-lts", "sac"), ("best-diayn", "sac"), ("best-lts", "best-diayn"),
+                     ("best-lts", "lts-oracle")]
+    assert set(task["shortcuts"]["success"]) >= {"random-actions", "energy-pump"}
+    for name in ("report.md", "final_success.png", "curves_PendulumModeScheduleSparse-v1.png"):
         assert (out / name).stat().st_size > 0
     # what each library the masters drove holds for the task (the dense twin's rules)
     refs = {ref for m in task["methods"].values() for ref in m["skills"] if ref}
     assert set(task["coverage"]) == refs and len(refs) == 2
     for cover in task["coverage"].values():
-        assert len(cover["best"]) == 3 and sum(cover["segments"]) == 2 * 3
-    assert "primitives held alone" in (out / "report.md").read_text()
+        assert len(cover["best"]) == 5 and sum(cover["segments"]) == 2 * 5
+    md = (out / "report.md").read_text()
+    assert "primitives held alone" in md and "Scripted shortcuts" in md
     assert len(list((out / "jobs").glob("coverage-*.json"))) == 2
     # the report's figures are the jobs' own: each seed's success at every checkpoint and its
     # return at the budget, as the job that trained it saved them
     for name, m in task["methods"].items():
+        if name.startswith("lts-") and name != "lts-latent":
+            continue
         for s, seed in enumerate(m["seeds"]):
-            saved = json.loads((out / "jobs" / f"pendulum-mode-sparse-{name}-seed{seed}.json")
+            saved = json.loads((out / "jobs" / f"pendulum-mode-sparse-v1-{name}-seed{seed}.json")
                                .read_text())["result"]
             assert [p["success"] for p in saved["curve"]] == [row[s] for row in
                                                               m["curve"]["success"]]
             assert saved["curve"][-1]["return"] == m["return"][s]
             assert saved["skills"] == m["skills"][s]
+            assert saved["curve"][-1]["episode_success"] == m["episode_success"][s]
 
 
 def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):
@@ -368,7 +389,7 @@ def test_published_masters_reproduce_their_figures_without_training(tmp_path, ca
               "serial", "--quiet", "--library", str(lib)]
     assert main(["downstream", *common, "--publish", "--out", str(tmp_path / "trained")]) == 0
     out = capsys.readouterr().out
-    assert '"published": "pendulum/lts-latent-mode-master@1"' in out
+    assert '"published": "pendulum/lts-latent-mode-v1-master@1"' in out
     assert main(["downstream", *common, "--evaluate-only", "--reference",
                  str(tmp_path / "trained" / "report.json"), "--out", str(tmp_path / "again")]) == 0
     trained = json.loads((tmp_path / "trained" / "report.json").read_text())
@@ -376,16 +397,17 @@ def test_published_masters_reproduce_their_figures_without_training(tmp_path, ca
     assert again["evaluate_only"] and again["reproduced"] == {"masters": 2, "exact": 2,
                                                                 "max_abs_diff": 0.0}
     for name in ("sac", "lts-latent", "diayn-select"):
-        a = again["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"][name]
-        t = trained["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"][name]
+        a = again["tasks"]["skilllib/PendulumModeSchedule-v1"]["methods"][name]
+        t = trained["tasks"]["skilllib/PendulumModeSchedule-v1"]["methods"][name]
         assert (a["success"], a["curve"]) == (t["success"], t["curve"]), name
+        assert a["validation_success"] == t["validation_success"], name
     # a master of other skills is refused
     from meta.downstream import load_downstream_master
     from skilllib.errors import ManifestError
 
     other = skilllib.SkillLibrary(lib)
     with pytest.raises(ManifestError, match="was trained on skills"):
-        load_downstream_master(other, "pendulum/lts-latent-mode-master", 1,
+        load_downstream_master(other, "pendulum/lts-latent-mode-v1-master", 1,
                                other.load("pendulum/diayn"))
 
 
@@ -400,34 +422,36 @@ def test_a_stopped_run_resumes_and_earlier_reports_join(tmp_path, capsys):
     lib = skilllib.pretrained()
     version = lib.resolve("pendulum/lts")
     assert sorted(p.name for p in (out / "jobs").iterdir()) == [
-        f"coverage-pendulum-mode-pendulum-lts-v{version}.json",
-        "pendulum-mode-lts-select-seed0.json", "pendulum-mode-sac-seed0.json"]
+        f"coverage-pendulum-mode-v1-pendulum-lts-v{version}.json",
+        "pendulum-mode-v1-lts-select-seed0.json", "pendulum-mode-v1-sac-seed0.json",
+        "shortcuts-pendulum-mode-v1.json"]
     capsys.readouterr()
     # the same run again trains nothing: both results are reused, the report is the same
     assert main(["downstream", *common, "--methods", "sac,lts-select", "--out", str(out)]) == 0
     assert "2 of 2 jobs already done" in capsys.readouterr().err
     again = json.loads((out / "report.json").read_text())
     assert again["tasks"] == first["tasks"]
-    (out / "jobs" / "pendulum-mode-sac-seed0.json").write_text("{not json")
+    (out / "jobs" / "pendulum-mode-v1-sac-seed0.json").write_text("{not json")
     assert main(["downstream", *common, "--methods", "sac,lts-select", "--out", str(out)]) == 0
     assert "1 of 2 jobs already done" in capsys.readouterr().err
-    assert json.loads((out / "jobs" / "pendulum-mode-sac-seed0.json").read_text())["job"][
+    assert json.loads((out / "jobs" / "pendulum-mode-v1-sac-seed0.json").read_text())["job"][
         "method"] == "sac"  # the unreadable result was retrained (same seed: same figures)
     sac = json.loads((out / "report.json").read_text())["tasks"][
-        "skilllib/PendulumModeSchedule-v0"]["methods"]["sac"]
-    was = first["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"]["sac"]
+        "skilllib/PendulumModeSchedule-v1"]["methods"]["sac"]
+    was = first["tasks"]["skilllib/PendulumModeSchedule-v1"]["methods"]["sac"]
     assert (sac["success"], sac["curve"]) == (was["success"], was["curve"])
     # a run of one method joins an earlier report's other rows; its own rows replace theirs
     other = tmp_path / "other"
     assert main(["downstream", *common, "--methods", "lts-latent", "--quiet", "--include",
                  str(out / "report.json"), "--out", str(other)]) == 0
     joined = json.loads((other / "report.json").read_text())
-    methods = joined["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"]
+    methods = joined["tasks"]["skilllib/PendulumModeSchedule-v1"]["methods"]
     assert sorted(methods) == ["lts-latent", "lts-select", "sac"]
-    old = first["tasks"]["skilllib/PendulumModeSchedule-v0"]["methods"]
+    old = first["tasks"]["skilllib/PendulumModeSchedule-v1"]["methods"]
     for name in ("lts-select", "sac"):
         assert (methods[name]["success"], methods[name]["curve"]) == (
             old[name]["success"], old[name]["curve"]), name
+        assert methods[name]["episode_success"] == old[name]["episode_success"], name
     assert joined["included"] == [str(out / "report.json")]
     assert main(["downstream", *common, "--include", str(tmp_path / "nope.json"),
                  "--out", str(tmp_path / "x")]) == 2

@@ -35,8 +35,9 @@ SAC_SETTINGS = {"learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_start
 def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed: int,
               eval_seeds: Sequence[int], sac_impl: str = "auto", **overrides: Any
               ) -> dict[str, Any]:
-    """SAC on ``task_id`` for ``budget_steps`` env steps; the held-out success and return of
-    its deterministic policy at every checkpoint. Returns ``{"curve": [...], "model": SAC}``."""
+    """SAC on ``task_id`` for ``budget_steps`` env steps (its env reset from ``1000 · seed``);
+    the held-out success and return of its deterministic policy at every checkpoint, each
+    episode's success beside the mean. Returns ``{"curve": [...], "model": SAC}``."""
     seed_everything(seed)
     probe = gym.make(task_id)
     # the skill libraries' width for the base env's spaces (paper Table 2 by size)
@@ -45,7 +46,7 @@ def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed:
     discrete = isinstance(probe.action_space, spaces.Discrete)
     probe.close()
     env = DummyVecEnv([lambda: Monitor(gym.make(task_id))])
-    env.seed(seed)
+    env.seed(1000 * int(seed))  # each seed's own stream, as a master's (meta.learners)
     settings = {**SAC_SETTINGS, **overrides}
     extra = {"target_entropy_ratio": 0.5} if discrete else {}
     model = sac_class(resolve_sac_impl(sac_impl), discrete)(
@@ -58,7 +59,8 @@ def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed:
             return m.predict(np.asarray(obs, np.float32), deterministic=True)[0]
         result = run_episodes(lambda: gym.make(task_id), act, eval_seeds)
         return {"success": float(np.mean(result["success"])),
-                "return": float(np.mean(result["return"]))}
+                "return": float(np.mean(result["return"])),
+                "episode_success": [float(x) for x in result["success"]]}
 
     callback = CheckpointCurve(evaluate, checkpoints)
     model.learn(int(budget_steps), callback=callback)

@@ -1,0 +1,139 @@
+"""The learners a downstream master can train with, and their settings as data.
+
+A master's decision holds a skill for ``hold`` base steps, so a budget of base env steps buys
+ten times fewer samples than SAC from scratch gets; the learner must make the most of each.
+:data:`MASTER_LEARNERS` holds every learner's settings with the reason for each choice
+(``docs/downstream.md`` has the search behind them); :func:`build_learner` makes one over a
+vectorised meta env, with observation normalisation (SB3's ``VecNormalize``) where asked.
+
+- ``ppo``: on-policy, every mode (``latent-flat``'s MultiDiscrete included);
+- ``dqn``: off-policy, ``select`` (a Discrete choice of primitive);
+- ``sac``: off-policy, ``weights`` and ``latent`` (Box logits).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from skilllib.errors import InvalidInputError
+
+__all__ = ["LEARNERS", "MASTER_LEARNERS", "build_learner", "check_learner", "policy_act"]
+
+LEARNERS = ("ppo", "dqn", "sac")
+#: which master modes each learner can drive (its action space)
+MODES_OF = {"ppo": ("select", "weights", "latent", "latent-flat"), "dqn": ("select",),
+            "sac": ("weights", "latent")}
+
+#: every learner's settings for a downstream master, each with why (a setting's value is the
+#: first item, its reason the second)
+MASTER_LEARNERS: dict[str, dict[str, tuple[Any, str]]] = {
+    "ppo": {
+        "n_envs": (8, "eight task episodes in lockstep, as before"),
+        "n_steps": (64, "the first edition's rollout"),
+        "batch_size": (128, "the first edition's minibatch"),
+        "n_epochs": (10, "the first edition's epochs"),
+        "learning_rate": (2e-3, "the first edition's rate"),
+        "gamma": (0.99, "a decision is 10 base steps: 0.99 looks ~1000 base steps ahead"),
+        "ent_coef": (0.01, "keeps the first decisions exploring"),
+        "normalize": (False, "no observation normalisation"),
+    },
+    "dqn": {
+        "n_envs": (8, "as PPO"),
+        "learning_rate": (5e-4, "SB3's zoo rate for small discrete control"),
+        "buffer_size": (100_000, "every decision of a 1M-base-step run"),
+        "learning_starts": (1000, "1000 decisions of random switching before the first update"),
+        "batch_size": (128, "as PPO's minibatch"),
+        "train_freq": (1, "an update per vector step ..."),
+        "gradient_steps": (8, "... of one gradient step per decision sampled (8 envs)"),
+        "target_update_interval": (1000, "the target net follows every ~1000 decisions"),
+        "exploration_fraction": (0.2, "epsilon decays over the first fifth of the budget"),
+        "exploration_final_eps": (0.05, "then 5 % random switching"),
+        "gamma": (0.99, "as PPO"),
+        "normalize": (False, "no observation normalisation"),
+    },
+    "sac": {
+        "n_envs": (8, "as PPO"),
+        "learning_rate": (3e-4, "SB3's default"),
+        "buffer_size": (100_000, "every decision of a 1M-base-step run"),
+        "learning_starts": (1000, "1000 random decisions before the first update"),
+        "batch_size": (256, "SB3's default"),
+        "train_freq": (1, "an update per vector step ..."),
+        "gradient_steps": (8, "... of one gradient step per decision sampled (8 envs)"),
+        "gamma": (0.99, "as PPO"),
+        "normalize": (False, "no observation normalisation"),
+    },
+}
+_NOT_ALGORITHM = ("n_envs", "normalize")
+NET_ARCH = [64, 64]  # a master's networks (paper Table 2's meta width)
+
+
+def settings_of(learner: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The learner's settings (values only) with ``overrides`` on top, each checked."""
+    if learner not in MASTER_LEARNERS:
+        raise InvalidInputError(f"unknown learner {learner!r}; known: {', '.join(LEARNERS)}")
+    settings = {k: v for k, (v, _) in MASTER_LEARNERS[learner].items()}
+    unknown = sorted(set(overrides or {}) - set(settings) - {"target_kl", "clip_range",
+                                                             "gae_lambda", "max_grad_norm",
+                                                             "tau", "ent_coef"})
+    if unknown:
+        raise InvalidInputError(f"{learner} has no setting {', '.join(map(repr, unknown))}; "
+                                f"known: {', '.join(settings)}")
+    return {**settings, **(overrides or {})}
+
+
+def check_learner(learner: str, mode: str) -> None:
+    """A learner that cannot drive ``mode``'s action space is an :class:`InvalidInputError`."""
+    if learner not in MODES_OF:
+        raise InvalidInputError(f"unknown learner {learner!r}; known: {', '.join(LEARNERS)}")
+    if mode not in MODES_OF[learner]:
+        raise InvalidInputError(f"learner {learner!r} cannot drive mode {mode!r}; it drives "
+                                f"{', '.join(MODES_OF[learner])}")
+
+
+def build_learner(learner: str, make_env, seed: int, settings: dict[str, Any]):
+    """``(model, vec_env)``: the SB3 model of ``learner`` over ``n_envs`` copies of
+    ``make_env()``, their streams seeded ``seed · 1000 + i`` (independent across seeds below
+    1000), wrapped in ``VecNormalize`` (observations only, rewards as paid) when
+    ``settings["normalize"]``."""
+    from stable_baselines3 import DQN, PPO, SAC
+    from stable_baselines3.common.logger import Logger
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    env = DummyVecEnv([make_env] * int(settings["n_envs"]))
+    env.seed(int(seed) * 1000)
+    if settings["normalize"]:
+        env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=10.0,
+                           gamma=settings["gamma"])
+    cls = {"ppo": PPO, "dqn": DQN, "sac": SAC}[learner]
+    kwargs = {k: v for k, v in settings.items() if k not in _NOT_ALGORITHM}
+    model = cls("MlpPolicy", env, policy_kwargs={"net_arch": list(NET_ARCH)}, seed=seed,
+                device="cpu", verbose=0, **kwargs)
+    model.set_logger(Logger(None, []))  # SB3's own would leave an empty /tmp folder behind
+    return model, env
+
+
+def obs_normalizer(env):
+    """``(mean, var, eps, clip)`` of a ``VecNormalize`` env's observation statistics (frozen
+    copies), or None for an env without them."""
+    rms = getattr(env, "obs_rms", None)
+    if rms is None:
+        return None
+    return (np.array(rms.mean, np.float32), np.array(rms.var, np.float32), float(env.epsilon),
+            float(env.clip_obs))
+
+
+def policy_act(model, env):
+    """The deterministic policy as ``act(obs_batch) -> actions`` on raw task observations
+    (normalised with the env's statistics as they are now, without updating them)."""
+    norm = obs_normalizer(env)
+
+    def act(obs):
+        obs = np.asarray(obs, np.float32)
+        if norm is not None:
+            mean, var, eps, clip = norm
+            obs = np.clip((obs - mean) / np.sqrt(var + eps), -clip, clip)
+        return model.predict(obs, deterministic=True)[0]
+
+    return act
