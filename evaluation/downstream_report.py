@@ -93,13 +93,15 @@ def covered(entry: dict) -> list[str]:
 
 
 def _best(task: dict, library: str) -> tuple[str | None, dict | None]:
-    """The best master of ``library`` on a task: the one chosen on validation episodes; in a
-    report without validation figures (the first edition's), the highest held-out mean."""
+    """The best master of family ``library`` on a task: the one chosen on validation
+    episodes; in a report without validation figures (the first edition's), the highest
+    held-out mean."""
+    from evaluation.downstream_stats import MODES, split_method
+
     methods = task["methods"]
     name = task.get("best", {}).get(library)
     if name is None and not task.get("best"):
-        named = [k for k in methods if k.startswith(f"{library}-") and not k.endswith(
-            ("-random", "-best-primitive", "-oracle"))]
+        named = [k for k in methods if split_method(k) in {(library, m) for m in MODES}]
         name = max(named, key=lambda k: methods[k]["success_mean"], default=None)
     return name, methods.get(name)
 
@@ -129,7 +131,10 @@ def expectations(report: dict) -> list[str]:
                          f"[{c['ci'][0]:.2f}, {c['ci'][1]:.2f}]; {_claim(c)}")
         lts_name, lts = _best(task, "lts")
         sac = methods.get("sac")
-        for library in ("lts", "diayn"):
+        from evaluation.downstream_stats import split_method
+
+        families = dict.fromkeys(f for f, _ in map(split_method, methods) if f is not None)
+        for library in families:
             name, best = _best(task, library)
             oracle = methods.get(f"{library}-oracle")
             if best is not None and oracle is not None:

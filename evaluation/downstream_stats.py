@@ -20,8 +20,8 @@ import numpy as np
 
 from skilllib.errors import MissingDependencyError
 
-__all__ = ["BOOTSTRAP_REPS", "analyse", "compare", "estimates", "iqm", "probability_of_improvement",
-           "verdict"]
+__all__ = ["BOOTSTRAP_REPS", "analyse", "compare", "estimates", "iqm", "pairs_for",
+           "probability_of_improvement", "split_method", "verdict"]
 
 BOOTSTRAP_REPS = 2000
 CONFIDENCE = 0.95
@@ -120,14 +120,34 @@ def verdict(a: str, b: str, stats: dict[str, dict[str, Any]], key: str = "iqm_ci
     return f"{a} ≈ {b} (tie: the intervals overlap)"
 
 
-#: the paired comparisons of every task, where both sides ran: (a, b), a "best-LIB" the master
-#: of that library chosen on validation episodes
-PAIRS = (("best-lts", "sac"), ("best-diayn", "sac"), ("best-lts", "best-diayn"),
-         ("lts-latent", "lts-select"), ("best-lts", "lts-oracle"),
-         ("best-diayn", "diayn-oracle"))
-#: the master methods of each library that "best" chooses among
-MASTER_PREFIX = {"lts": "lts-", "diayn": "diayn-"}
-BASELINE_SUFFIXES = ("-random", "-best-primitive", "-oracle")
+#: the master modes and the baselines a method name ends with (``FAMILY-KIND``)
+MODES = ("latent-flat", "select", "weights", "latent")
+BASELINE_KINDS = ("best-primitive", "random", "oracle")
+
+
+def split_method(name: str) -> tuple[str | None, str | None]:
+    """``lts-spread-latent`` -> ``("lts-spread", "latent")``, ``diayn-oracle`` -> ``("diayn",
+    "oracle")``; ``sac`` (or a name of neither form) -> ``(None, None)``."""
+    for kind in (*MODES, *BASELINE_KINDS):
+        if name.endswith(f"-{kind}") and len(name) > len(kind) + 1:
+            return name[:-len(kind) - 1], kind
+    return None, None
+
+
+def pairs_for(methods) -> list[tuple[str, str]]:
+    """The paired comparisons of a task, over the families its methods drive (``best-F`` is
+    family F's master chosen on validation): each best master against SAC from scratch, LTS
+    against DIAYN, a variant family against its base, ``lts-latent`` against ``lts-select``
+    (transitional skills against primitives alone), each best master against its family's
+    scripted oracle."""
+    found = [f for f, _ in map(split_method, methods) if f is not None]
+    families = sorted(set(found), key=lambda f: (f not in ("lts", "diayn"), f != "lts", f))
+    pairs = [(f"best-{f}", "sac") for f in families]
+    pairs.append(("best-lts", "best-diayn"))
+    pairs += [(f"best-{f}", f"best-{f.split('-')[0]}") for f in families if "-" in f]
+    pairs.append(("lts-latent", "lts-select"))
+    pairs += [(f"best-{f}", f"{f}-oracle") for f in families]
+    return pairs
 
 
 def score_matrix(m: dict[str, Any]) -> np.ndarray:
@@ -139,11 +159,11 @@ def score_matrix(m: dict[str, Any]) -> np.ndarray:
 
 
 def best_master(methods: dict[str, dict], library: str) -> str | None:
-    """The master of ``library`` with the highest mean validation success over its seeds (the
+    """The master of family ``library`` with the highest mean validation success over its seeds (the
     first in the report's order on a tie); None where no master of it has validation
     figures."""
-    named = [k for k, m in methods.items() if k.startswith(MASTER_PREFIX[library])
-             and not k.endswith(BASELINE_SUFFIXES) and m.get("validation_success")
+    named = [k for k, m in methods.items() if split_method(k)[0] == library
+             and split_method(k)[1] in MODES and m.get("validation_success")
              and None not in m["validation_success"]]
     return max(named, key=lambda k: float(np.mean(methods[k]["validation_success"])),
                default=None)
@@ -161,10 +181,13 @@ def analyse(methods: dict[str, dict], seed: int = 0) -> dict[str, Any]:
         m["iqm"] = found[name]["iqm"]
         m["iqm_interval95"] = found[name]["iqm_ci"]
         m["success_interval95"] = found[name]["mean_ci"]
-    best = {lib: b for lib in MASTER_PREFIX if (b := best_master(methods, lib)) is not None}
+    families = dict.fromkeys(f for f, _ in map(split_method, methods) if f is not None)
+    best = {f: b for f in families if (b := best_master(methods, f)) is not None}
     comparisons = []
-    for a, b in PAIRS:
+    for a, b in pairs_for(methods):
         name_a, name_b = (best.get(x[5:]) if x.startswith("best-") else x for x in (a, b))
+        if name_a == name_b:
+            continue
         if name_a not in methods or name_b not in methods:
             continue
         x, y = matrices[name_a], matrices[name_b]

@@ -43,9 +43,9 @@ from skilllib.errors import InvalidInputError, VersionNotFoundError
 from skilllib.parallel import Executor, Job, LibraryPart
 from skilllib.store import SkillLibrary, parse_reference
 
-__all__ = ["BASELINE_METHODS", "BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "HELDOUT_SEED",
-           "LEARNER", "METHODS", "Benchmark", "plan_coverage", "plan_jobs", "plan_shortcuts",
-           "run_benchmark", "validation_seeds"]
+__all__ = ["BASELINES", "BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "FAMILIES", "HELDOUT_SEED",
+           "LEARNER", "METHODS", "Benchmark", "methods_for", "plan_coverage", "plan_jobs",
+           "plan_shortcuts", "run_benchmark", "validation_seeds"]
 
 #: base env steps per method, by task (dense and sparse alike)
 BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
@@ -57,16 +57,33 @@ CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
 #: checkpoints give both figures): does learning from scratch ever catch up?
 EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
             "skilllib/HalfCheetahVelocityScheduleSparse-v1")
-#: method -> (library algorithm, master mode); sac learns from scratch
-MASTER_METHODS = {"sac": (None, None), "diayn-select": ("diayn", "select"),
-                  "lts-select": ("lts", "select"), "diayn-weights": ("diayn", "weights"),
-                  "lts-weights": ("lts", "weights"), "lts-latent": ("lts", "latent"),
-                  "lts-latent-flat": ("lts", "latent-flat")}
-#: a library's baselines (``meta.baselines``), methods of no learning: LIB-random,
-#: LIB-best-primitive, LIB-oracle
-BASELINE_METHODS = {f"{lib}-{name}": (lib, None) for lib in ("lts", "diayn")
-                    for name in ("random", "best-primitive", "oracle")}
-METHODS = {**MASTER_METHODS, **BASELINE_METHODS}
+#: the master modes a library family of each algorithm is driven in
+FAMILY_MODES = {"lts": ("select", "weights", "latent", "latent-flat"),
+                "diayn": ("select", "weights")}
+#: a library's baselines (``meta.baselines``), methods of no learning: FAMILY-random,
+#: FAMILY-best-primitive, FAMILY-oracle
+BASELINES = ("random", "best-primitive", "oracle")
+#: the library families every benchmark drives by default: ``ENV/lts`` and ``ENV/diayn``
+FAMILIES = ("lts", "diayn")
+
+
+def methods_for(families=FAMILIES) -> dict[str, tuple[str | None, str | None]]:
+    """Method -> (library family, master mode; None for a baseline), ``sac`` -> (None, None).
+    A family is a library name's part after ``ENV/``: ``lts``, ``diayn``, or a variant of one
+    (``lts-spread``: the library ``cartpole/lts-spread``), driven in its algorithm's modes
+    (:data:`FAMILY_MODES`, by the part before the first ``-``)."""
+    out: dict[str, tuple[str | None, str | None]] = {"sac": (None, None)}
+    for family in families:
+        base = family.split("-")[0]
+        if base not in FAMILY_MODES:
+            raise InvalidInputError(f"family {family!r}: expected lts, diayn or a variant of "
+                                    f"one (lts-NAME, diayn-NAME)")
+        out.update({f"{family}-{mode}": (family, mode) for mode in FAMILY_MODES[base]})
+        out.update({f"{family}-{name}": (family, None) for name in BASELINES})
+    return out
+
+
+METHODS = methods_for()
 #: the learner of each master mode (``meta.learners``; docs/downstream.md has the search)
 LEARNER = {"select": "ppo", "weights": "ppo", "latent": "ppo", "latent-flat": "ppo"}
 HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e
@@ -94,7 +111,9 @@ class Benchmark:
     task's base env steps per job (default: :data:`BUDGETS`, :data:`DEFAULT_BUDGET` for another
     task); ``quick`` runs the first seed on a quarter of every budget. ``library`` is the root of
     the skill libraries (None: the shipped one); ``versions`` "latest" drives every seed's
-    master over the latest version, "per-seed" over the version trained with its seed.
+    master over the latest version, "per-seed" over the version trained with its seed;
+    ``families`` names the libraries driven (``ENV/FAMILY``: :func:`methods_for`; a variant
+    family runs on the tasks whose env has it, ``lts`` and ``diayn`` on every task).
     """
 
     out: Path = Path("reports/downstream")
@@ -110,6 +129,7 @@ class Benchmark:
     quick: bool = False
     budget_scale: float = 1.0
     fresh: bool = False
+    families: list[str] = field(default_factory=lambda: list(FAMILIES))
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
@@ -121,6 +141,7 @@ class Benchmark:
             raise InvalidInputError(f"budget must be >= 1000 base env steps, got {self.budget}")
         if not self.budget_scale > 0:
             raise InvalidInputError(f"budget_scale must be > 0, got {self.budget_scale}")
+        methods_for(self.families)  # each family checked
         for name in ("hold", "episodes", "sac_extend"):
             if int(getattr(self, name)) < 1:
                 raise InvalidInputError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -161,10 +182,12 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
     """Every (task, method, seed) job, checked before any runs, the longest first."""
     tasks = (task_ids(EDITION) if bench.tasks == "all"
              else [resolve_task(t.strip()) for t in bench.tasks if t.strip()])
-    methods = _pick(bench.methods, list(METHODS), "methods")
+    known = methods_for(bench.families)
+    methods = _pick(bench.methods, list(known), "methods")
     seeds = list(bench.seeds[:1] if bench.quick else bench.seeds)
     scale = (0.25 if bench.quick else 1.0) * bench.budget_scale
     lib = bench.library_store()
+    names = set(lib.names())
     jobs = []
     for task_id in tasks:
         given = bench.budget or BUDGETS.get(task_name(task_id), DEFAULT_BUDGET)
@@ -172,8 +195,10 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
         env = library_env(task_id)
         baselines = {}  # library -> the baseline methods picked, run as one job per seed
         for method in methods:
-            algorithm, mode = METHODS[method]
-            if method in BASELINE_METHODS:
+            algorithm, mode = known[method]
+            if algorithm not in (None, *FAMILIES) and f"{env}/{algorithm}" not in names:
+                continue  # a variant family held for some envs only (cartpole/lts-spread)
+            if algorithm is not None and mode is None:
                 baselines.setdefault(algorithm, []).append(method)
                 continue
             extend = (bench.sac_extend if method == "sac" and task_id in EXTENDED
@@ -194,7 +219,7 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
             for seed in seeds:
                 job = _job(bench, lib, task_id, f"{algorithm}-baselines", seed, budget, [budget],
                            0)
-                job["library_kind"], job["picked"] = algorithm, picked
+                job["family"], job["picked"] = algorithm, picked
                 _drive(job, lib, f"{env}/{algorithm}", seed, bench.versions)
                 jobs.append(job)
     # the longest first, so that the workers finish together
@@ -207,7 +232,8 @@ def _job(bench: Benchmark, lib: SkillLibrary, task_id: str, method: str, seed: i
     stem = f"{short_name(task_id)}-{method}-seed{seed}"
     return {"task": task_id, "method": method, "seed": seed, "budget_steps": budget,
             "train_steps": train_steps, "checkpoints": checkpoints, "hold": bench.hold,
-            "mode": METHODS.get(method, (None, None))[1], "library": str(lib.root),
+            "mode": methods_for(bench.families).get(method, (None, None))[1],
+            "library": str(lib.root),
             "eval_seeds": [HELDOUT_SEED + e for e in range(bench.episodes)],
             "validation_seeds": validation_seeds(seed, episodes), "learner": None,
             "skills": None, "pretrain_steps": None, "export_dir": None, "master": None,

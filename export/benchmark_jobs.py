@@ -109,7 +109,7 @@ def baseline_job(job: dict[str, Any], library: str) -> dict[str, Any]:
     for name, b in found.items():
         point = {"steps": job["budget_steps"], "success": b["success"], "return": b["return"],
                  "episode_success": b["episode_success"]}
-        rows.append({**{k: job[k] for k in KEEP}, "method": f"{job['library_kind']}-{name}",
+        rows.append({**{k: job[k] for k in KEEP}, "method": f"{job['family']}-{name}",
                      "curve": [point], "learner": None, "trained_steps": 0,
                      "validation": None, "chosen": b["chosen"], "wall_seconds": seconds})
     return {"rows": rows}

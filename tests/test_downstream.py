@@ -476,3 +476,39 @@ def test_the_report_answers_whether_sac_past_the_budget_catches_up():
         expectations({"tasks": {"t": task}}))
     task["methods"]["sac"]["curve"] = {"steps": [500, 1000], "success": [[0.0], [0.1]]}
     assert not [x for x in expectations({"tasks": {"t": task}}) if "the budget (" in x]
+
+
+def test_a_variant_family_runs_where_its_env_has_it(tmp_path):
+    import shutil
+
+    from evaluation.downstream_stats import pairs_for, split_method
+    from export.benchmark import Benchmark, methods_for, plan_jobs
+    from skilllib.errors import InvalidInputError
+
+    shipped = skilllib.pretrained().root
+    for name in ("cartpole/lts", "cartpole/diayn", "pendulum/lts", "pendulum/diayn"):
+        shutil.copytree(shipped / name, tmp_path / name)
+    shutil.copytree(shipped / "cartpole/lts", tmp_path / "cartpole/lts-spread")
+    for manifest in (tmp_path / "cartpole/lts-spread").glob("*/manifest.json"):
+        fields = json.loads(manifest.read_text())  # the same skills under the variant's name
+        manifest.write_text(json.dumps({**fields, "name": "cartpole/lts-spread"}))
+    bench = Benchmark(out=tmp_path / "out", tasks=["CartPolePositionSchedule",
+                                                   "PendulumModeSchedule"],
+                      methods="all", families=["lts", "diayn", "lts-spread"],
+                      library=tmp_path, seeds=[0])
+    jobs = plan_jobs(bench)
+    spread = {(j["task"], j["method"]) for j in jobs if j["method"].startswith("lts-spread")}
+    assert spread == {("skilllib/CartPolePositionSchedule-v1", f"lts-spread-{m}")
+                      for m in ("select", "weights", "latent", "latent-flat", "baselines")}
+    assert {j["skills"].split("@")[0] for j in jobs if j["method"].startswith("lts-spread")} == {
+        "cartpole/lts-spread"}
+    # a baseline job per (task, family, seed) holds the family's three baselines
+    (baseline,) = [j for j in jobs if j["method"] == "lts-spread-baselines"]
+    assert baseline["picked"] == ["lts-spread-random", "lts-spread-best-primitive",
+                                  "lts-spread-oracle"]
+    assert split_method("lts-spread-latent-flat") == ("lts-spread", "latent-flat")
+    assert split_method("diayn-best-primitive") == ("diayn", "best-primitive")
+    assert split_method("sac") == (None, None)
+    assert ("best-lts-spread", "best-lts") in pairs_for(methods_for(["lts", "lts-spread"]))
+    with pytest.raises(InvalidInputError, match="family 'ppo'"):
+        Benchmark(families=["lts", "ppo"])

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from export.benchmark import BUDGETS, DEFAULT_BUDGET, METHODS
+from export.benchmark import BUDGETS, DEFAULT_BUDGET, FAMILIES, METHODS
 from skilllib.cli.usage import (
     UsageError,
     add_executor_options,
@@ -34,8 +34,13 @@ def add_downstream_command(sub) -> None:
                    help=f"base env steps per job on every task (default: "
                         f"{', '.join(f'{k} {v}' for k, v in BUDGETS.items())}; "
                         f"{DEFAULT_BUDGET} for any other task)")
-    p.add_argument("--methods", default="all", help=f"comma-separated, or all "
-                                                    f"({', '.join(METHODS)})")
+    p.add_argument("--methods", default="all", help=f"comma-separated, or all (with the default "
+                                                    f"families: {', '.join(METHODS)})")
+    p.add_argument("--families", default=",".join(FAMILIES),
+                   help="comma-separated library families to drive, ENV/FAMILY in --library: "
+                        "lts, diayn, or a variant of one (lts-spread: cartpole/lts-spread on "
+                        "the CartPole tasks); each adds FAMILY-MODE masters and the "
+                        "FAMILY-random, FAMILY-best-primitive and FAMILY-oracle baselines")
     p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
     add_executor_options(p, 2, "(task, method, seed) jobs")
     p.add_argument("--library", type=Path, help="skill library root (default: the shipped one)")
@@ -89,6 +94,7 @@ def run_downstream(args: argparse.Namespace) -> int:
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     except ValueError:
         raise UsageError(f"--seeds {args.seeds!r}: expected comma-separated integers") from None
+
     def listed(text: str) -> list[str] | str:
         return text if text == "all" else text.split(",")
 
@@ -96,7 +102,8 @@ def run_downstream(args: argparse.Namespace) -> int:
                       seeds=seeds, budget=args.budget, library=args.library,
                       versions=args.versions, hold=args.hold, episodes=args.episodes,
                       sac_extend=args.sac_extend, quick=args.quick,
-                      budget_scale=args.budget_scale, fresh=args.fresh)
+                      budget_scale=args.budget_scale, fresh=args.fresh,
+                      families=[f.strip() for f in args.families.split(",") if f.strip()])
     publish = existing_library(args.library, create=True) if args.publish else None
     md = run_benchmark(bench, executor, evaluate_only=args.evaluate_only,
                        reference=args.reference, include=args.include, publish=publish,
