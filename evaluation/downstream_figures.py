@@ -12,8 +12,9 @@ __all__ = ["draw_figures"]
 
 
 def draw_figures(report: dict, out: Path) -> list[str]:
-    """Learning curves per task (mean over seeds, the seeds' range shaded) and a bar chart of
-    the success at the budget with 95 % intervals; returns the file names."""
+    """Learning curves per task (mean over seeds, the seeds' range shaded; a baseline a dashed
+    line) and a bar chart of the success at the budget with its 95 % interval; returns the
+    file names."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -25,6 +26,9 @@ def draw_figures(report: dict, out: Path) -> list[str]:
         for name, m in task["methods"].items():
             steps = np.asarray(m["curve"]["steps"]) / 1000
             values = np.asarray(m["curve"]["success"], dtype=np.float64)
+            if len(steps) == 1:  # a baseline: no training, its success at every step count
+                ax.axhline(values.mean(), ls="--", lw=1, label=name)
+                continue
             ax.plot(steps, values.mean(axis=1), marker="o", label=name)
             ax.fill_between(steps, values.min(axis=1), values.max(axis=1), alpha=0.15)
         ax.axvline(task["budget_steps"] / 1000, color="grey", lw=0.8, ls=":")

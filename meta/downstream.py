@@ -199,7 +199,9 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     own, on which the final policy is also evaluated (to choose among masters without the
     held-out ones). With ``out_dir`` the policy is exported to ONNX there (``export.json``, kind
     meta) and its final figures are measured through it. Returns ``{"curve": [...], "model",
-    "trained_steps", "validation"}``."""
+    "act", "trained_steps", "validation"}``, ``act`` the final deterministic policy on a batch
+    of raw task observations (normalised inside where the learner normalises; through
+    onnxruntime where exported)."""
     from meta.learners import build_learner, check_learner, obs_normalizer, policy_act, settings_of
 
     check_learner(learner, mode)
@@ -271,8 +273,8 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
             info["metrics"]["validation_success"] = validation["success"]
         path.write_text(json.dumps(info, indent=2, sort_keys=True))
     env.close()
-    return {"curve": points, "model": model, "trained_steps": int(model.num_timesteps) * hold,
-            "validation": validation}
+    return {"curve": points, "model": model, "act": act, "validation": validation,
+            "trained_steps": int(model.num_timesteps) * hold}
 
 
 def load_downstream_master(library, name: str, version, skills):

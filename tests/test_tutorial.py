@@ -8,7 +8,7 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "downstream.md"
 
 def test_the_downstream_tutorial_runs(tmp_path, monkeypatch, capsys):
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
-    assert len(blocks) == 4
+    assert len(blocks) == 5
     task_lines = blocks[0].split("class PendulumSpeedSchedule")[1].split("gym.register")[0]
     assert len(task_lines.strip().splitlines()) < 40  # a new task in under 40 lines
     monkeypatch.chdir(tmp_path)
@@ -27,3 +27,14 @@ def test_the_downstream_tutorial_runs(tmp_path, monkeypatch, capsys):
     held = namespace["held"]
     assert held["labels"] == ["-4.0", "-2.0", "2.0", "4.0"] and held["episodes"] == 10
     assert out.count("the best primitive alone succeeds") == 4
+    # section 5: the three baselines, each evaluated on the held-out episodes
+    found = namespace["library_baselines"](namespace["skills"],
+                                           "tutorial/PendulumSpeedSchedule-v0",
+                                           namespace["choose_on"], namespace["held_out"])
+    assert set(found) == {"random", "best-primitive", "oracle"}
+    assert all(len(b["episode_success"]) == 10 for b in found.values())
+    # the primitive chosen on choose_on, held alone on the held-out episodes, scores what
+    # section 4's coverage measured for it there
+    chosen = found["best-primitive"]["chosen"]["primitive"]
+    assert found["best-primitive"]["success"] == held["success"][chosen]
+    assert out.count("oracle ") == 1
