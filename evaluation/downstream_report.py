@@ -207,7 +207,8 @@ def markdown(report: dict) -> str:
              f" seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
              f"per checkpoint (seeds disjoint from training); masters decide every "
              f"{report.get('hold')} base steps" + _extended(report) + (
-                 "; --quick (one seed, a quarter of the budgets)" if report.get("quick") else ""),
+                 "; --quick (a smoke run: one seed, an eighth of the budgets)"
+                 if report.get("quick") else ""),
              ""]
     for task_id, task in report["tasks"].items():
         steps_cols = _all_steps(task)

@@ -87,6 +87,8 @@ METHODS = methods_for()
 #: the learner of each master mode (``meta.learners``; docs/downstream.md has the search)
 LEARNER = {"select": "ppo", "weights": "ppo", "latent": "ppo", "latent-flat": "ppo"}
 HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e
+#: ``--quick``: a smoke run of every part on 2 cores in under 15 minutes (docs/downstream.md)
+QUICK_SCALE, QUICK_EPISODES = 0.125, 10
 #: a training seed's own validation episodes reset from VALIDATION_SEED + 1000 · seed + e (its
 #: training envs from 1000 · seed + i): the episodes a best master is chosen on
 VALIDATION_SEED = 2_000_000
@@ -109,7 +111,9 @@ class Benchmark:
     ``tasks`` and ``methods`` are lists or "all"; a task is a built-in id or bare name, or any
     gymnasium id of a :class:`~skilllib.downstream.SwitchingTask`. ``budget`` replaces every
     task's base env steps per job (default: :data:`BUDGETS`, :data:`DEFAULT_BUDGET` for another
-    task); ``quick`` runs the first seed on a quarter of every budget. ``library`` is the root of
+    task); ``quick`` is a smoke run of every part: the first seed, :data:`QUICK_SCALE` of every
+    budget, :data:`QUICK_EPISODES` held-out episodes (5 for validation and coverage), SAC not
+    extended. ``library`` is the root of
     the skill libraries (None: the shipped one); ``versions`` "latest" drives every seed's
     master over the latest version, "per-seed" over the version trained with its seed;
     ``families`` names the libraries driven (``ENV/FAMILY``: :func:`methods_for`; a variant
@@ -145,6 +149,10 @@ class Benchmark:
         for name in ("hold", "episodes", "sac_extend"):
             if int(getattr(self, name)) < 1:
                 raise InvalidInputError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def heldout_seeds(self) -> list[int]:
+        """The held-out episodes' reset seeds, the same for every job."""
+        return [HELDOUT_SEED + e for e in range(QUICK_EPISODES if self.quick else self.episodes)]
 
     def library_store(self) -> SkillLibrary:
         """The skill library, read only (the shipped one by default)."""
@@ -185,7 +193,7 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
     known = methods_for(bench.families)
     methods = _pick(bench.methods, list(known), "methods")
     seeds = list(bench.seeds[:1] if bench.quick else bench.seeds)
-    scale = (0.25 if bench.quick else 1.0) * bench.budget_scale
+    scale = (QUICK_SCALE if bench.quick else 1.0) * bench.budget_scale
     lib = bench.library_store()
     names = set(lib.names())
     jobs = []
@@ -234,7 +242,7 @@ def _job(bench: Benchmark, lib: SkillLibrary, task_id: str, method: str, seed: i
             "train_steps": train_steps, "checkpoints": checkpoints, "hold": bench.hold,
             "mode": methods_for(bench.families).get(method, (None, None))[1],
             "library": str(lib.root),
-            "eval_seeds": [HELDOUT_SEED + e for e in range(bench.episodes)],
+            "eval_seeds": bench.heldout_seeds(),
             "validation_seeds": validation_seeds(seed, episodes), "learner": None,
             "skills": None, "pretrain_steps": None, "export_dir": None, "master": None,
             "result_path": str(bench.out / "jobs" / f"{stem}.json")}
@@ -251,7 +259,7 @@ def plan_shortcuts(bench: Benchmark, tasks: list[str]) -> list[dict[str, Any]]:
     """One shortcut job per task family (a sparse task has its dense twin's rules) of the
     built-in tasks (a user's task has no shortcuts written down)."""
     families = sorted({re.sub(r"Sparse(-v\d+)$", r"\1", t) for t in tasks} & set(task_ids()))
-    return [{"task": task, "seeds": [HELDOUT_SEED + e for e in range(bench.episodes)],
+    return [{"task": task, "seeds": bench.heldout_seeds(),
              "result_path": str(bench.out / "jobs" / f"shortcuts-{short_name(task)}.json")}
             for task in families]
 
@@ -375,7 +383,8 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     report = build_report(results, {
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "wall_seconds": time.perf_counter() - start, "seeds": sorted({r["seed"] for r in results}),
-        "hold": bench.hold, "eval_episodes": bench.episodes, "quick": bool(bench.quick),
+        "hold": bench.hold, "eval_episodes": len(bench.heldout_seeds()),
+        "quick": bool(bench.quick),
         "executor": executor.kind, "jobs": executor.jobs, "versions": bench.versions,
         "sac_extend": 1 if bench.quick else bench.sac_extend,
         "included": [str(p) for p in include]}, coverage, shortcuts)

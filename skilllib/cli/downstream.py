@@ -54,7 +54,8 @@ def add_downstream_command(sub) -> None:
                    help="SAC from scratch on the sparse HalfCheetah task trains this many "
                         "budgets (1: the budget only)")
     p.add_argument("--quick", action="store_true",
-                   help="one seed (the first), a quarter of every budget, SAC not extended")
+                   help="a smoke run of every part: one seed (the first), an eighth of every "
+                        "budget, 10 held-out episodes, SAC not extended")
     p.add_argument("--budget-scale", type=float, default=1.0, help=argparse.SUPPRESS)
     p.add_argument("--publish", action="store_true",
                    help="publish every trained master into --library (named: the shipped one "
