@@ -158,6 +158,7 @@ def expectations(report: dict) -> list[str]:
                 lines.append(f"{head} steps to {SUCCESS_BAR:.0%} success (median over seeds): "
                              f"best LTS master `{lts_name}` {_fmt_steps(a)}, SAC from scratch "
                              f"{_fmt_steps(b)}")
+        lines += _cost_counted_whole(head, task)
         last = sac_past_budget(task)
         if last and lts is not None:
             final = float(np.mean(sac["curve"]["success"][sac["curve"]["steps"].index(last)]))
@@ -180,6 +181,36 @@ def expectations(report: dict) -> list[str]:
         if passed:
             lines.append(f"{head} shortcuts above the bar {task['shortcuts']['bar']}: "
                          + ", ".join(f"{k} {v:.2f}" for k, v in passed.items()))
+    return lines
+
+
+def _cost_counted_whole(head: str, task: dict) -> list[str]:
+    """Where a family's best master beats SAC from scratch (the intervals separate), the cost
+    counted whole: its library's pretraining plus the budget, against SAC trained to that
+    total (or the note that SAC was not)."""
+    lines = []
+    sac = task["methods"].get("sac")
+    for c in task.get("comparisons", ()):
+        name, other = c["methods"]
+        if other != "sac" or not c["verdict"].startswith(f"{name} > "):
+            continue
+        m = task["methods"][name]
+        total = (m["pretrain_steps"] or 0) + task["budget_steps"]
+        reached = [(s, row) for s, row in zip(sac["curve"]["steps"], sac["curve"]["success"])
+                   if s >= total]
+        if reached:
+            steps, row = reached[0]
+            won = m["success_mean"] > max(row) if row else False
+            lines.append(f"{head} cost counted whole: `{name}` used {_fmt_steps(total)} steps "
+                         f"(pretraining + budget), {m['success_mean']:.2f}; SAC from scratch at "
+                         f"{_fmt_steps(steps)}: {float(np.mean(row)):.2f} "
+                         f"({'the library still wins' if won else 'SAC catches up'}; "
+                         f"per-seed SAC best {max(row):.2f})")
+        else:
+            lines.append(f"{head} cost counted whole: `{name}` used {_fmt_steps(total)} steps "
+                         f"(pretraining + budget); SAC from scratch was trained to "
+                         f"{_fmt_steps(max(sac['curve']['steps']))} only — the win holds per "
+                         f"budget, not per total cost, until SAC runs to {_fmt_steps(total)}")
     return lines
 
 

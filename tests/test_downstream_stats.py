@@ -101,3 +101,18 @@ def test_an_exact_tie_at_the_trivial_level_reads_as_a_tie():
     ties = [x for x in lines if "P(" in x]
     assert len(ties) == 3 and all("a tie (the 95 % intervals overlap)" in x for x in ties)
     assert not any("met" in x for x in ties)
+
+
+def test_a_win_over_sac_is_counted_whole_pretraining_included():
+    rng = np.random.default_rng(5)
+    lts = _method(_binary(rng, (3, 10), 0.9), validation=[0.9, 0.9, 0.9])
+    lts["pretrain_steps"] = 3000
+    sac = _method(np.zeros((3, 10)))
+    sac["pretrain_steps"] = None
+    methods = {"lts-select": lts, "sac": sac}
+    task = {"budget_steps": 1000, "methods": methods, **analyse(methods)}
+    line = [x for x in expectations({"tasks": {"t": task}}) if "counted whole" in x]
+    assert line and "SAC from scratch was trained to 1k only" in line[0] and "4k" in line[0]
+    sac["curve"] = {"steps": [1000, 4000], "success": [[0.0] * 3, [1.0, 1.0, 0.9]]}
+    line = [x for x in expectations({"tasks": {"t": task}}) if "counted whole" in x]
+    assert "SAC from scratch at 4k: 0.97 (SAC catches up" in line[0]
