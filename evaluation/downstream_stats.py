@@ -122,7 +122,7 @@ def verdict(a: str, b: str, stats: dict[str, dict[str, Any]], key: str = "iqm_ci
 
 #: the master modes and the baselines a method name ends with (``FAMILY-KIND``)
 MODES = ("latent-flat", "select", "weights", "latent")
-BASELINE_KINDS = ("best-primitive", "random", "oracle")
+BASELINE_KINDS = ("best-primitive", "random", "latent-oracle", "oracle")
 
 
 def split_method(name: str) -> tuple[str | None, str | None]:
@@ -139,7 +139,7 @@ def pairs_for(methods) -> list[tuple[str, str]]:
     family F's master chosen on validation): each best master against SAC from scratch, LTS
     against DIAYN, a variant family against its base, ``lts-latent`` against ``lts-select``
     (transitional skills against primitives alone), each best master against its family's
-    scripted oracle."""
+    scripted oracles (of primitives; of latents, for LTS)."""
     found = [f for f, _ in map(split_method, methods) if f is not None]
     families = sorted(set(found), key=lambda f: (f not in ("lts", "diayn"), f != "lts", f))
     pairs = [(f"best-{f}", "sac") for f in families]
@@ -147,6 +147,7 @@ def pairs_for(methods) -> list[tuple[str, str]]:
     pairs += [(f"best-{f}", f"best-{f.split('-')[0]}") for f in families if "-" in f]
     pairs.append(("lts-latent", "lts-select"))
     pairs += [(f"best-{f}", f"{f}-oracle") for f in families]
+    pairs += [(f"best-{f}", f"{f}-latent-oracle") for f in families]
     return pairs
 
 

@@ -61,8 +61,10 @@ EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
 FAMILY_MODES = {"lts": ("select", "weights", "latent", "latent-flat"),
                 "diayn": ("select", "weights")}
 #: a library's baselines (``meta.baselines``), methods of no learning: FAMILY-random,
-#: FAMILY-best-primitive, FAMILY-oracle
+#: FAMILY-best-primitive, FAMILY-oracle, and for an LTS family FAMILY-latent-oracle
 BASELINES = ("random", "best-primitive", "oracle")
+LATENT_BASELINES = ("latent-oracle",)
+LATENT_EPISODES = 5  # the latent oracle's choosing episodes, each holding all 58 latents
 #: the library families every benchmark drives by default: ``ENV/lts`` and ``ENV/diayn``
 FAMILIES = ("lts", "diayn")
 
@@ -79,7 +81,8 @@ def methods_for(families=FAMILIES) -> dict[str, tuple[str | None, str | None]]:
             raise InvalidInputError(f"family {family!r}: expected lts, diayn or a variant of "
                                     f"one (lts-NAME, diayn-NAME)")
         out.update({f"{family}-{mode}": (family, mode) for mode in FAMILY_MODES[base]})
-        out.update({f"{family}-{name}": (family, None) for name in BASELINES})
+        kinds = BASELINES + (LATENT_BASELINES if base == "lts" else ())
+        out.update({f"{family}-{name}": (family, None) for name in kinds})
     return out
 
 
@@ -101,7 +104,7 @@ def validation_seeds(seed: int, episodes: int) -> list[int]:
 
 #: the settings a finished job's saved result must share with a planned job to stand for it
 _SIGNATURE = ("task", "method", "seed", "budget_steps", "train_steps", "checkpoints", "hold",
-              "mode", "skills", "eval_seeds", "validation_seeds", "learner")
+              "mode", "skills", "eval_seeds", "validation_seeds", "learner", "latent_episodes")
 
 
 @dataclass
@@ -228,6 +231,10 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
                 job = _job(bench, lib, task_id, f"{algorithm}-baselines", seed, budget, [budget],
                            0)
                 job["family"], job["picked"] = algorithm, picked
+                # the latent oracle holds every latent of the grid for whole episodes: its
+                # choosing episodes are few (a smoke run: two)
+                job["latent_episodes"] = (None if f"{algorithm}-latent-oracle" not in picked
+                                          else 2 if bench.quick else LATENT_EPISODES)
                 _drive(job, lib, f"{env}/{algorithm}", seed, bench.versions)
                 jobs.append(job)
     # the longest first, so that the workers finish together

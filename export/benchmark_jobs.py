@@ -10,8 +10,8 @@ job's result for the report (``evaluation.downstream_report``). Kinds:
   episodes;
 - :func:`evaluate_job`: a published master re-evaluated at the budget, no training;
 - :func:`baseline_job`: a library's baselines (``meta.baselines``: random switching, the best
-  primitive held alone, the scripted oracle) chosen on a seed's validation episodes and
-  evaluated on the held-out ones, as three method rows;
+  primitive held alone, the scripted oracle, and for LTS the latent oracle) chosen on a seed's
+  validation episodes and evaluated on the held-out ones, a method row each;
 - :func:`coverage_job`: what each primitive of a library does alone on a task;
 - :func:`shortcut_job`: the task's scripted shortcuts (``skilllib.downstream.shortcuts``) on
   the held-out episodes.
@@ -103,7 +103,9 @@ def baseline_job(job: dict[str, Any], library: str) -> dict[str, Any]:
     start = time.perf_counter()
     skills = SkillLibrary(library, read_only=True).load(*parse_reference(job["skills"]))
     found = library_baselines(skills, job["task"], job["validation_seeds"], job["eval_seeds"],
-                              hold=job["hold"], seed=job["seed"])
+                              hold=job["hold"], seed=job["seed"],
+                              latent=job.get("latent_episodes") is not None,
+                              latent_episodes=job.get("latent_episodes"))
     seconds = (time.perf_counter() - start) / len(found)
     rows = []
     for name, b in found.items():

@@ -9,7 +9,11 @@ base steps) and is chosen on training episodes only, then evaluated once on held
   switching);
 - ``oracle``: for each segment's target, the primitive that succeeds most often on segments of
   that target (``meta.downstream.primitive_coverage``): the ceiling of selecting primitives by
-  target — a master below it has not learned what its library offers.
+  target — a master below it has not learned what its library offers;
+- ``latent-oracle`` (LTS libraries): the same over every latent of the library's grid
+  z_{i,j,k} (the primitives and every transitional skill, each held alone for whole episodes
+  through the ``latent-flat`` meta env): the ceiling of holding one skill of the library per
+  target, which the ``latent`` masters can reach and a DIAYN library has no counterpart of.
 """
 
 from __future__ import annotations
@@ -22,9 +26,10 @@ import numpy as np
 from meta.downstream import DownstreamMetaEnv, make_task, primitive_coverage
 from skilllib.downstream import run_episodes
 
-__all__ = ["BASELINES", "library_baselines"]
+__all__ = ["BASELINES", "LATENT_BASELINES", "latent_grid", "library_baselines"]
 
 BASELINES = ("random", "best-primitive", "oracle")
+LATENT_BASELINES = ("latent-oracle",)  # LTS libraries only
 
 
 def _target_reader(skills, task_id: str):
@@ -46,12 +51,51 @@ def _target_reader(skills, task_id: str):
     return read
 
 
+def latent_grid(skills) -> list[tuple[int, int, int]]:
+    """Every distinct latent z_{i,j,k} of the library as a ``latent-flat`` action (i, j, k):
+    the primitives (i, i, 0) and, for each unordered pair i < j, the transitional skills
+    k = 1 … K − 1 (z_{j,i,K−k} is the same z)."""
+    n, K = skills.num_skills, skills.K
+    return [(i, i, 0) for i in range(n)] + [(i, j, k) for i in range(n)
+                                             for j in range(i + 1, n) for k in range(1, K)]
+
+
+def _held_alone(make, actions: list, seeds: Sequence[int], targets: list[str]) -> list[list]:
+    """Each action held for whole episodes: its share of successful segments per target
+    (None where no segment of that target ended)."""
+    shares = []
+    for action in actions:
+        result = run_episodes(make, lambda obs, a=action: np.repeat(np.asarray(a)[None],
+                                                                   len(obs), axis=0), seeds)
+        won: dict[str, list[bool]] = {t: [] for t in targets}
+        for episode in result["segments"]:
+            for target, succeeded in episode:
+                won[str(target)].append(bool(succeeded))
+        shares.append([float(np.mean(won[t])) if won[t] else None for t in targets])
+    return shares
+
+
+def _per_target(shares: list[list], targets: list[str], fallback: int) -> dict[str, int]:
+    """For each target the row that meets it most often (on a tie with ``fallback``, or when
+    none ever met it, ``fallback``; else the lowest row among the best)."""
+    out = {}
+    for k, target in enumerate(targets):
+        column = [row[k] if row[k] is not None else -1.0 for row in shares]
+        out[target] = fallback if column[fallback] == max(column) else int(np.argmax(column))
+    return out
+
+
 def library_baselines(skills, task_id: str, train_seeds: Sequence[int],
-                      eval_seeds: Sequence[int], hold: int = 10, seed: int = 0
+                      eval_seeds: Sequence[int], hold: int = 10, seed: int = 0,
+                      latent: bool = False, latent_episodes: int | None = None
                       ) -> dict[str, dict[str, Any]]:
-    """Each of :data:`BASELINES` on ``task_id`` over ``skills``: chosen on the episodes of
-    ``train_seeds``, evaluated on those of ``eval_seeds``. Per baseline: ``success`` and
-    ``return`` (means), ``episode_success`` (per held-out episode) and what was chosen."""
+    """Each of :data:`BASELINES` (and with ``latent``, :data:`LATENT_BASELINES`) on
+    ``task_id`` over ``skills``: chosen on the episodes of ``train_seeds`` (the latent oracle
+    on the first ``latent_episodes`` of them, None: all; its grid holds N + N(N−1)/2·(K−1)
+    latents, 58 for four primitives and K = 10, each held for every episode), evaluated on
+    those of ``eval_seeds``. Per baseline:
+    ``success`` and ``return`` (means), ``episode_success`` (per held-out episode) and what was
+    chosen."""
     n = skills.num_skills
 
     def make():
@@ -60,13 +104,7 @@ def library_baselines(skills, task_id: str, train_seeds: Sequence[int],
     coverage = primitive_coverage(skills, task_id, train_seeds, hold)
     alone = coverage["success"]
     best = int(np.argmax(alone))
-    per_target = {}
-    for k, target in enumerate(coverage["targets"]):
-        shares = [row[k] if row[k] is not None else -1.0 for row in coverage["per_primitive"]]
-        top = max(shares)
-        # on a tie (none ever met the target included) the best primitive alone, else the
-        # lowest index among the best
-        per_target[target] = best if shares[best] == top else int(np.argmax(shares))
+    per_target = _per_target(coverage["per_primitive"], coverage["targets"], best)
     read = _target_reader(skills, task_id)
     rng = np.random.default_rng([int(seed), 0xBA5E])
     policies = {
@@ -76,9 +114,24 @@ def library_baselines(skills, task_id: str, train_seeds: Sequence[int],
     }
     chosen = {"random": None, "best-primitive": {"primitive": best, "train_success": alone},
               "oracle": {"primitive_per_target": per_target}}
+    makes = dict.fromkeys(policies, make)
+    if latent:
+        def make_flat():
+            return DownstreamMetaEnv(skills, task_id, "latent-flat", hold)
+
+        grid = latent_grid(skills)
+        shares = _held_alone(make_flat, grid, list(train_seeds)[:latent_episodes or None],
+                             coverage["targets"])
+        # a tie goes to the best primitive alone, as the select oracle's
+        per_latent = {t: grid[r] for t, r in
+                      _per_target(shares, coverage["targets"], best).items()}
+        policies["latent-oracle"] = lambda obs: np.array([per_latent[t] for t in read(obs)])
+        chosen["latent-oracle"] = {"latent_per_target": {t: list(z) for t, z in
+                                                         per_latent.items()}}
+        makes["latent-oracle"] = make_flat
     out = {}
     for name, policy in policies.items():
-        result = run_episodes(make, policy, eval_seeds)
+        result = run_episodes(makes[name], policy, eval_seeds)
         out[name] = {"success": float(np.mean(result["success"])),
                      "return": float(np.mean(result["return"])),
                      "episode_success": [float(s) for s in result["success"]],

@@ -502,13 +502,38 @@ def test_a_variant_family_runs_where_its_env_has_it(tmp_path):
                       for m in ("select", "weights", "latent", "latent-flat", "baselines")}
     assert {j["skills"].split("@")[0] for j in jobs if j["method"].startswith("lts-spread")} == {
         "cartpole/lts-spread"}
-    # a baseline job per (task, family, seed) holds the family's three baselines
+    # a baseline job per (task, family, seed) holds the family's baselines, an LTS family's
+    # latent oracle among them (a DIAYN family has none)
     (baseline,) = [j for j in jobs if j["method"] == "lts-spread-baselines"]
     assert baseline["picked"] == ["lts-spread-random", "lts-spread-best-primitive",
-                                  "lts-spread-oracle"]
+                                  "lts-spread-oracle", "lts-spread-latent-oracle"]
+    assert baseline["latent_episodes"] == 5
+    (diayn,) = [j for j in jobs if j["method"] == "diayn-baselines" and "CartPole" in j["task"]]
+    assert diayn["picked"] == ["diayn-random", "diayn-best-primitive", "diayn-oracle"]
+    assert diayn["latent_episodes"] is None
     assert split_method("lts-spread-latent-flat") == ("lts-spread", "latent-flat")
     assert split_method("diayn-best-primitive") == ("diayn", "best-primitive")
+    assert split_method("lts-latent-oracle") == ("lts", "latent-oracle")
     assert split_method("sac") == (None, None)
     assert ("best-lts-spread", "best-lts") in pairs_for(methods_for(["lts", "lts-spread"]))
     with pytest.raises(InvalidInputError, match="family 'ppo'"):
         Benchmark(families=["lts", "ppo"])
+
+
+def test_the_latent_grid_holds_every_distinct_latent_of_the_library():
+    from meta.baselines import latent_grid
+    from meta.downstream import DownstreamMetaEnv
+
+    skills = skilllib.pretrained().load("pendulum/lts")
+    grid = latent_grid(skills)
+    n, K = skills.num_skills, skills.K
+    assert len(grid) == n + n * (n - 1) // 2 * (K - 1)
+    env = DownstreamMetaEnv(skills, "skilllib/PendulumModeSchedule-v1", "latent-flat")
+    zs = np.concatenate([env.latent(a)[1] for a in grid])
+    assert len(np.unique(zs.round(6), axis=0)) == len(grid)  # no latent twice
+    # every primitive and every z_{i,j,k} of the library, each once (z_{j,i,K-k} = z_{i,j,k})
+    for i in range(n):
+        for j in range(n):
+            for k in range(K + 1):
+                z = (1 - k / K) * np.eye(n)[i] + (k / K) * np.eye(n)[j]
+                assert np.abs(zs - z).max(axis=1).min() < 1e-6
