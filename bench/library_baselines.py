@@ -1,6 +1,6 @@
 """What the shipped libraries give a downstream task with no learning: each family's three
 baselines (``meta.baselines``: random switching, the best primitive held alone, the scripted
-oracle) chosen on validation episodes and evaluated on the benchmark's held-out ones, and
+oracle, an LTS library's latent oracle) chosen on validation episodes and evaluated on the benchmark's held-out ones, and
 each target's best primitive alone.
 
     python bench/library_baselines.py --tasks all --families lts,diayn --episodes 20
@@ -30,7 +30,7 @@ def main() -> None:
     args = parser.parse_args()
 
     import skilllib
-    from export.benchmark import HELDOUT_SEED, validation_seeds
+    from export.benchmark import HELDOUT_SEED, LATENT_EPISODES, validation_seeds
     from meta.baselines import library_baselines
     from skilllib.downstream import EDITION, library_env, resolve_task, task_ids
 
@@ -43,7 +43,8 @@ def main() -> None:
             skills = lib.load(f"{library_env(task)}/{family}")
             start = time.perf_counter()
             found = library_baselines(skills, task, validation_seeds(0, args.episodes),
-                                      held_out)
+                                      held_out, latent=family.split("-")[0] == "lts",
+                                      latent_episodes=LATENT_EPISODES)
             print(json.dumps({"task": task, "skills": skills.label,
                               **{k: round(b["success"], 4) for k, b in found.items()},
                               "oracle_choice": found["oracle"]["chosen"],
