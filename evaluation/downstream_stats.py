@@ -121,7 +121,7 @@ def verdict(a: str, b: str, stats: dict[str, dict[str, Any]], key: str = "iqm_ci
 
 
 #: the master modes and the baselines a method name ends with (``FAMILY-KIND``)
-MODES = ("latent-flat", "select", "weights", "latent")
+MODES = ("latent-flat", "select", "weights", "latent", "grid")
 BASELINE_KINDS = ("best-primitive", "random", "latent-oracle", "oracle")
 
 

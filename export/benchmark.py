@@ -58,7 +58,7 @@ CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
 EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
             "skilllib/HalfCheetahVelocityScheduleSparse-v1")
 #: the master modes a library family of each algorithm is driven in
-FAMILY_MODES = {"lts": ("select", "weights", "latent", "latent-flat"),
+FAMILY_MODES = {"lts": ("select", "weights", "latent", "grid", "latent-flat"),
                 "diayn": ("select", "weights")}
 #: a library's baselines (``meta.baselines``), methods of no learning: FAMILY-random,
 #: FAMILY-best-primitive, FAMILY-oracle, and for an LTS family FAMILY-latent-oracle
@@ -88,7 +88,8 @@ def methods_for(families=FAMILIES) -> dict[str, tuple[str | None, str | None]]:
 
 METHODS = methods_for()
 #: the learner of each master mode (``meta.learners``; docs/downstream.md has the search)
-LEARNER = {"select": "ppo", "weights": "ppo", "latent": "ppo", "latent-flat": "ppo"}
+LEARNER = {"select": "ppo", "weights": "ppo", "latent": "ppo", "grid": "ppo",
+           "latent-flat": "ppo"}
 HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e
 #: ``--quick``: a smoke run of every part on 2 cores in under 15 minutes (docs/downstream.md)
 QUICK_SCALE, QUICK_EPISODES = 0.125, 10

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from meta.downstream import DownstreamMetaEnv, make_task, primitive_coverage
+from meta.downstream import DownstreamMetaEnv, latent_grid, make_task, primitive_coverage
 from skilllib.downstream import run_episodes
 
-__all__ = ["BASELINES", "LATENT_BASELINES", "latent_grid", "library_baselines"]
+__all__ = ["BASELINES", "LATENT_BASELINES", "library_baselines"]
 
 BASELINES = ("random", "best-primitive", "oracle")
 LATENT_BASELINES = ("latent-oracle",)  # LTS libraries only
@@ -49,15 +49,6 @@ def _target_reader(skills, task_id: str):
                 for row in features]
 
     return read
-
-
-def latent_grid(skills) -> list[tuple[int, int, int]]:
-    """Every distinct latent z_{i,j,k} of the library as a ``latent-flat`` action (i, j, k):
-    the primitives (i, i, 0) and, for each unordered pair i < j, the transitional skills
-    k = 1 … K − 1 (z_{j,i,K−k} is the same z)."""
-    n, K = skills.num_skills, skills.K
-    return [(i, i, 0) for i in range(n)] + [(i, j, k) for i in range(n)
-                                             for j in range(i + 1, n) for k in range(1, K)]
 
 
 def _held_alone(make, actions: list, seeds: Sequence[int], targets: list[str]) -> list[list]:

@@ -13,6 +13,9 @@ target, the share of the segment left), and the last step's ``info`` carries the
   primitives of largest weight, ``z = (1 − m)·ω_i + m·ω_j`` with ``m = w_j / (w_i + w_j)``: one
   continuous choice, no harder to explore than the weights, that reaches every primitive and
   every transitional skill of the library (LTS's latents lie on such paths);
+- ``grid``: Discrete(G), one of the G distinct latents of the library (:func:`latent_grid`: the
+  N primitives and every transitional skill z_{i,j,k}, 58 for N = 4 and K = 10): a choice
+  among every skill the library holds, as easy to learn as ``select``;
 - ``latent-flat``: MultiDiscrete([N, N, K+1]) = (i, j, k) → z_{i,j,k}, the flat form (kept to
   measure against ``latent``: its N·N·(K+1) joint choices explore worse).
 
@@ -35,10 +38,20 @@ from skilllib.downstream import CheckpointCurve, run_episodes
 from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 
-__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "load_downstream_master", "make_task",
+__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "latent_grid", "load_downstream_master",
+           "make_task",
            "primitive_coverage", "top_two_latent", "train_master"]
 
-DOWNSTREAM_MODES = ("select", "weights", "latent", "latent-flat")
+DOWNSTREAM_MODES = ("select", "weights", "latent", "grid", "latent-flat")
+
+
+def latent_grid(skills, K: int | None = None) -> list[tuple[int, int, int]]:
+    """Every distinct latent z_{i,j,k} of the library as a ``latent-flat`` action (i, j, k):
+    the primitives (i, i, 0) and, for each unordered pair i < j, the transitional skills
+    k = 1 … K − 1 (z_{j,i,K−k} is the same z; K the library's unless given)."""
+    n, K = skills.num_skills, skills.K if K is None else int(K)
+    return [(i, i, 0) for i in range(n)] + [(i, j, k) for i in range(n)
+                                             for j in range(i + 1, n) for k in range(1, K)]
 
 
 def make_task(task_id: str, skills):
@@ -107,6 +120,9 @@ class DownstreamMetaEnv(gym.Env):
         self.observation_space = self.task.observation_space
         if mode == "select":
             self.action_space = gym.spaces.Discrete(n)
+        elif mode == "grid":
+            self.grid = latent_grid(skills, self.K)
+            self.action_space = gym.spaces.Discrete(len(self.grid))
         elif mode == "latent-flat":
             self.action_space = gym.spaces.MultiDiscrete([n, n, self.K + 1])
         else:
@@ -119,8 +135,9 @@ class DownstreamMetaEnv(gym.Env):
         """The decision as ``("latent", z)`` or ``("weights", w)``, each (1, N)."""
         if self.mode == "select":
             return "latent", self._eye[[int(np.asarray(action).reshape(-1)[0])]]
-        if self.mode == "latent-flat":
-            i, j, k = (int(a) for a in np.asarray(action).reshape(-1))
+        if self.mode in ("latent-flat", "grid"):
+            flat = np.asarray(action).reshape(-1)
+            i, j, k = self.grid[int(flat[0])] if self.mode == "grid" else (int(a) for a in flat)
             z = (1 - k / self.K) * self._eye[i] + (k / self.K) * self._eye[j]
             return "latent", z[None].astype(np.float32)
         w = softmax(np.clip(np.asarray(action, np.float64).reshape(1, -1), -WEIGHT_LOGIT_BOUND,

@@ -7,7 +7,7 @@ ten times fewer samples than SAC from scratch gets; the learner must make the mo
 vectorised meta env, with observation normalisation (SB3's ``VecNormalize``) where asked.
 
 - ``ppo``: on-policy, every mode (``latent-flat``'s MultiDiscrete included);
-- ``dqn``: off-policy, ``select`` (a Discrete choice of primitive);
+- ``dqn``: off-policy, ``select`` and ``grid`` (a Discrete choice of skill);
 - ``sac``: off-policy, ``weights`` and ``latent`` (Box logits).
 """
 
@@ -23,7 +23,8 @@ __all__ = ["LEARNERS", "MASTER_LEARNERS", "build_learner", "check_learner", "pol
 
 LEARNERS = ("ppo", "dqn", "sac")
 #: which master modes each learner can drive (its action space)
-MODES_OF = {"ppo": ("select", "weights", "latent", "latent-flat"), "dqn": ("select",),
+MODES_OF = {"ppo": ("select", "weights", "latent", "grid", "latent-flat"),
+            "dqn": ("select", "grid"),
             "sac": ("weights", "latent")}
 
 #: every learner's settings for a downstream master, each with why (a setting's value is the

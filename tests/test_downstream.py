@@ -345,7 +345,7 @@ def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
-@pytest.mark.parametrize("mode", ["select", "weights", "latent", "latent-flat"])
+@pytest.mark.parametrize("mode", ["select", "weights", "latent", "grid", "latent-flat"])
 def test_a_tiny_master_runs_through_onnx_as_its_sb3_policy(tmp_path, mode):
     import onnxruntime as ort
 
@@ -499,7 +499,7 @@ def test_a_variant_family_runs_where_its_env_has_it(tmp_path):
     jobs = plan_jobs(bench)
     spread = {(j["task"], j["method"]) for j in jobs if j["method"].startswith("lts-spread")}
     assert spread == {("skilllib/CartPolePositionSchedule-v1", f"lts-spread-{m}")
-                      for m in ("select", "weights", "latent", "latent-flat", "baselines")}
+                      for m in ("select", "weights", "latent", "grid", "latent-flat", "baselines")}
     assert {j["skills"].split("@")[0] for j in jobs if j["method"].startswith("lts-spread")} == {
         "cartpole/lts-spread"}
     # a baseline job per (task, family, seed) holds the family's baselines, an LTS family's
@@ -521,8 +521,7 @@ def test_a_variant_family_runs_where_its_env_has_it(tmp_path):
 
 
 def test_the_latent_grid_holds_every_distinct_latent_of_the_library():
-    from meta.baselines import latent_grid
-    from meta.downstream import DownstreamMetaEnv
+    from meta.downstream import DownstreamMetaEnv, latent_grid
 
     skills = skilllib.pretrained().load("pendulum/lts")
     grid = latent_grid(skills)
@@ -530,6 +529,11 @@ def test_the_latent_grid_holds_every_distinct_latent_of_the_library():
     assert len(grid) == n + n * (n - 1) // 2 * (K - 1)
     env = DownstreamMetaEnv(skills, "skilllib/PendulumModeSchedule-v1", "latent-flat")
     zs = np.concatenate([env.latent(a)[1] for a in grid])
+    # the grid mode's action g is the latent of grid[g]
+    on_grid = DownstreamMetaEnv(skills, "skilllib/PendulumModeSchedule-v1", "grid")
+    assert on_grid.action_space.n == len(grid)
+    np.testing.assert_array_equal(np.concatenate([on_grid.latent(g)[1] for g in
+                                                  range(len(grid))]), zs)
     assert len(np.unique(zs.round(6), axis=0)) == len(grid)  # no latent twice
     # every primitive and every z_{i,j,k} of the library, each once (z_{j,i,K-k} = z_{i,j,k})
     for i in range(n):
