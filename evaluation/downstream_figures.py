@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 
-from evaluation.downstream_report import curve_file, short_name
+__all__ = ["curve_file", "draw_figures", "short_name"]
 
-__all__ = ["draw_figures"]
+
+def short_name(task_id: str) -> str:
+    """``skilllib/CartPolePositionSchedule-v0`` -> ``CartPolePositionSchedule`` (a user's
+    ``my_pkg.tasks:MyTask-v0`` -> ``MyTask``)."""
+    return re.sub(r"-v0$", "", task_id.rpartition(":")[2].split("/")[-1])  # -v1 kept
+
+
+def curve_file(task_id: str) -> str:
+    return "curves_" + short_name(task_id) + ".png"
 
 
 def draw_figures(report: dict, out: Path) -> list[str]:

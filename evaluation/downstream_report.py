@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from evaluation.downstream_figures import curve_file, draw_figures, short_name
+
 __all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds",
            "read_job_rows", "sac_past_budget", "short_name", "write_downstream_report"]
 
@@ -318,12 +320,6 @@ def _extended(report: dict) -> str:
     return ("; SAC from scratch trained on past the budget: " + ", ".join(out)) if out else ""
 
 
-def short_name(task_id: str) -> str:
-    """``skilllib/CartPolePositionSchedule-v0`` -> ``CartPolePositionSchedule`` (a user's
-    ``my_pkg.tasks:MyTask-v0`` -> ``MyTask``)."""
-    return re.sub(r"-v0$", "", task_id.rpartition(":")[2].split("/")[-1])  # -v1 kept
-
-
 def jobs_seconds(report: dict) -> float:
     """Every job's own wall time, summed (a job reused or joined counts what it cost then)."""
     return float(sum(sum(m["wall_seconds"]) for task in report["tasks"].values()
@@ -334,17 +330,11 @@ def _all_steps(task: dict) -> list[int]:
     return sorted({s for m in task["methods"].values() for s in m["curve"]["steps"]})
 
 
-def curve_file(task_id: str) -> str:
-    return "curves_" + short_name(task_id) + ".png"
-
-
 def write_downstream_report(report: dict, out_dir: str | Path) -> Path:
     """Write report.json, report.md and the figures into ``out_dir``; returns report.md."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
-    from evaluation.downstream_figures import draw_figures
-
     draw_figures(report, out)
     (out / "report.md").write_text(markdown(report))
     return out / "report.md"
