@@ -127,7 +127,7 @@ class Benchmark:
     out: Path = Path("reports/downstream")
     tasks: list[str] | str = "all"
     methods: list[str] | str = "all"
-    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])
     budget: int | None = None
     library: Path | None = None
     versions: str = "latest"

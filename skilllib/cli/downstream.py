@@ -41,7 +41,8 @@ def add_downstream_command(sub) -> None:
                         "lts, diayn, or a variant of one (lts-spread: cartpole/lts-spread on "
                         "the CartPole tasks); each adds FAMILY-MODE masters and the "
                         "FAMILY-random, FAMILY-best-primitive and FAMILY-oracle baselines")
-    p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
+    p.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated seeds (five by "
+                   "default: what rliable's intervals need)")
     add_executor_options(p, 2, "(task, method, seed) jobs")
     p.add_argument("--library", type=Path, help="skill library root (default: the shipped one)")
     p.add_argument("--versions", choices=("latest", "per-seed"), default="latest",
