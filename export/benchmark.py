@@ -87,8 +87,11 @@ def methods_for(families=FAMILIES) -> dict[str, tuple[str | None, str | None]]:
 
 
 METHODS = methods_for()
-#: the learner of each master mode (``meta.learners``; docs/downstream.md has the search)
-LEARNER = {"select": "ppo", "weights": "ppo", "latent": "ppo", "grid": "ppo",
+#: the learner of each master mode (``meta.learners``): DQN for the Discrete choices (on the
+#: dense HalfCheetah task 0.58 on validation episodes against PPO's 0.16, a tie on the sparse
+#: one), PPO for the rest (SAC tied with it on the sparse task at three times the cost);
+#: the search: docs/history/round-26.md
+LEARNER = {"select": "dqn", "grid": "dqn", "weights": "ppo", "latent": "ppo",
            "latent-flat": "ppo"}
 HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e
 #: ``--quick``: a smoke run of every part on 2 cores in under 15 minutes (docs/downstream.md)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from meta.train import PPO_DEFAULTS
 from skilllib.errors import InvalidInputError
 
 __all__ = ["LEARNERS", "MASTER_LEARNERS", "build_learner", "check_learner", "policy_act"]
@@ -31,16 +32,14 @@ MODES_OF = {"ppo": ("select", "weights", "latent", "grid", "latent-flat"),
 #: first item, its reason the second)
 MASTER_LEARNERS: dict[str, dict[str, tuple[Any, str]]] = {
     "ppo": {
-        "n_envs": (8, "eight task episodes in lockstep, as before"),
-        "n_steps": (64, "the first edition's rollout"),
-        "batch_size": (128, "the first edition's minibatch"),
-        "n_epochs": (10, "the first edition's epochs"),
-        "learning_rate": (2e-3, "the first edition's rate"),
-        "gamma": (0.99, "a decision is 10 base steps: 0.99 looks ~1000 base steps ahead"),
-        "ent_coef": (0.01, "keeps the first decisions exploring"),
-        "normalize": (False, "no observation normalisation"),
+        "n_envs": (8, "eight task episodes in lockstep"),
+        **{k: (v, "Table 1's masters' setting (meta.train.PPO_DEFAULTS); more updates per "
+                  "sample and VecNormalize did no better on the sparse HalfCheetah task "
+                  "(docs/history/round-26.md)") for k, v in PPO_DEFAULTS.items()},
+        "normalize": (False, "VecNormalize was measured no better (round 26)"),
     },
-    "dqn": {
+    "dqn": {  # SB3's DQN, the select and grid masters' learner (round 26: 0.58 against PPO's
+        # 0.16 on the dense HalfCheetah task, a tie on the sparse one)
         "n_envs": (8, "as PPO"),
         "learning_rate": (5e-4, "SB3's zoo rate for small discrete control"),
         "buffer_size": (100_000, "every decision of a 1M-base-step run"),
