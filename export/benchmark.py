@@ -241,8 +241,11 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
                                           else 2 if bench.quick else LATENT_EPISODES)
                 _drive(job, lib, f"{env}/{algorithm}", seed, bench.versions)
                 jobs.append(job)
-    # the longest first, so that the workers finish together
-    return sorted(jobs, key=lambda j: -j["train_steps"] * (4 if j["method"] == "sac" else 1))
+    # the longest first, so that the workers finish together (a baseline trains nothing, but
+    # the latent oracle holds every latent of the grid: about a master's time)
+    return sorted(jobs, key=lambda j: -(j["train_steps"] * (4 if j["method"] == "sac" else 1)
+                                        or j["budget_steps"] * (1 if j.get("latent_episodes")
+                                                                else 0.25)))
 
 
 def _job(bench: Benchmark, lib: SkillLibrary, task_id: str, method: str, seed: int, budget: int,
@@ -376,7 +379,7 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     computed = executor.run(work, None if quiet else "downstream", finished)
     results = []
     for job, result in zip([*(jobs[i] for i in done), *todo], [*done.values(), *computed]):
-        # a baseline job's rows: the methods picked of its library's three
+        # a baseline job's rows: the picked ones of its family's baselines
         results += ([r for r in result["rows"] if r["method"] in job["picked"]]
                     if "rows" in result else [result])
     results += reference_rows
