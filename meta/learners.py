@@ -51,6 +51,7 @@ MASTER_LEARNERS: dict[str, dict[str, tuple[Any, str]]] = {
         "exploration_fraction": (0.2, "epsilon decays over the first fifth of the budget"),
         "exploration_final_eps": (0.05, "then 5 % random switching"),
         "gamma": (0.99, "as PPO"),
+        "explore_hold": (0, "plain epsilon-greedy: a random choice lasts one decision"),
         "normalize": (False, "no observation normalisation"),
     },
     "sac": {
@@ -65,7 +66,7 @@ MASTER_LEARNERS: dict[str, dict[str, tuple[Any, str]]] = {
         "normalize": (False, "no observation normalisation"),
     },
 }
-_NOT_ALGORITHM = ("n_envs", "normalize")
+_NOT_ALGORITHM = ("n_envs", "normalize", "explore_hold")
 NET_ARCH = [64, 64]  # a master's networks (paper Table 2's meta width)
 
 
@@ -107,11 +108,46 @@ def build_learner(learner: str, make_env, seed: int, settings: dict[str, Any]):
         env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=10.0,
                            gamma=settings["gamma"])
     cls = {"ppo": PPO, "dqn": DQN, "sac": SAC}[learner]
+    if learner == "dqn" and settings.get("explore_hold"):
+        cls = _persistent_dqn()
     kwargs = {k: v for k, v in settings.items() if k not in _NOT_ALGORITHM}
     model = cls("MlpPolicy", env, policy_kwargs={"net_arch": list(NET_ARCH)}, seed=seed,
                 device="cpu", verbose=0, **kwargs)
+    if learner == "dqn" and settings.get("explore_hold"):
+        model.explore_hold = int(settings["explore_hold"])
     model.set_logger(Logger(None, []))  # SB3's own would leave an empty /tmp folder behind
     return model, env
+
+
+def _persistent_dqn():
+    """SB3's DQN with temporally extended epsilon-greedy exploration (Dabney et al. 2021,
+    "Temporally-extended ε-greedy exploration"): an exploring env repeats its random choice
+    for a duration drawn from a zeta(2) distribution, at most ``explore_hold`` decisions, so that
+    a random skill is held long enough for a segment's rule to see it; every other decision is
+    greedy. The warm-up explores the same way."""
+    from stable_baselines3 import DQN
+
+    class PersistentDQN(DQN):
+        explore_hold = 1
+
+        def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
+            if not hasattr(self, "_held"):
+                self._held = np.zeros(n_envs, dtype=np.int64)
+                self._left = np.zeros(n_envs, dtype=np.int64)
+            greedy, _ = self.predict(self._last_obs, deterministic=True)
+            eps = 1.0 if self.num_timesteps < learning_starts else self.exploration_rate
+            action = np.asarray(greedy).reshape(n_envs).copy()
+            for i in range(n_envs):
+                if self._left[i] > 0:
+                    self._left[i] -= 1
+                    action[i] = self._held[i]
+                elif np.random.rand() < eps:
+                    self._held[i] = self.action_space.sample()
+                    self._left[i] = min(int(np.random.zipf(2.0)), self.explore_hold) - 1
+                    action[i] = self._held[i]
+            return action, action
+
+    return PersistentDQN
 
 
 def obs_normalizer(env):

@@ -541,3 +541,25 @@ def test_the_latent_grid_holds_every_distinct_latent_of_the_library():
             for k in range(K + 1):
                 z = (1 - k / K) * np.eye(n)[i] + (k / K) * np.eye(n)[j]
                 assert np.abs(zs - z).max(axis=1).min() < 1e-6
+
+
+def test_temporally_extended_exploration_holds_a_random_choice():
+    from meta.downstream import DownstreamMetaEnv
+    from meta.learners import build_learner, settings_of
+
+    skills = skilllib.pretrained().load("pendulum/lts")
+
+    def runs(explore_hold):
+        settings = settings_of("dqn", {"n_envs": 2, "explore_hold": explore_hold,
+                                       "learning_starts": 10_000})
+        model, env = build_learner("dqn", lambda: DownstreamMetaEnv(
+            skills, "skilllib/PendulumModeSchedule-v1", "grid"), 0, settings)
+        model._last_obs = env.reset()
+        np.random.seed(0)
+        actions = np.array([model._sample_action(10_000, n_envs=2)[0] for _ in range(400)])
+        env.close()
+        # mean length of the runs of one choice, per env
+        return np.mean([400 / (1 + np.count_nonzero(np.diff(actions[:, i]))) for i in range(2)])
+
+    assert runs(0) < 1.1  # 58 choices drawn anew each decision
+    assert runs(25) > 1.5  # zeta(2) durations up to 25 decisions: a choice is held
