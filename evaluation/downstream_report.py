@@ -197,7 +197,7 @@ def _cost_counted_whole(head: str, task: dict) -> list[str]:
         if other != "sac" or not c["verdict"].startswith(f"{name} > "):
             continue
         m = task["methods"][name]
-        total = (m["pretrain_steps"] or 0) + task["budget_steps"]
+        total = (m.get("pretrain_steps") or 0) + task["budget_steps"]
         reached = [(s, row) for s, row in zip(sac["curve"]["steps"], sac["curve"]["success"])
                    if s >= total]
         if reached:
