@@ -27,9 +27,12 @@ VALIDATION_SEED = 5_000_000  # the trials ``meta ship --recipe select`` chooses 
 def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algorithm: str,
                    master_folder: str | Path, n_trials: int = 20,
                    config: TrialConfig | None = None, seed: int = HELDOUT_SEED,
-                   controllers: tuple[str, ...] = ("smooth", "master")) -> dict[str, Any]:
+                   controllers: tuple[str, ...] = ("smooth", "master"),
+                   references: dict | None = None) -> dict[str, Any]:
     """Judge the master exported in ``master_folder`` (and, by default, smooth beside it) on
-    ``skills_ref``, on the trials of ``seed`` (the held-out ones by default)."""
+    ``skills_ref``, on the trials of ``seed`` (the held-out ones by default). ``references``:
+    :func:`~evaluation.transition.reference_segments` of the same skills and trial config,
+    where the caller judges several masters on the same trials (computed here otherwise)."""
     config = replace(config or TrialConfig(), n_trials=n_trials, seed=seed)
     lib = SkillLibrary(library_root, read_only=True)
     skills = lib.load(*skills_ref)
@@ -37,7 +40,7 @@ def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algori
                          {"folder": str(master_folder)}, skills.num_skills, config,
                          controllers=controllers)
     records = [r for chunk in chunks for r in run_trial_chunk(chunk)]
-    refs = reference_segments(skills, config)
+    refs = references if references is not None else reference_segments(skills, config)
     label = f"{skills.name}@{skills.version}"
     references = {label: {"features": refs["features"].tolist(),
                           "labels": refs["labels"].tolist()}}

@@ -73,6 +73,8 @@ def table1(out_dir: str | Path, envs=None, quick: bool = False, library_root=Non
     n_trials = budget["trials"] if trials is None else trials
     if n_trials <= 0:
         raise InvalidInputError(f"trials must be > 0, got {n_trials}")
+    # a master --train-missing trains is judged on no more trials per pair than the table
+    budget["master_trials"] = min(budget["master_trials"], n_trials)
     out = Path(out_dir)
     if library_root is None:
         from skilllib import pretrained

@@ -339,6 +339,8 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     if publish is not None and evaluate_only:
         raise InvalidInputError("publish and evaluate_only exclude each other")
     jobs = plan_jobs(bench)
+    # earlier reports are read before anything runs: a bad one is refused, not found at the end
+    included = [(path, read_job_rows(path, lambda task, method: True)) for path in include]
     reference_rows = []
     if evaluate_only:
         lib = bench.library_store()
@@ -384,9 +386,8 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
                     if "rows" in result else [result])
     results += reference_rows
     ran = {(r["task"], r["method"], r["seed"]) for r in results}
-    for path in include:
-        rows = [r for r in read_job_rows(path, lambda task, method: True)
-                if (r["task"], r["method"], r["seed"]) not in ran]
+    for _, rows in included:
+        rows = [r for r in rows if (r["task"], r["method"], r["seed"]) not in ran]
         ran |= {(r["task"], r["method"], r["seed"]) for r in rows}
         results += rows
     coverage = _run_cached(bench, plan_coverage(bench, results), coverage_job,

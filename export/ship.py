@@ -34,7 +34,9 @@ MASTER_RECIPES = {"plain": {"residual": False, "keep_best": False},
                   "residual": {"residual": True, "keep_best": True},
                   "smooth": {"residual": True, "keep_best": False, "steps": 0}}
 SELECT_PREFERENCE = ("residual", "smooth", "plain")  # ``select``'s order on a tie
-VALIDATION_TRIALS = 10  # per ordered pair: the trials ``select`` chooses a recipe on
+#: per ordered pair, at most: the trials ``select`` chooses a recipe on (as many as the held-out
+#: trials where those are fewer, so a quick run stays quick)
+VALIDATION_TRIALS = 10
 
 
 def ship_seed(config_json: str, name: str, recipe: dict | None, out: str) -> dict[str, Any]:
@@ -81,8 +83,9 @@ def master_job(skills: list, algorithm: str, steps: int, seed: int, trials: int,
     import torch
 
     from evaluation.master_quality import VALIDATION_SEED, master_figures
+    from evaluation.transition import TrialConfig, reference_segments
     from meta import TransitionTask
-    from meta.train import train_meta
+    from meta.train import MetaConfig, build_pool, train_meta
 
     torch.set_num_threads(1)
     if recipe != "select" and recipe not in MASTER_RECIPES:
@@ -93,23 +96,31 @@ def master_job(skills: list, algorithm: str, steps: int, seed: int, trials: int,
     ref = (loaded.name, loaded.version)
     began = time.perf_counter()
     names = list(MASTER_RECIPES) if recipe == "select" else [recipe]
+    validation_trials = min(VALIDATION_TRIALS, trials)
     folders = {name: Path(out) / "candidates" / name if recipe == "select" else Path(out)
                for name in names}
+    # the candidates of one seed share their warm-start pool: built once
+    pool = build_pool(loaded, TransitionTask(), MetaConfig(mode=MASTER_MODES[algorithm],
+                                                           seed=seed))
     for name in names:
         settings = {"steps": steps, "eval_every": max(512, steps // 10), **MASTER_RECIPES[name]}
         if not settings["steps"]:
             settings["eval_every"] = 0
         train_meta(loaded, TransitionTask(), mode=MASTER_MODES[algorithm], seed=seed,
-                   out_dir=folders[name], eval_episodes=16, **settings)
+                   out_dir=folders[name], eval_episodes=16, pool=pool, **settings)
     selection = None
     if recipe == "select":
+        # the candidates are judged on the same trials, against the same references
+        config = TrialConfig(n_trials=validation_trials, seed=VALIDATION_SEED)
+        references = reference_segments(loaded, config)
         validation = {name: master_figures(library_root, ref, algorithm, folders[name],
-                                           n_trials=VALIDATION_TRIALS, seed=VALIDATION_SEED,
-                                           controllers=("master",))["success_pct"]
+                                           n_trials=validation_trials, seed=VALIDATION_SEED,
+                                           controllers=("master",),
+                                           references=references)["success_pct"]
                       for name in names}
         chosen = max(SELECT_PREFERENCE, key=lambda name: validation[name])  # first on a tie
         selection = {"by": "validation success_pct", "trial_seed": VALIDATION_SEED,
-                     "trials_per_pair": VALIDATION_TRIALS, "candidates": validation,
+                     "trials_per_pair": validation_trials, "candidates": validation,
                      "chosen": chosen}
         for item in folders[chosen].iterdir():  # the chosen master is the run folder's export
             target = Path(out) / item.name

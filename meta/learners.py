@@ -28,6 +28,17 @@ MODES_OF = {"ppo": ("select", "weights", "latent", "grid", "latent-flat"),
             "dqn": ("select", "grid"),
             "sac": ("weights", "latent")}
 
+#: what the off-policy learners (DQN, SAC) share
+_OFF_POLICY: dict[str, tuple[Any, str]] = {
+    "n_envs": (8, "as PPO"),
+    "buffer_size": (100_000, "every decision of a 1M-base-step run"),
+    "learning_starts": (1000, "1000 decisions of random choices before the first update"),
+    "train_freq": (1, "an update per vector step ..."),
+    "gradient_steps": (8, "... of one gradient step per decision sampled (8 envs)"),
+    "gamma": (0.99, "as PPO"),
+    "normalize": (False, "no observation normalisation"),
+}
+
 #: every learner's settings for a downstream master, each with why (a setting's value is the
 #: first item, its reason the second)
 MASTER_LEARNERS: dict[str, dict[str, tuple[Any, str]]] = {
@@ -40,30 +51,18 @@ MASTER_LEARNERS: dict[str, dict[str, tuple[Any, str]]] = {
     },
     "dqn": {  # SB3's DQN, the select and grid masters' learner (round 26: 0.58 against PPO's
         # 0.16 on the dense HalfCheetah task, a tie on the sparse one)
-        "n_envs": (8, "as PPO"),
+        **_OFF_POLICY,
         "learning_rate": (5e-4, "SB3's zoo rate for small discrete control"),
-        "buffer_size": (100_000, "every decision of a 1M-base-step run"),
-        "learning_starts": (1000, "1000 decisions of random switching before the first update"),
         "batch_size": (128, "as PPO's minibatch"),
-        "train_freq": (1, "an update per vector step ..."),
-        "gradient_steps": (8, "... of one gradient step per decision sampled (8 envs)"),
         "target_update_interval": (1000, "the target net follows every ~1000 decisions"),
         "exploration_fraction": (0.2, "epsilon decays over the first fifth of the budget"),
         "exploration_final_eps": (0.05, "then 5 % random switching"),
-        "gamma": (0.99, "as PPO"),
         "explore_hold": (0, "plain epsilon-greedy: a random choice lasts one decision"),
-        "normalize": (False, "no observation normalisation"),
     },
     "sac": {
-        "n_envs": (8, "as PPO"),
+        **_OFF_POLICY,
         "learning_rate": (3e-4, "SB3's default"),
-        "buffer_size": (100_000, "every decision of a 1M-base-step run"),
-        "learning_starts": (1000, "1000 random decisions before the first update"),
         "batch_size": (256, "SB3's default"),
-        "train_freq": (1, "an update per vector step ..."),
-        "gradient_steps": (8, "... of one gradient step per decision sampled (8 envs)"),
-        "gamma": (0.99, "as PPO"),
-        "normalize": (False, "no observation normalisation"),
     },
 }
 _NOT_ALGORITHM = ("n_envs", "normalize", "explore_hold")

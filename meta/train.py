@@ -247,16 +247,22 @@ def train_meta(
     out_dir: str | Path | None = None,
     progress_bar: bool = False,
     verbose: int = 0,
+    pool: WarmStartPool | None = None,
     **overrides: Any,
 ) -> MetaResult:
     """Train PPO to drive ``skills`` on ``task``; with ``out_dir``, save zip, ONNX, export.json.
 
     ``overrides`` are :class:`MetaConfig` fields (``mode=``, ``steps=``, ``seed=``, ...).
+    ``pool``: the warm-start pool :func:`build_pool` makes for the same skills, task and config,
+    where the caller trains several masters of one seed (built here otherwise).
     """
     config = MetaConfig(**{**(asdict(config) if config else {}), **overrides})
     seed_everything(config.seed)
     out = None if out_dir is None else Path(out_dir)
-    pool = build_pool(skills, task, config)
+    if pool is None:
+        pool = build_pool(skills, task, config)
+    elif pool.skills != skills.label:
+        raise InvalidInputError(f"pool of {pool.skills}, not of the skills {skills.label}")
     env = make_meta_vec_env(skills, task, config, pool)
     policy, policy_kwargs = "MlpPolicy", {"net_arch": list(config.hidden)}
     if config.residual:

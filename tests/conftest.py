@@ -1,6 +1,24 @@
+import os
+
 import pytest
 
 from skilllib.train.config import SkillConfig
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a test of a minute or more, started first (below)")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # pytest -n: one core per test worker, for torch here and in the processes it starts
+        # (two workers of two threads each on two cores run some tests 40x slower)
+        import torch
+
+        torch.set_num_threads(1)
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slow tests first, so that pytest -n's workers do not wait on one at the end."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture

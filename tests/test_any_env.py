@@ -103,6 +103,7 @@ def test_bad_env_input_is_one_line_exit_2_and_writes_nothing(user_module, tmp_pa
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_user_env_trains_on_worker_processes_and_loads_by_name_in_a_fresh_one(
         user_module, tmp_path, capsys):
     runs = tmp_path / "runs"
@@ -207,6 +208,7 @@ def _tree_hashes(root: Path) -> dict[str, str]:
             for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_writing_commands_never_write_the_installed_package(tmp_path, monkeypatch, capsys):
     from skilllib import PRETRAINED_ROOT
 

@@ -154,6 +154,7 @@ def test_meta_train_and_run_commands(tmp_path, capsys, published):
     assert "start and target must differ" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, capsys, trained):
     from skilllib import SkillLibrary
 
@@ -188,6 +189,7 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     validation = recipe["selection"]["candidates"]
     assert set(validation) == {"plain", "residual", "smooth"} and (
         recipe["selection"]["trial_seed"] == 5_000_000)
+    assert recipe["selection"]["trials_per_pair"] == 1  # no more than the held-out trials
     assert validation[recipe["name"]] == max(validation.values())
     best = [n for n in ("residual", "smooth", "plain") if validation[n] == max(validation.values())]
     assert recipe["name"] == best[0]

@@ -271,6 +271,7 @@ def test_coverage_holds_each_primitive_alone_per_target():
                                  default=None) for k in range(3)]
 
 
+@pytest.mark.slow
 def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
     from skilllib.cli import main
 
@@ -375,6 +376,7 @@ def test_a_tiny_master_runs_through_onnx_as_its_sb3_policy(tmp_path, mode):
     assert manifest["metrics"]["heldout_success"] == result["curve"][-1]["success"]
 
 
+@pytest.mark.slow
 def test_published_masters_reproduce_their_figures_without_training(tmp_path, capsys):
     from skilllib.cli import main
 
@@ -411,6 +413,7 @@ def test_published_masters_reproduce_their_figures_without_training(tmp_path, ca
                                other.load("pendulum/diayn"))
 
 
+@pytest.mark.slow
 def test_a_stopped_run_resumes_and_earlier_reports_join(tmp_path, capsys):
     from skilllib.cli import main
 
@@ -456,6 +459,7 @@ def test_a_stopped_run_resumes_and_earlier_reports_join(tmp_path, capsys):
     assert main(["downstream", *common, "--include", str(tmp_path / "nope.json"),
                  "--out", str(tmp_path / "x")]) == 2
     assert "nope.json" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()  # refused before any job ran
 
 
 def test_the_report_answers_whether_sac_past_the_budget_catches_up():

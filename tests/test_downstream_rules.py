@@ -87,7 +87,7 @@ def test_pendulum_modes_and_mountaincar_waypoints_are_disjoint():
     states = [np.array([np.cos(a), np.sin(a), w]) for a in angles for w in speeds]
     assert _windows_disjoint(pendulum, states) == 1
     car = MountainCarWaypointsV1()
-    met = [[car.reached(x, t, v) for t in car.targets]
+    met = [[car.reached((x, v), t) for t in car.targets]
            for x in np.linspace(-1.2, 0.6, 91) for v in np.linspace(-0.07, 0.07, 29)]
     assert np.array(met).sum(axis=1).max() == 1
     cart = CartPolePositionScheduleV1()

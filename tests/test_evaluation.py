@@ -1,3 +1,4 @@
+import importlib
 import json
 import shutil
 from pathlib import Path
@@ -10,7 +11,6 @@ from evaluation.evaluate import PURITY_FLOOR, judge_records, summarise_cells
 from evaluation.judge import NO_SKILL, TooFewReferences, TransductiveJudge, make_judge
 from evaluation.segments import ending_segment, segment_features, windows
 from evaluation.transition import TrialConfig, make_chunks, run_trial_chunk
-from skilllib import pretrained
 from skilllib.cli import main
 from skilllib.parallel import run_chunks
 
@@ -191,6 +191,7 @@ def two_libraries(published, trained):
     return lib
 
 
+@pytest.mark.slow
 def test_serial_and_process_executors_give_identical_reports(two_libraries):
     lib = two_libraries
     refs = {"lts": ("pendulum/lts", 1), "diayn": ("pendulum/diayn", 1)}
@@ -203,6 +204,7 @@ def test_serial_and_process_executors_give_identical_reports(two_libraries):
     assert {c["controller"] for c in serial["cells"]} == {"random", "smooth"}
 
 
+@pytest.mark.xdist_group("ray")  # beside the cluster test, whose `ray stop` ends every Ray
 def test_ray_executor_matches_serial(two_libraries):
     pytest.importorskip("ray")
     chunks = make_chunks(str(two_libraries.root), ("pendulum/lts", 1), "lts", None, 4, TINY,
@@ -211,7 +213,10 @@ def test_ray_executor_matches_serial(two_libraries):
         run_trial_chunk, chunks, "serial")
 
 
-def test_report_renders_from_json_alone(two_libraries, tmp_path, capsys):
+@pytest.mark.slow
+def test_report_renders_from_json_alone(two_libraries, tmp_path, capsys, monkeypatch):
+    # five renders below, each with a t-SNE of the sampled states: a small sample will do
+    monkeypatch.setattr(importlib.import_module("evaluation.evaluate"), "TSNE_POINTS_PER_SKILL", 30)
     lib = two_libraries
     report = evaluate(str(lib.root), {"lts": ("pendulum/lts", 1), "diayn": ("pendulum/diayn", 1)},
                       config=TINY, executor="serial", curve_pairs=1)
@@ -261,28 +266,6 @@ def test_evaluation_bad_input(published, tmp_path, tiny):
     assert main(["table1", "--envs", "acrobot", "--out", str(tmp_path / "t")]) == 2
     assert main(["evaluate", "--library", str(lib.root), "--skills", "pendulum/lts",
                  "--baseline", "pendulum/lts", "--trials", "0", "--out", str(tmp_path / "e")]) == 2
-
-
-def test_table1_quick_runs_from_the_shipped_library(tmp_path):
-    from evaluation.table1 import table1
-
-    md = table1(tmp_path / "t1", ["pendulum"], quick=True, executor="serial", trials=1)
-    document = json.loads((tmp_path / "t1" / "report.json").read_text())
-    report = document["envs"]["pendulum"]
-    assert {(c["algorithm"], c["controller"]) for c in report["cells"]} == {
-        (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
-    assert all(c["trials"] == 12 for c in report["cells"])  # 12 ordered pairs x 1 trial
-    lts = report["libraries"]["lts"]
-    [(skills, master)] = lts["masters"].items()  # the master trained on the judged version
-    assert skills == f"pendulum/lts@{lts['version']}"
-    lib = pretrained()
-    number = int(master.split("@")[1])
-    assert lib.manifest("pendulum/lts-master", number)["skills"]["version"] == lts["version"]
-    assert set(report["judge_purity"]) == {f"pendulum/lts@{lts['version']}",
-                                           f"pendulum/diayn@{report['libraries']['diayn']['version']}"}
-    assert not (tmp_path / "t1" / "library").exists() or not any(
-        (tmp_path / "t1" / "library").iterdir())  # nothing had to be trained
-    assert "| pendulum |" in md.read_text()
 
 
 def test_references_are_whole_live_windows_and_fallen_trials_fail(published):

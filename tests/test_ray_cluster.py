@@ -15,6 +15,8 @@ from skilllib.cli import main
 from skilllib.parallel import Executor, Job, LibraryPart
 
 pytest.importorskip("ray")
+#: on one test worker, with every other test that runs Ray: `ray stop --force` ends them all
+pytestmark = pytest.mark.xdist_group("ray")
 
 TINY_SET = ["--set", "total_steps=300", "--set", "learning_starts=100", "--set", "batch_size=32",
             "--set", "n_envs=2", "--set", "buffer_size=1000"]
@@ -72,6 +74,7 @@ def test_a_job_sees_only_the_versions_sent_and_its_files_come_back(cluster, tmp_
     assert (out / "kept.txt").read_text() == "the driver's"
 
 
+@pytest.mark.slow
 def test_ship_two_seeds_and_table1_on_the_cluster(cluster, tmp_path, capsys):
     root = tmp_path / "lib"
     assert main(["ship", "--env", "pendulum", "--algo", "diayn", "--seeds", "0,1",

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from skilllib import SkillLibrary
+from skilllib import SkillLibrary, pretrained
 from skilllib.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,6 +51,7 @@ def _tiny(words: list[str]) -> list[str]:
     raise AssertionError(f"the tour line 'skilllib {' '.join(words)}' has no tiny budget here")
 
 
+@pytest.mark.slow
 def test_every_tour_command_runs_as_written_in_order(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("SKILLLIB_LIBRARY", str(tmp_path / "user-library"))
@@ -72,7 +73,26 @@ def test_every_tour_command_runs_as_written_in_order(tmp_path, monkeypatch, caps
     assert libs.aliases("pendulum/lts")["stable"] == 1
     assert len(libs.versions("pendulum/lts-master")) == 2  # one judged master per version
     assert SkillLibrary(tmp_path / "scratch").versions("pendulum/lts") == [1, 2, 3]
+    # the tour's table1 judged every shipped seed of pendulum without training anything
     report = json.loads((tmp_path / "reports" / "table1" / "report.json").read_text())
     assert set(report["envs"]) == {"pendulum"}
+    pendulum = report["envs"]["pendulum"]
+    assert {(c["algorithm"], c["controller"]) for c in pendulum["cells"]} == {
+        (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
+    shipped = pretrained()
+    for algorithm in ("lts", "diayn"):
+        versions = shipped.versions(f"pendulum/{algorithm}")
+        library = pendulum["libraries"][algorithm]
+        assert library["versions"] == versions
+        for cell in (c for c in pendulum["cells"] if c["algorithm"] == algorithm):
+            assert cell["trials"] == len(versions) * 12  # 12 ordered pairs x 1 trial each
+            assert set(cell["judge_purity"]) == {f"pendulum/{algorithm}@{v}" for v in versions}
+        assert len(library["masters"]) == len(versions)
+        for skills, master in library["masters"].items():  # each seed's own master
+            number = int(master.split("@")[1])
+            assert shipped.manifest(f"pendulum/{algorithm}-master", number)["skills"][
+                "version"] == int(skills.split("@")[1])
+    assert not (tmp_path / "reports" / "table1" / "library").exists() or not any(
+        (tmp_path / "reports" / "table1" / "library").iterdir())  # nothing had to be trained
     assert (tmp_path / "reports" / "downstream" / "report.json").is_file()
     assert not (tmp_path / "user-library").exists()  # every writing command named its library

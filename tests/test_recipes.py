@@ -105,6 +105,7 @@ def test_help_says_where_recipes_live(capsys):
     assert "skilllib/train/recipes.py" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_ship_trains_measures_and_publishes_one_version_per_seed(tmp_path, capsys):
     root = tmp_path / "lib"
     assert main(["ship", "--env", "pendulum", "--algo", "lts", "--seeds", "0,1", "--jobs", "2",

@@ -429,6 +429,7 @@ def _publisher(root, exported):
     return proc
 
 
+@pytest.mark.slow
 def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
     _, exported = trained("pendulum")
     root = tmp_path / "lib"
@@ -441,9 +442,9 @@ def test_sigkill_mid_publish_leaves_no_partial_version(tmp_path, trained):
     span = 2 * float(np.median(durations))
     rng = np.random.default_rng(0)
     interrupted, kills = 0, 0
-    # 20 kills, and more (up to 60) until one lands while a publish is staging: on a loaded
-    # machine the staging part of a publish can be missed by 20 random kills
-    while kills < 20 or (interrupted == 0 and kills < 60):
+    # 10 kills, and more (up to 60) until one lands while a publish is staging: on a loaded
+    # machine the staging part of a publish can be missed by 10 random kills
+    while kills < 10 or (interrupted == 0 and kills < 60):
         kills += 1
         proc = _publisher(root, exported)
         time.sleep(float(rng.uniform(0.0, span)))

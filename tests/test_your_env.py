@@ -9,10 +9,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 DOC = Path(__file__).resolve().parents[1] / "docs" / "your-env.md"
 BLOCK = re.compile(r'```(python|bash)(?: title="([^"]+)")?\n(.*?)```', flags=re.S)
 
 
+@pytest.mark.slow
 def test_the_your_env_tutorial_runs_in_fresh_processes(tmp_path):
     blocks = BLOCK.findall(DOC.read_text())
     assert [kind for kind, title, _ in blocks if title] == ["python"] * 3
@@ -49,7 +52,11 @@ def test_the_your_env_tutorial_runs_in_fresh_processes(tmp_path):
     cells = report["envs"]["pointmass"]["cells"]
     assert {(c["algorithm"], c["controller"]) for c in cells} == {
         (a, c) for a in ("lts", "diayn") for c in ("random", "smooth", "master")}
-    assert all(c["trials"] == 24 for c in cells)  # 12 ordered pairs, 2 trials each
+    assert all(c["trials"] == 12 for c in cells)  # 12 ordered pairs, 1 trial each
+    for name in ("lts-master", "diayn-master"):  # each judged on no more trials than the table
+        [master] = (tmp_path / "report" / "library" / "pointmass" / name).glob("*/manifest.json")
+        metrics = json.loads(master.read_text())["metrics"]
+        assert metrics["trials"] == 12, name
     # section 5: the user's task, each method's curve and each library's coverage
     downstream = json.loads((tmp_path / "downstream" / "report.json").read_text())
     methods = downstream["tasks"]["my_robots:TargetSchedule-v0"]["methods"]

@@ -62,7 +62,9 @@ def add_eval_commands(sub) -> None:
     t1.add_argument("--envs", help="comma-separated env names, the prefixes of the libraries "
                                    "ENV/lts and ENV/diayn (default: the paper's four)")
     t1.add_argument("--library", type=Path, help="library root (default: the shipped one)")
-    t1.add_argument("--trials", type=positive_int, help="seeds per ordered pair and cell")
+    t1.add_argument("--trials", type=positive_int,
+                    help="seeds per ordered pair and cell (with --train-missing, at most as "
+                         "many per pair judge each master trained)")
     t1.add_argument("--out", type=Path, default=Path("reports/table1"), help="report folder")
     _executor_options(t1)
 

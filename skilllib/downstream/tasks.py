@@ -285,13 +285,14 @@ class MountainCarWaypoints(SwitchingTask):
                                self.features(self._schedule[segment]), self._clocks(left)]
                               ).astype(np.float32)
 
-    @staticmethod
-    def reached(x: float, target: float) -> bool:
+    def reached(self, obs: np.ndarray, target: float) -> bool:
+        """Whether the base env's ``obs`` has reached waypoint ``target``."""
+        x = float(obs[0])
         return x <= target if target < 0 else x >= target
 
     def dense_reward(self, prev_obs, obs, target):
         shaping = (abs(float(prev_obs[0]) - target) - abs(float(obs[0]) - target)) / self.width
-        return float(self.reached(float(obs[0]), target)) + shaping
+        return float(self.reached(obs, target)) + shaping
 
     def fell(self, terminated):
         return False  # the base env's own goal is one waypoint here, not the end
@@ -301,16 +302,20 @@ class MountainCarWaypoints(SwitchingTask):
         prev = self._base_obs
         self._base_obs, _, _, _, _ = self._env.step(action)
         self._t += 1
-        reached = self.reached(float(self._base_obs[0]), target)
+        reached = self.reached(self._base_obs, target)
         reward = float(reached) if self.sparse else self.dense_reward(prev, self._base_obs,
                                                                       target)
         if reached:
             self._successes.append(True)
             self._segment += 1
+        out_of_time = self._t >= self.horizon
         terminated = self._segment >= self.n_waypoints
-        truncated = not terminated and self._t >= self.horizon
+        if self.edition:  # the clock is in the observation: running out of time ends the task
+            terminated, truncated = terminated or out_of_time, False
+        else:
+            truncated = not terminated and out_of_time
         info = {"target": target, "segment": segment}
-        if reached or truncated:  # the waypoint sought when time ran out was missed
+        if reached or out_of_time:  # the waypoint sought when time ran out was missed
             info["segment_success"] = bool(reached)
         if terminated or truncated:
             info["success"] = sum(self._successes) / self.n_waypoints

@@ -126,10 +126,11 @@ class MountainCarWaypointsV1(MountainCarWaypoints):
                                self.features(self._schedule[segment]), clocks]
                               ).astype(np.float32)
 
-    def reached(self, x: float, target: float, v: float = 0.0) -> bool:  # type: ignore[override]
+    def reached(self, obs, target):
         if target == self.PARK:
+            x, v = float(obs[0]), float(obs[1])
             return abs(x - self.VALLEY) <= self.NEAR and abs(v) <= self.STILL
-        return x <= target if target < 0 else x >= target
+        return super().reached(obs, target)
 
     def _potential(self, obs, target) -> float:
         x, v = float(obs[0]), float(obs[1])
@@ -139,28 +140,7 @@ class MountainCarWaypointsV1(MountainCarWaypoints):
 
     def dense_reward(self, prev_obs, obs, target):
         shaping = self._potential(obs, target) - self._potential(prev_obs, target)
-        return float(self.reached(float(obs[0]), target, float(obs[1]))) + shaping
-
-    def step(self, action):
-        target, segment = self._schedule[self._segment], self._segment
-        prev = self._base_obs
-        self._base_obs, _, _, _, _ = self._env.step(action)
-        self._t += 1
-        reached = self.reached(float(self._base_obs[0]), target, float(self._base_obs[1]))
-        reward = float(reached) if self.sparse else self.dense_reward(prev, self._base_obs,
-                                                                      target)
-        if reached:
-            self._successes.append(True)
-            self._segment += 1
-        out_of_time = self._t >= self.horizon
-        terminated = self._segment >= self.n_waypoints or out_of_time  # the clock is observed
-        info = {"target": target, "segment": segment}
-        if reached or out_of_time:  # the waypoint sought when time ran out was missed
-            info["segment_success"] = bool(reached)
-        if terminated:
-            info["success"] = sum(self._successes) / self.n_waypoints
-        return self._obs(), float(reward), bool(terminated), False, info
-
+        return float(self.reached(obs, target)) + shaping
 
 #: the second edition's tasks, by the name they share with the first
 TASKS_V1 = {"HalfCheetahVelocitySchedule": HalfCheetahVelocityScheduleV1,
