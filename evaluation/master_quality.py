@@ -31,8 +31,9 @@ def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algori
                    references: dict | None = None) -> dict[str, Any]:
     """Judge the master exported in ``master_folder`` (and, by default, smooth beside it) on
     ``skills_ref``, on the trials of ``seed`` (the held-out ones by default). ``references``:
-    :func:`~evaluation.transition.reference_segments` of the same skills and trial config,
-    where the caller judges several masters on the same trials (computed here otherwise)."""
+    :func:`~evaluation.transition.reference_segments` of the same skills under ``config``
+    (with ``n_trials`` and ``seed``), where the caller judges several masters on the same
+    trials (computed here otherwise)."""
     config = replace(config or TrialConfig(), n_trials=n_trials, seed=seed)
     lib = SkillLibrary(library_root, read_only=True)
     skills = lib.load(*skills_ref)
@@ -42,9 +43,9 @@ def master_figures(library_root: str | Path, skills_ref: tuple[str, int], algori
     records = [r for chunk in chunks for r in run_trial_chunk(chunk)]
     refs = references if references is not None else reference_segments(skills, config)
     label = f"{skills.name}@{skills.version}"
-    references = {label: {"features": refs["features"].tolist(),
+    by_library = {label: {"features": refs["features"].tolist(),
                           "labels": refs["labels"].tolist()}}
-    cells, purity = judged_cells(records, references, skills.num_skills,
+    cells, purity = judged_cells(records, by_library, skills.num_skills,
                                  skills.env_spec.key)
     by_controller = {c["controller"]: c for c in cells}
     master, smooth = by_controller["master"], by_controller.get("smooth")

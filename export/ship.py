@@ -114,8 +114,8 @@ def master_job(skills: list, algorithm: str, steps: int, seed: int, trials: int,
         config = TrialConfig(n_trials=validation_trials, seed=VALIDATION_SEED)
         references = reference_segments(loaded, config)
         validation = {name: master_figures(library_root, ref, algorithm, folders[name],
-                                           n_trials=validation_trials, seed=VALIDATION_SEED,
-                                           controllers=("master",),
+                                           n_trials=validation_trials, config=config,
+                                           seed=VALIDATION_SEED, controllers=("master",),
                                            references=references)["success_pct"]
                       for name in names}
         chosen = max(SELECT_PREFERENCE, key=lambda name: validation[name])  # first on a tie

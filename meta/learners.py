@@ -133,9 +133,9 @@ def _persistent_dqn():
             if not hasattr(self, "_held"):
                 self._held = np.zeros(n_envs, dtype=np.int64)
                 self._left = np.zeros(n_envs, dtype=np.int64)
-            greedy, _ = self.predict(self._last_obs, deterministic=True)
             eps = 1.0 if self.num_timesteps < learning_starts else self.exploration_rate
-            action = np.asarray(greedy).reshape(n_envs).copy()
+            action = np.zeros(n_envs, dtype=np.int64)
+            greedy = np.zeros(n_envs, dtype=bool)
             for i in range(n_envs):
                 if self._left[i] > 0:
                     self._left[i] -= 1
@@ -144,6 +144,11 @@ def _persistent_dqn():
                     self._held[i] = self.action_space.sample()
                     self._left[i] = min(int(np.random.zipf(2.0)), self.explore_hold) - 1
                     action[i] = self._held[i]
+                else:
+                    greedy[i] = True
+            if greedy.any():  # the Q-net runs only where an env acts greedily
+                chosen, _ = self.predict(self._last_obs, deterministic=True)
+                action[greedy] = np.asarray(chosen).reshape(n_envs)[greedy]
             return action, action
 
     return PersistentDQN

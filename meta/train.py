@@ -261,8 +261,9 @@ def train_meta(
     out = None if out_dir is None else Path(out_dir)
     if pool is None:
         pool = build_pool(skills, task, config)
-    elif pool.skills != skills.label:
-        raise InvalidInputError(f"pool of {pool.skills}, not of the skills {skills.label}")
+    elif pool.skills != skills.label or pool.warmup != getattr(task, "warmup_steps", None):
+        raise InvalidInputError(f"pool of {pool.skills} after {pool.warmup} warmup steps: not "
+                                f"this run's ({skills.label}, the task's warmup)")
     env = make_meta_vec_env(skills, task, config, pool)
     policy, policy_kwargs = "MlpPolicy", {"net_arch": list(config.hidden)}
     if config.residual:
