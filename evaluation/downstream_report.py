@@ -240,7 +240,7 @@ def markdown(report: dict) -> str:
              f" seeds {report.get('seeds')}; {report.get('eval_episodes')} held-out episodes "
              f"per checkpoint (seeds disjoint from training); masters decide every "
              f"{report.get('hold')} base steps" + _extended(report) + (
-                 "; --quick (a smoke run: one seed, an eighth of the budgets)"
+                 "; --quick (a smoke run: one seed, a sixteenth of the budgets)"
                  if report.get("quick") else ""),
              ""]
     for task_id, task in report["tasks"].items():

@@ -44,8 +44,9 @@ from skilllib.parallel import Executor, Job, LibraryPart
 from skilllib.store import SkillLibrary, parse_reference
 
 __all__ = ["BASELINES", "BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "FAMILIES", "HELDOUT_SEED",
-           "LEARNER", "METHODS", "Benchmark", "methods_for", "plan_coverage", "plan_jobs",
-           "plan_shortcuts", "run_benchmark", "validation_seeds"]
+           "LEARNER", "METHODS", "QUICK_CHECKPOINTS", "QUICK_EPISODES", "QUICK_SCALE",
+           "Benchmark", "methods_for", "plan_coverage", "plan_jobs", "plan_shortcuts",
+           "run_benchmark", "validation_seeds"]
 
 #: base env steps per method, by task (dense and sparse alike)
 BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
@@ -94,8 +95,9 @@ METHODS = methods_for()
 LEARNER = {"select": "dqn", "grid": "dqn", "weights": "ppo", "latent": "ppo",
            "latent-flat": "ppo"}
 HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e
-#: ``--quick``: a smoke run of every part on 2 cores in under 15 minutes (docs/downstream.md)
-QUICK_SCALE, QUICK_EPISODES = 0.125, 10
+#: ``--quick``: a smoke run of every part on 2 cores in under 15 minutes (docs/downstream.md):
+#: a sixteenth of every budget, 10 held-out episodes, two checkpoints (half-way and the end)
+QUICK_SCALE, QUICK_EPISODES, QUICK_CHECKPOINTS = 0.0625, 10, (0.5, 1.0)
 #: a training seed's own validation episodes reset from VALIDATION_SEED + 1000 · seed + e (its
 #: training envs from 1000 · seed + i): the episodes a best master is chosen on
 VALIDATION_SEED = 2_000_000
@@ -119,8 +121,8 @@ class Benchmark:
     gymnasium id of a :class:`~skilllib.downstream.SwitchingTask`. ``budget`` replaces every
     task's base env steps per job (default: :data:`BUDGETS`, :data:`DEFAULT_BUDGET` for another
     task); ``quick`` is a smoke run of every part: the first seed, :data:`QUICK_SCALE` of every
-    budget, :data:`QUICK_EPISODES` held-out episodes (5 for validation and coverage), SAC not
-    extended. ``library`` is the root of
+    budget, :data:`QUICK_EPISODES` held-out episodes (5 for validation and coverage) at
+    :data:`QUICK_CHECKPOINTS`, SAC not extended, the latent oracle choosing on one episode. ``library`` is the root of
     the skill libraries (None: the shipped one); ``versions`` "latest" drives every seed's
     master over the latest version, "per-seed" over the version trained with its seed;
     ``families`` names the libraries driven (``ENV/FAMILY``: :func:`methods_for`; a variant
@@ -218,7 +220,8 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
                 continue
             extend = (bench.sac_extend if method == "sac" and task_id in EXTENDED
                       and not bench.quick else 1)
-            checkpoints = sorted({int(budget * f) for f in CHECKPOINTS}
+            shares = QUICK_CHECKPOINTS if bench.quick else CHECKPOINTS
+            checkpoints = sorted({int(budget * f) for f in shares}
                                  | {budget * k for k in range(2, extend + 1)})
             for seed in seeds:
                 job = _job(bench, lib, task_id, method, seed, budget, checkpoints,
@@ -236,9 +239,9 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
                            0)
                 job["family"], job["picked"] = algorithm, picked
                 # the latent oracle holds every latent of the grid for whole episodes: its
-                # choosing episodes are few (a smoke run: two)
+                # choosing episodes are few (a smoke run: one)
                 job["latent_episodes"] = (None if f"{algorithm}-latent-oracle" not in picked
-                                          else 2 if bench.quick else LATENT_EPISODES)
+                                          else 1 if bench.quick else LATENT_EPISODES)
                 _drive(job, lib, f"{env}/{algorithm}", seed, bench.versions)
                 jobs.append(job)
     # the longest first, so that the workers finish together (a baseline trains nothing, but
@@ -324,20 +327,27 @@ def _published_version(lib: SkillLibrary, job: dict) -> int:
 def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
                   evaluate_only: bool = False, reference: Path | None = None,
                   include: list[Path] = (), publish: SkillLibrary | None = None,
-                  quiet: bool = False) -> Path:
+                  quiet: bool = False, report: bool = True) -> Path:
     """Run the benchmark and write its report into ``bench.out``; returns report.md.
 
     A job whose result ``out/jobs`` holds for the same settings is reused (``bench.fresh``
     retrains), so a stopped run resumes. ``evaluate_only`` trains nothing: it evaluates the
     published masters of every (task, method, seed) at the budget (SAC's rows from the
     ``reference`` report.json); ``include`` adds the rows of earlier reports that this run does
-    not train; ``publish`` publishes every trained master into that library.
+    not train; ``publish`` publishes every trained master into that library (a master whose
+    saved result is reused but whose export is gone is then trained again). Without ``report``
+    the jobs run and are saved, nothing more (a long benchmark split into parts, across
+    sessions or machines; a last run with ``report`` writes the report from the saved jobs);
+    returns ``out/jobs``.
     """
     from evaluation.downstream_report import build_report, read_job_rows, write_downstream_report
 
     executor = executor or Executor("process", 2)
     if publish is not None and evaluate_only:
         raise InvalidInputError("publish and evaluate_only exclude each other")
+    if not report and (publish is not None or evaluate_only or include):
+        raise InvalidInputError("without a report a run only trains and saves its jobs: no "
+                                "publish, evaluate_only or include")
     jobs = plan_jobs(bench)
     # earlier reports are read before anything runs: a bad one is refused, not found at the end
     included = [(path, read_job_rows(path, lambda task, method: True)) for path in include]
@@ -356,9 +366,10 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     if not (evaluate_only or bench.fresh):
         for index, job in enumerate(jobs):
             saved = saved_result(job["result_path"], _signature(job))
-            exported = job["export_dir"] is None or (Path(job["export_dir"]) /
-                                                     "export.json").is_file()
-            if saved is not None and exported:  # a master whose export is gone: trained again
+            exported = (job["export_dir"] is None or publish is None
+                        or (Path(job["export_dir"]) / "export.json").is_file())
+            if saved is not None and exported:  # to publish a master whose export is gone:
+                # trained again
                 done[index] = saved
     todo = [j for i, j in enumerate(jobs) if i not in done]
     if done and not quiet:
@@ -379,6 +390,8 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
             save_result(todo[index]["result_path"], _signature(todo[index]), result)
 
     computed = executor.run(work, None if quiet else "downstream", finished)
+    if not report:
+        return bench.out / "jobs"
     results = []
     for job, result in zip([*(jobs[i] for i in done), *todo], [*done.values(), *computed]):
         # a baseline job's rows: the picked ones of its family's baselines

@@ -27,19 +27,21 @@ given checkpoints.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from copy import deepcopy
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from meta.envs import WEIGHT_LOGIT_BOUND, mixture_actions, softmax
 from skilllib.downstream import CheckpointCurve, run_episodes
 from skilllib.errors import InvalidInputError
 from skilllib.seeding import seed_everything
 
-__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "latent_grid", "load_downstream_master",
-           "make_task",
+__all__ = ["DOWNSTREAM_MODES", "DownstreamMetaEnv", "DownstreamMetaVecEnv", "latent_grid",
+           "load_downstream_master", "make_task",
            "primitive_coverage", "top_two_latent", "train_master"]
 
 DOWNSTREAM_MODES = ("select", "weights", "latent", "grid", "latent-flat")
@@ -152,23 +154,67 @@ class DownstreamMetaEnv(gym.Env):
         return self._obs, info
 
     def step(self, action):
-        kind, values = self.latent(action)
-        total, terminated, truncated, info = 0.0, False, False, {}
-        ended = []  # [target, succeeded] of each task segment that ended inside this decision
-        for _ in range(self.hold):
-            base = self._obs[None, : self.base_dim]
-            env_action = mixture_actions(self.skills, base, kind, values, [self._rng],
-                                         discrete_mixture="argmax")[0]
-            self._obs, reward, terminated, truncated, info = self.task.step(env_action)
-            total += reward
-            if "segment_success" in info:
-                ended.append([info["target"], info["segment_success"]])
-            if terminated or truncated:
+        return self.step_batch([self], [action])[0]
+
+    @staticmethod
+    def step_batch(envs: Sequence[DownstreamMetaEnv], actions) -> list[tuple]:
+        """One decision in each of ``envs`` (of one skill set, mode and hold), held in lockstep:
+        each base step runs the skills once for every env still inside its hold. Each env's
+        ``step`` result, in order (``step`` is this with one env; a batch's figures match it up
+        to the float rounding of batched inference)."""
+        first = envs[0]
+        for env in envs[1:]:
+            if env.skills is not first.skills or (env.mode, env.hold) != (first.mode, first.hold):
+                raise InvalidInputError("step_batch: every env must share one skill set, mode "
+                                        "and hold")
+        decided = [env.latent(a) for env, a in zip(envs, actions)]
+        kind, values = decided[0][0], np.concatenate([v for _, v in decided])
+        totals = np.zeros(len(envs))
+        ended: list[list] = [[] for _ in envs]  # [target, succeeded] of each segment that ended
+        last: list[tuple] = [(False, False, {})] * len(envs)
+        live = np.ones(len(envs), dtype=bool)
+        for _ in range(first.hold):
+            rows = np.flatnonzero(live)
+            if rows.size == 0:
                 break
-        return self._obs, float(total), terminated, truncated, {**info, "segments_ended": ended}
+            base = np.stack([envs[r]._obs[: first.base_dim] for r in rows])
+            env_actions = mixture_actions(first.skills, base, kind, values[rows],
+                                          [envs[r]._rng for r in rows],
+                                          discrete_mixture="argmax")
+            for r, env_action in zip(rows, env_actions):
+                env = envs[r]
+                env._obs, reward, terminated, truncated, info = env.task.step(env_action)
+                totals[r] += reward
+                last[r] = (terminated, truncated, info)
+                if "segment_success" in info:
+                    ended[r].append([info["target"], info["segment_success"]])
+                if terminated or truncated:
+                    live[r] = False
+        return [(env._obs, float(total), terminated, truncated, {**info, "segments_ended": seg})
+                for env, total, (terminated, truncated, info), seg
+                in zip(envs, totals, last, ended)]
 
     def close(self) -> None:
         self.task.close()
+
+
+class DownstreamMetaVecEnv(DummyVecEnv):
+    """SB3's ``DummyVecEnv`` over DownstreamMetaEnvs of one skill set, mode and hold, stepped
+    together (:meth:`DownstreamMetaEnv.step_batch`: one skills call per base step for every env,
+    not one per env); resets, seeds and the step's ``info`` as DummyVecEnv's."""
+
+    def step_wait(self):
+        results = DownstreamMetaEnv.step_batch(self.envs, self.actions)
+        for i, (obs, reward, terminated, truncated, info) in enumerate(results):
+            self.buf_rews[i], self.buf_infos[i] = reward, info
+            self.buf_dones[i] = terminated or truncated
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[i]:
+                info["terminal_observation"] = obs
+                obs, self.reset_infos[i] = self.envs[i].reset()
+            self._save_obs(i, obs)
+        return (self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones),
+                deepcopy(self.buf_infos))
 
 
 def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 10
@@ -209,7 +255,8 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
                  validation_seeds: Sequence[int] = (), **settings: Any) -> dict[str, Any]:
     """A master over ``skills`` on ``task_id`` trained by ``learner`` (``meta.learners``:
     ppo, dqn for select, sac for weights / latent; ``settings`` override its
-    :data:`~meta.learners.MASTER_LEARNERS` entry) for at most ``budget_steps`` base env steps;
+    :data:`~meta.learners.MASTER_LEARNERS` entry; an off-policy learner's random warm-up is at
+    most a fifth of the budget's decisions) for at most ``budget_steps`` base env steps;
     the deterministic policy's held-out success and return on ``eval_seeds`` at every
     checkpoint (base steps; those at or past the end of training are the final policy's), each
     episode's success beside the mean. ``validation_seeds``: episodes of the training seed's
@@ -222,10 +269,16 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     from meta.learners import build_learner, check_learner, obs_normalizer, policy_act, settings_of
 
     check_learner(learner, mode)
+    given = settings
     settings = settings_of(learner, settings)
+    if "learning_starts" in settings and "learning_starts" not in given:
+        # a short budget (a smoke run, a test) still learns: random choices for at most the
+        # first fifth of its decisions
+        settings["learning_starts"] = min(int(settings["learning_starts"]),
+                                          max(1, int(budget_steps) // int(hold) // 5))
     seed_everything(seed)
     model, env = build_learner(learner, lambda: DownstreamMetaEnv(skills, task_id, mode, hold),
-                               seed, settings)
+                               seed, settings, DownstreamMetaVecEnv)
     n_envs = int(settings["n_envs"])
 
     def evaluate_act(act, seeds) -> dict[str, Any]:

@@ -92,16 +92,17 @@ def check_learner(learner: str, mode: str) -> None:
                                 f"{', '.join(MODES_OF[learner])}")
 
 
-def build_learner(learner: str, make_env, seed: int, settings: dict[str, Any]):
+def build_learner(learner: str, make_env, seed: int, settings: dict[str, Any],
+                  vec_env_cls=None):
     """``(model, vec_env)``: the SB3 model of ``learner`` over ``n_envs`` copies of
-    ``make_env()``, their streams seeded ``seed · 1000 + i`` (independent across seeds below
-    1000), wrapped in ``VecNormalize`` (observations only, rewards as paid) when
-    ``settings["normalize"]``."""
+    ``make_env()`` in ``vec_env_cls`` (SB3's ``DummyVecEnv`` by default), their streams seeded
+    ``seed · 1000 + i`` (independent across seeds below 1000), wrapped in ``VecNormalize``
+    (observations only, rewards as paid) when ``settings["normalize"]``."""
     from stable_baselines3 import DQN, PPO, SAC
     from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    env = DummyVecEnv([make_env] * int(settings["n_envs"]))
+    env = (vec_env_cls or DummyVecEnv)([make_env] * int(settings["n_envs"]))
     env.seed(int(seed) * 1000)
     if settings["normalize"]:
         env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=10.0,

@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -233,3 +235,17 @@ def test_library_copy_as_recipe_checks_the_config_and_restates_the_recipe(tmp_pa
     assert (manifest["recipe"]["why"], manifest["recipe"]["prior"]) == (found.why, found.prior)
     assert manifest["recipe"]["overrides"] == {"tensorboard": False}  # total_steps is the recipe's
     assert manifest["copied_from"]["recipe"]["why"] == "a probe"
+
+
+def test_a_closed_output_pipe_ends_the_command_quietly():
+    # ``skilllib ... | head``: the reader goes away while the command still prints
+    script = ("import sys\nfrom skilllib.cli.usage import report_errors\n"
+              "def run():\n    for _ in range(200_000):\n        print('x' * 80)\n    return 0\n"
+              "sys.exit(report_errors(run))\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout.readline() == b"x" * 80 + b"\n"
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 1
+    assert "Traceback" not in err and "BrokenPipe" not in err, err

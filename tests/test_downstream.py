@@ -228,6 +228,46 @@ def test_a_master_step_runs_the_chosen_skill_for_hold_steps():
         DownstreamMetaEnv(skills, "skilllib/CartPolePositionSchedule-v0")
 
 
+@pytest.mark.parametrize("env_key, task, mode", [
+    ("pendulum", "skilllib/PendulumModeSchedule-v1", "weights"),
+    ("cartpole", "skilllib/CartPolePositionSchedule-v1", "latent"),
+    ("mountaincar-continuous", "skilllib/MountainCarWaypoints-v1", "select")])
+def test_a_batch_of_master_envs_steps_as_each_alone(env_key, task, mode):
+    from meta.downstream import DownstreamMetaVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    skills = skilllib.pretrained().load(f"{env_key}/lts")
+
+    def make():
+        return DownstreamMetaEnv(skills, task, mode, hold=9)
+
+    batched, alone = DownstreamMetaVecEnv([make] * 3), DummyVecEnv([make] * 3)
+    for vec in (batched, alone):
+        vec.seed(40)
+    obs = [batched.reset(), alone.reset()]
+    np.testing.assert_array_equal(*obs)
+    space = make().action_space
+    space.seed(5)
+    ended = 0
+    for _ in range(180):  # past an episode's end: the auto-reset and terminal_observation
+        actions = np.stack([space.sample() for _ in range(3)])
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = batched.step(actions), alone.step(actions)
+        np.testing.assert_allclose(o1, o2, atol=1e-5)
+        np.testing.assert_allclose(r1, r2, rtol=1e-5, atol=1e-5)
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            assert a.keys() == b.keys() and a["segments_ended"] == b["segments_ended"]
+            assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+            if "terminal_observation" in a:
+                np.testing.assert_allclose(a["terminal_observation"], b["terminal_observation"],
+                                           atol=1e-5)
+        ended += int(d1.sum())
+    assert ended > 0
+    with pytest.raises(ValueError, match="share one skill set, mode and hold"):
+        DownstreamMetaEnv.step_batch([make(), DownstreamMetaEnv(skills, task, mode, hold=3)],
+                                     [space.sample()] * 2)
+
+
 def test_run_episodes_reports_each_episodes_success():
     env_id = "skilllib/CartPolePositionSchedule-v0"
     result = run_episodes(lambda: gym.make(env_id), lambda obs: np.zeros(len(obs), int), [1, 2])
@@ -460,6 +500,32 @@ def test_a_stopped_run_resumes_and_earlier_reports_join(tmp_path, capsys):
                  "--out", str(tmp_path / "x")]) == 2
     assert "nope.json" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()  # refused before any job ran
+
+
+def test_a_benchmark_runs_in_parts_and_reports_from_the_saved_jobs(tmp_path, capsys):
+    import shutil
+
+    from skilllib.cli import main
+
+    out = tmp_path / "run"
+    common = ["--tasks", "PendulumModeSchedule", "--seeds", "0", "--budget-scale", "0.01",
+              "--episodes", "2", "--executor", "serial", "--out", str(out)]
+    for part in ("sac", "lts-select"):  # e.g. one part per session or machine
+        assert main(["downstream", *common, "--methods", part, "--no-report", "--quiet"]) == 0
+        assert "the jobs are saved in" in capsys.readouterr().out
+    assert sorted(p.name for p in (out / "jobs").iterdir()) == [
+        "pendulum-mode-v1-lts-select-seed0.json", "pendulum-mode-v1-sac-seed0.json"]
+    assert not (out / "report.json").exists()
+    # a master's export is not needed to report its saved result (only to publish it)
+    shutil.rmtree(out / "masters")
+    assert main(["downstream", *common, "--methods", "sac,lts-select"]) == 0
+    assert "2 of 2 jobs already done" in capsys.readouterr().err
+    methods = json.loads((out / "report.json").read_text())["tasks"][
+        "skilllib/PendulumModeSchedule-v1"]["methods"]
+    assert sorted(methods) == ["lts-select", "sac"]
+    assert main(["downstream", *common, "--no-report", "--publish", "--library",
+                 str(tmp_path / "lib")]) == 2
+    assert "--no-report" in capsys.readouterr().err
 
 
 def test_the_report_answers_whether_sac_past_the_budget_catches_up():

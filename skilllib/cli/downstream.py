@@ -55,8 +55,8 @@ def add_downstream_command(sub) -> None:
                    help="SAC from scratch on the sparse HalfCheetah task trains this many "
                         "budgets (1: the budget only)")
     p.add_argument("--quick", action="store_true",
-                   help="a smoke run of every part: one seed (the first), an eighth of every "
-                        "budget, 10 held-out episodes, SAC not extended")
+                   help="a smoke run of every part: one seed (the first), a sixteenth of every "
+                        "budget, 10 held-out episodes at two checkpoints, SAC not extended")
     p.add_argument("--budget-scale", type=float, default=1.0, help=argparse.SUPPRESS)
     p.add_argument("--publish", action="store_true",
                    help="publish every trained master into --library (named: the shipped one "
@@ -74,6 +74,11 @@ def add_downstream_command(sub) -> None:
     p.add_argument("--fresh", action="store_true",
                    help="retrain every job (default: a job whose result OUT/jobs holds for the "
                         "same settings is reused, so a stopped run resumes)")
+    p.add_argument("--no-report", action="store_true",
+                   help="run and save the jobs only, no report (a long benchmark in parts, "
+                        "e.g. --tasks or --methods at a time across sessions or machines "
+                        "sharing OUT; a last run without it writes the report from the saved "
+                        "jobs)")
     p.add_argument("--out", type=Path, default=Path("reports/downstream"))
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
@@ -88,6 +93,9 @@ def run_downstream(args: argparse.Namespace) -> int:
     executor = executor_from(args)
     if args.publish and args.evaluate_only:
         raise UsageError("--publish and --evaluate-only exclude each other")
+    if args.no_report and (args.publish or args.evaluate_only or args.include):
+        raise UsageError("--no-report only trains and saves jobs: it excludes --publish, "
+                         "--evaluate-only and --include")
     if args.publish and args.library is None:  # the shipped library is only read unless named
         raise UsageError("--publish writes each master beside the skills it drives: name their "
                          "library with --library (the shipped one: --library "
@@ -109,6 +117,10 @@ def run_downstream(args: argparse.Namespace) -> int:
     publish = existing_library(args.library, create=True) if args.publish else None
     md = run_benchmark(bench, executor, evaluate_only=args.evaluate_only,
                        reference=args.reference, include=args.include, publish=publish,
-                       quiet=args.quiet)
+                       quiet=args.quiet, report=not args.no_report)
+    if args.no_report:
+        print(f"downstream: the jobs are saved in {md} (no report: a run without --no-report "
+              f"writes it)")
+        return 0
     print(md.read_text())
     return 0

@@ -212,9 +212,15 @@ def writable_library(root: Path | None):
 
 def report_errors(run: Callable[[], int]) -> int:
     """``run()``'s exit code; bad input printed as one line and 2, a library that fails its
-    checks as one line and 1. Any other error is a bug: its traceback, and exit 1."""
+    checks as one line and 1, a closed output pipe quietly 1. Any other error is a bug: its
+    traceback, and exit 1."""
     try:
         return run()
+    except BrokenPipeError:
+        # the reader closed the pipe (``skilllib ... | head``): stop quietly, as Unix tools do;
+        # stdout is pointed at devnull so that Python's flush at exit raises nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAILURE
     except (UsageError, *_USAGE_ERRORS) as err:
         print(f"skilllib: error: {err}", file=sys.stderr)
         return EXIT_USAGE

@@ -367,8 +367,11 @@ def run_episodes(make: Callable[[], gym.Env], act: Callable[[np.ndarray], np.nda
     """One episode from each seed, all in lockstep with one ``act(obs_batch)`` per step:
     each episode's ``success`` (its last ``info``'s), return and ``segments`` (``[target,
     succeeded]`` for each segment that ended). ``make()`` builds one env (a task, or a meta env
-    over one, whose step returns the info of the task's last step)."""
+    over one, whose step returns the info of the task's last step). An env class with a
+    ``step_batch(envs, actions)`` (a list of ``step`` results) steps its live envs at once
+    through it."""
     envs = [make() for _ in seeds]
+    step_batch = getattr(type(envs[0]), "step_batch", None) if envs else None
     try:
         obs = np.stack([env.reset(seed=int(s))[0] for env, s in zip(envs, seeds)])
         live = np.ones(len(envs), dtype=bool)
@@ -378,8 +381,9 @@ def run_episodes(make: Callable[[], gym.Env], act: Callable[[np.ndarray], np.nda
         while live.any():
             rows = np.flatnonzero(live)
             actions = act(obs[rows])
-            for row, action in zip(rows, actions):
-                o, r, terminated, truncated, info = envs[row].step(action)
+            steps = (step_batch([envs[row] for row in rows], actions) if step_batch
+                     else [envs[row].step(action) for row, action in zip(rows, actions)])
+            for row, (o, r, terminated, truncated, info) in zip(rows, steps):
                 obs[row] = o
                 returns[row] += r
                 for ended in info.get("segments_ended", ()):

@@ -35,7 +35,9 @@ SAC_SETTINGS = {"learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_start
 def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed: int,
               eval_seeds: Sequence[int], sac_impl: str = "auto", **overrides: Any
               ) -> dict[str, Any]:
-    """SAC on ``task_id`` for ``budget_steps`` env steps (its env reset from ``1000 · seed``);
+    """SAC on ``task_id`` for ``budget_steps`` env steps (its env reset from ``1000 · seed``;
+    random actions for the first :data:`SAC_SETTINGS` ``learning_starts``, at most a fifth of
+    the budget);
     the held-out success and return of its deterministic policy at every checkpoint, each
     episode's success beside the mean. Returns ``{"curve": [...], "model": SAC}``."""
     seed_everything(seed)
@@ -48,6 +50,9 @@ def train_sac(task_id: str, budget_steps: int, checkpoints: Sequence[int], seed:
     env = DummyVecEnv([lambda: Monitor(gym.make(task_id))])
     env.seed(1000 * int(seed))  # each seed's own stream, as a master's (meta.learners)
     settings = {**SAC_SETTINGS, **overrides}
+    if "learning_starts" not in overrides:  # a short budget still learns: at most a fifth random
+        settings["learning_starts"] = min(SAC_SETTINGS["learning_starts"],
+                                          max(1, int(budget_steps) // 5))
     extra = {"target_entropy_ratio": 0.5} if discrete else {}
     model = sac_class(resolve_sac_impl(sac_impl), discrete)(
         "MlpPolicy", env, policy_kwargs={"net_arch": [hidden] * 3}, seed=seed, device="cpu",
