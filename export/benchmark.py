@@ -109,8 +109,11 @@ def validation_seeds(seed: int, episodes: int) -> list[int]:
 
 
 #: the settings a finished job's saved result must share with a planned job to stand for it
+#: what a saved job result must match to be reused: a change of any of these (the learner's
+#: settings included) trains the job again
 _SIGNATURE = ("task", "method", "seed", "budget_steps", "train_steps", "checkpoints", "hold",
-              "mode", "skills", "eval_seeds", "validation_seeds", "learner", "latent_episodes")
+              "mode", "skills", "eval_seeds", "validation_seeds", "learner", "latent_episodes",
+              "settings")
 
 
 @dataclass
@@ -197,6 +200,9 @@ def _version_for(lib: SkillLibrary, name: str, seed: int, versions: str) -> int:
 
 def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
     """Every (task, method, seed) job, checked before any runs, the longest first."""
+    from meta.learners import settings_of
+    from skilllib.train.downstream import SAC_SETTINGS
+
     tasks = (task_ids(EDITION) if bench.tasks == "all"
              else [resolve_task(t.strip()) for t in bench.tasks if t.strip()])
     known = methods_for(bench.families)
@@ -230,8 +236,11 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
                     name = f"{env}/{algorithm}"
                     job["master"] = master_name(task_id, method, env)
                     job["learner"] = LEARNER[mode]
+                    job["settings"] = settings_of(job["learner"])
                     _drive(job, lib, name, seed, bench.versions)
                     job["export_dir"] = str(bench.out / "masters" / Path(job["result_path"]).stem)
+                elif method == "sac":
+                    job["settings"] = dict(SAC_SETTINGS)
                 jobs.append(job)
         for algorithm, picked in baselines.items():
             for seed in seeds:
