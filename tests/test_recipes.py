@@ -154,3 +154,28 @@ SHIPPED_FIGURES = ("heldout_primitive_accuracy", "judge_purity", "between_skill_
                    "within_skill_variance", "transition_calibration_error",
                    "transition_largest_jump", "transition_pairs", "primitive_features",
                    "static_primitives", "env_steps", "wall_seconds")
+
+
+def test_a_recipe_variant_trains_its_algorithm_with_its_own_settings(tmp_path, capsys):
+    from skilllib.train.recipes import algorithm_of, variants
+
+    assert variants("cartpole") == ["lts-spread"] and algorithm_of("lts-spread") == "lts"
+    base, spread = config_from_recipe("cartpole", "lts"), config_from_recipe("cartpole",
+                                                                            "lts-spread")
+    assert spread.algorithm == "lts" and spread.disc_noise == 0.05 and base.disc_noise == 0.0
+    differ = {k for k, v in spread.to_dict().items() if base.to_dict()[k] != v}
+    assert differ == {"disc_noise"}  # the variant changes what it says, nothing else
+    out = tmp_path / "spread"
+    assert main(["train", "--env", "cartpole", "--algo", "lts", "--variant", "spread",
+                 "--out", str(out), *TINY]) == 0
+    assert json.loads((out / "config.json").read_text())["disc_noise"] == 0.05
+    record = json.loads((out / "recipe.json").read_text())
+    assert record["name"] == "cartpole/lts-spread" and "noise" in record["why"]
+    capsys.readouterr()
+    for bad, says in ((["--variant", "wide"], "no recipe variant 'lts-wide' for env "
+                                              "'cartpole'; variants: cartpole/lts-spread"),
+                      (["--variant", "spread", "--recipe", "none"], "not with --recipe none")):
+        assert main(["train", "--env", "cartpole", "--algo", "lts", *bad,
+                     "--out", str(tmp_path / "bad"), *TINY]) == 2
+        assert says in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

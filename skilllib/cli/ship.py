@@ -38,8 +38,13 @@ def add_ship_command(sub) -> None:
                              help="a preset key or any gymnasium id (its recipe is trained; an env "
                                   "without one gets the default from its spaces)")
     ship_parser.add_argument("--name", help="library name (default: ENV/ALGO, ENV the env's "
-                                            "short name, e.g. hopper/lts for Hopper-v5)")
+                                            "short name, e.g. hopper/lts for Hopper-v5; "
+                                            "ENV/ALGO-VARIANT for a --variant)")
     ship_parser.add_argument("--algo", required=True, choices=("lts", "diayn"))
+    ship_parser.add_argument("--variant", metavar="NAME",
+                             help="train a variant of the recipe (e.g. --env cartpole --algo lts "
+                                  "--variant spread: RECIPES['cartpole']['lts-spread'], "
+                                  "shipped as cartpole/lts-spread)")
     ship_parser.add_argument("--seeds", type=_parse_seeds, default=(0, 1, 2), metavar="S1,...")
     add_executor_options(ship_parser, 2, "seeds (a training and its measurements each)")
     ship_parser.add_argument("--library", type=Path, help=USER_LIBRARY_HELP)
@@ -72,10 +77,11 @@ def ship(args: argparse.Namespace) -> int:
         if key in overrides:
             raise UsageError(f"--set {key}=... is not allowed here; use --env, --algo, --seeds")
     env_options = {k: v for k, v in overrides.items() if k in ENV_OPTIONS}
-    found, default = find_recipe(args.env, args.algo, **env_options)
+    key = f"{args.algo}-{args.variant}" if args.variant else args.algo
+    found, default = find_recipe(args.env, key, **env_options)
     overrides = {"tensorboard": False, **overrides}
-    configs = [config_from_recipe(args.env, args.algo, seed=s, **overrides) for s in args.seeds]
-    name = validate_name(args.name or f"{configs[0].env_spec.key}/{args.algo}")
+    configs = [config_from_recipe(args.env, key, seed=s, **overrides) for s in args.seeds]
+    name = validate_name(args.name or f"{configs[0].env_spec.key}/{key}")
     lib = writable_library(args.library)  # publishing may start a library
     if default and not args.quiet:
         print(f"skilllib ship: {found.why} Its settings: {json.dumps(found.settings)}",

@@ -101,6 +101,9 @@ def add_train_command(sub) -> None:
     train.add_argument("--recipe", choices=("env", "none"), default="env",
                        help="env: start from the env's recipe (skilllib/train/recipes.py); "
                             "none: from the plain config defaults")
+    train.add_argument("--variant", metavar="NAME",
+                       help="start from a variant of the recipe (e.g. --env cartpole --algo lts "
+                            "--variant spread: RECIPES['cartpole']['lts-spread'])")
     train.add_argument("--set", dest="sets", action="append", default=[],
                        metavar="FIELD=VALUE",
                        help="override any config field by its name, e.g. --set "
@@ -136,16 +139,21 @@ def _parse_sets(items: list[str]) -> dict:
     return out
 
 
-def config_for(given: dict, use_recipe: bool) -> tuple[SkillConfig, dict | None]:
-    """The run's config and its recipe record: the recipe of its env and algorithm (the
-    default from the env's spaces where it has none; no recipe when not wanted), then what the
-    command line gave."""
+def config_for(given: dict, use_recipe: bool, variant: str | None = None
+               ) -> tuple[SkillConfig, dict | None]:
+    """The run's config and its recipe record: the recipe of its env and algorithm (or of its
+    ``variant`` of them; the default from the env's spaces where it has none; no recipe when
+    not wanted), then what the command line gave."""
     if not use_recipe:
+        if variant:
+            raise UsageError(f"--variant {variant} starts from a recipe: not with --recipe none")
         return SkillConfig(**given), None
     from skilllib.train.recipes import ENV_OPTIONS, config_from_recipe, find_recipe
 
     env = given.get("env", SkillConfig.env)
     algorithm = given.get("algorithm", SkillConfig.algorithm)
+    if variant:
+        algorithm = f"{algorithm}-{variant}"
     rest = {k: v for k, v in given.items() if k not in ("env", "algorithm")}
     config = config_from_recipe(env, algorithm, **rest)
     found, _ = find_recipe(env, algorithm, **{k: v for k, v in rest.items() if k in ENV_OPTIONS})
@@ -186,18 +194,20 @@ def run_train_command(args: argparse.Namespace) -> int:
         raise UsageError("give --seed or --seeds, not both")
     seeds = args.seeds or (given.get("seed", SkillConfig.seed),)
     # every value is validated, and every folder checked, before anything is written
-    made = [config_for({**given, "seed": seed}, args.recipe == "env") for seed in seeds]
+    made = [config_for({**given, "seed": seed}, args.recipe == "env", args.variant)
+            for seed in seeds]
     configs, record = [c for c, _ in made], made[0][1]
     base = configs[0]
     if record is not None and record["why"].startswith("No recipe"):
         print(f"skilllib train: {record['why']} Its settings: "
               f"{json.dumps(record['settings'], sort_keys=True)}", file=sys.stderr, flush=True)
     key = base.env_spec.key
+    stem = f"{key}-{base.algorithm}" + (f"-{args.variant}" if args.variant else "")
     if args.seeds:
-        root = args.out or Path("runs") / f"{key}-{base.algorithm}"
+        root = args.out or Path("runs") / stem
         outs = [root / f"seed{c.seed}" for c in configs]
     else:
-        outs = [args.out or Path("runs") / f"{key}-{base.algorithm}-seed{base.seed}"]
+        outs = [args.out or Path("runs") / f"{stem}-seed{base.seed}"]
     for out in outs:
         if out.exists() and any(out.iterdir()) and not args.overwrite:
             raise UsageError(f"--out {out} exists and is not empty; use --resume {out} or "

@@ -1,9 +1,11 @@
 """Per-env training recipes: the settings and budget each shipped library was trained with.
 
 Read like rl-baselines3-zoo's hyperparameter files: one entry per env key and algorithm, each
-a set of :class:`skilllib.train.SkillConfig` fields, with a comment that says why. ``skilllib
-train --env E --algo A`` starts from the recipe of (E, A); every option given on the command
-line (and every ``--set FIELD=VALUE``) overrides it; ``--recipe none`` starts from the plain
+a set of :class:`skilllib.train.SkillConfig` fields, with a comment that says why; an env may
+add variants of an algorithm (``RECIPES["cartpole"]["lts-spread"]``: ``--variant spread``),
+shipped under their own name (``cartpole/lts-spread``). ``skilllib train --env E --algo A``
+starts from the recipe of (E, A); every option given on the command line (and every ``--set
+FIELD=VALUE``) overrides it; ``--recipe none`` starts from the plain
 ``SkillConfig`` defaults instead. ``skilllib ship`` trains exactly these.
 
 A recipe that gives the discriminator a chosen part of the state (``disc_dims``) departs from
@@ -21,7 +23,8 @@ from typing import Any
 from skilllib.errors import InvalidInputError
 from skilllib.train.config import ALGORITHMS, SkillConfig
 
-__all__ = ["ENV_OPTIONS", "RECIPES", "RECIPE_FILE", "Recipe", "config_from_recipe", "default_recipe", "find_recipe", "recipe"]
+__all__ = ["ENV_OPTIONS", "RECIPES", "RECIPE_FILE", "Recipe", "algorithm_of", "config_from_recipe",
+           "default_recipe", "find_recipe", "recipe", "variants"]
 
 # every shipped library: 8 envs collecting in lockstep, 2 gradient steps per vector step
 _COMMON = {"n_envs": 8, "gradient_steps": 2}
@@ -57,6 +60,21 @@ _HC_STEPS = {"lts": 600_000, "diayn": 300_000}
 _HC_STILL = 0.1
 _HOPPER_STEPS = {"lts": 400_000, "diayn": 400_000}
 
+
+def _cartpole(algorithm: str, noise: float = 0.0) -> Recipe:
+    spread = (f"; Gaussian noise of std {noise:g} on the discriminator's normalised input in "
+              "training, so the primitives spread over the track" if noise else "")
+    return Recipe(
+        {**_COMMON, "total_steps": 800_000, "horizon": 1000, "reward_shift": 1.0,
+         "disc_dims": (0, 2), "disc_norm": "bounds", **({"disc_noise": noise} if noise else {})},
+        "Alive bonus 1, 1000-step episodes, bounds-normalised discriminator on cart position "
+        "and pole angle, 800k steps" + spread + ".",
+        prior="the discriminator sees the cart position and the pole angle (obs[0], obs[2]), "
+              "not the whole state: with the whole state the separating skills fall"
+              + (f" (and in training through noise of std {noise:g}: places closer than "
+                 "that are one to it)" if noise else ""))
+
+
 RECIPES: dict[str, dict[str, Recipe]] = {
     # 100k steps separate four primitives on every seed (about two minutes on one core); a
     # still transition carries no skill and a still primitive costs log 4, or every seed keeps
@@ -77,14 +95,11 @@ RECIPES: dict[str, dict[str, Recipe]] = {
     # a fall ends the episode: an alive bonus and 1000-step episodes; with the whole state the
     # separating skills drop the pole, so the discriminator sees cart position and pole angle
     # (a stated prior). Experiments: docs/history/recipes.md
-    "cartpole": {algorithm: Recipe(
-        {**_COMMON, "total_steps": 800_000, "horizon": 1000, "reward_shift": 1.0,
-         "disc_dims": (0, 2), "disc_norm": "bounds"},
-        "Alive bonus 1, 1000-step episodes, bounds-normalised discriminator on cart position "
-        "and pole angle, 800k steps.",
-        prior="the discriminator sees the cart position and the pole angle (obs[0], obs[2]), "
-              "not the whole state: with the whole state the separating skills fall")
-        for algorithm in ALGORITHMS},
+    "cartpole": {algorithm: _cartpole(algorithm) for algorithm in ALGORITHMS} | {
+        # a variant for downstream tasks that need the cart at several places: input noise on
+        # the discriminator spreads the primitives over the track (at a cost on Table 1).
+        # Experiments: docs/history/round-24.md, round-26.md
+        "lts-spread": _cartpole("lts", noise=0.05)},
     # the paper's discrete car: 1000-step episodes and bounds-normalised discriminator input
     # are the best of the attempts, still short of the bar (longer runs collapse).
     # Experiments: docs/history/recipes.md
@@ -140,8 +155,25 @@ RECIPES: dict[str, dict[str, Recipe]] = {
 }
 
 
+def algorithm_of(key: str) -> str:
+    """The algorithm a recipe key trains: ``lts`` for ``lts`` and for its variant
+    ``lts-spread`` (a key is ALGORITHM or ALGORITHM-VARIANT)."""
+    algorithm = str(key).split("-", 1)[0]
+    if algorithm not in ALGORITHMS:
+        raise InvalidInputError(f"recipe {key!r} names no algorithm; a recipe is ALGORITHM or "
+                                f"ALGORITHM-VARIANT with ALGORITHM one of {', '.join(ALGORITHMS)}")
+    return algorithm
+
+
+def variants(env: str) -> list[str]:
+    """The recipe variants of ``env`` (``["lts-spread"]`` for cartpole): keys beyond the
+    algorithms."""
+    return [key for key in RECIPES.get(env, {}) if key not in ALGORITHMS]
+
+
 def recipe(env: str, algorithm: str) -> Recipe:
-    """The recipe of ``(env, algorithm)``; ``ValueError`` naming them when there is none."""
+    """The recipe of ``(env, algorithm)`` (an algorithm or a variant of one, e.g.
+    ``lts-spread``); ``ValueError`` naming them when there is none."""
     try:
         return RECIPES[env][algorithm]
     except KeyError:
@@ -175,9 +207,14 @@ def default_recipe(env: str, algorithm: str, **env_options: Any) -> Recipe:
 
 def find_recipe(env: str, algorithm: str, **env_options: Any) -> tuple[Recipe, bool]:
     """``(recipe, is_default)``: the recipe of ``(env, algorithm)``, else
-    :func:`default_recipe`."""
+    :func:`default_recipe` (a variant has no default: one not written down is refused)."""
     if env in RECIPES and algorithm in RECIPES[env]:
         return RECIPES[env][algorithm], False
+    if algorithm not in ALGORITHMS:
+        algorithm_of(algorithm)  # names no algorithm: refused
+        known = ", ".join(f"{e}/{v}" for e in RECIPES for v in variants(e)) or "none"
+        raise InvalidInputError(f"no recipe variant {algorithm!r} for env {env!r}; variants: "
+                                f"{known}")
     return default_recipe(env, algorithm, **env_options), True
 
 
@@ -188,7 +225,8 @@ ENV_OPTIONS = ("env_kwargs", "features", "disc_dims", "horizon")
 
 def config_from_recipe(env: str, algorithm: str, **overrides: Any) -> SkillConfig:
     """A SkillConfig from the recipe of ``(env, algorithm)`` (:func:`find_recipe`: the default
-    from the env's spaces where it has none) with ``overrides`` on top."""
+    from the env's spaces where it has none; a variant such as ``lts-spread`` trains its
+    algorithm) with ``overrides`` on top."""
     found, _ = find_recipe(env, algorithm,
                            **{k: v for k, v in overrides.items() if k in ENV_OPTIONS})
     known = {f.name for f in fields(SkillConfig)}
@@ -197,7 +235,8 @@ def config_from_recipe(env: str, algorithm: str, **overrides: Any) -> SkillConfi
     if unknown:  # a recipe that names no field is a bug here, not a user's typo
         raise AssertionError(f"recipe {env}/{algorithm} names unknown fields {unknown}")
     try:
-        return SkillConfig(**{**settings, "env": env, "algorithm": algorithm, **overrides})
+        return SkillConfig(**{**settings, "env": env, "algorithm": algorithm_of(algorithm),
+                              **overrides})
     except ValueError as error:  # name the recipe's own fields the error is about
         named = [k for k in settings
                  if k not in overrides and re.search(rf"\b{k}\b", str(error))]
