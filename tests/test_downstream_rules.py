@@ -97,11 +97,37 @@ def test_pendulum_modes_and_mountaincar_waypoints_are_disjoint():
 def test_mountaincar_draws_its_hills_per_episode_and_parks_between():
     car = MountainCarWaypointsV1()
     schedules = set()
-    for seed in range(30):
+    for seed in range(300):
         car.reset(seed=seed)
         schedules.add(tuple(car._schedule))
         assert car._schedule[1::2] == [car.PARK] * (car.n_waypoints // 2)
     assert len(schedules) == 2 ** (car.n_waypoints // 2)  # every order of hills occurs
+
+
+def _read_the_side(obs):
+    # the one-side controllers of the shortcuts, chosen by the side the waypoint names
+    from skilllib.downstream.shortcuts import _flag, _hill_or_park, _left_hill
+
+    x, v = obs[:, 0], obs[:, 1]
+    hill = np.where(obs[:, 2] < 0, _left_hill(x, v), _flag(x, v))
+    return _hill_or_park(lambda x, v: hill, MountainCarWaypointsV1.VALLEY)(obs)
+
+
+def test_mountaincar_is_solved_by_reading_the_side_and_a_wrong_turn_ends_it():
+    from skilllib.downstream import run_episodes
+
+    make = lambda: gym.make("skilllib/MountainCarWaypoints-v1")  # noqa: E731
+    assert run_episodes(make, _read_the_side, SEEDS[:5])["success"] == [1.0] * 5
+    # the opposite side every time: the first hill reached is the wrong one, and that ends it
+    env = make()
+    obs, _ = env.reset(seed=0)
+    wrong = lambda o: _read_the_side(o * np.array([1, 1, -1, 1, 1], np.float32))  # noqa: E731
+    for step in range(env.unwrapped.horizon):
+        obs, _, terminated, truncated, info = env.step(wrong(obs[None])[0])
+        if terminated:
+            break
+    assert terminated and not truncated and info["wrong_hill"] and info["success"] == 0.0
+    assert info["segment_success"] is False and step < env.unwrapped.horizon - 1
 
 
 @pytest.mark.parametrize("task_id", DENSE_V1)

@@ -3,7 +3,10 @@
 Each is a policy of the task's observation (a batch) to base actions that never reads the
 schedule as a library's master would: a constant action, random actions, and for the tasks
 where one exists an energy pump (MountainCar: push along the velocity; Pendulum: torque along
-the angular velocity, a spin) or a balance at the centre (CartPole). The second edition's rules
+the angular velocity, a spin) or a balance at the centre (CartPole). On the second edition's
+MountainCar, whose waypoints are hills and parks, three more read whether a hill or a park is
+sought but never which hill: the pump and a park controller, and one side always (the left
+hill, or the flag, each approached without the energy to reach the other) and park. The second edition's rules
 hold each below 0.3 of the segments (``tests/test_downstream_rules.py``); every benchmark report
 measures them on its held-out episodes. The shortcuts that need a library — the best primitive
 held alone, random switching among the primitives — are the benchmark's ``LIB-best-primitive``
@@ -45,6 +48,40 @@ def _random(space: gym.Space, seed: int) -> Policy:
                                    ).astype(space.dtype)
 
 
+# the continuous car's dynamics (gymnasium's MountainCarContinuous): v += POWER·a − GRAVITY·cos 3x,
+# so v²/2 + GRAVITY/3 · sin 3x is its energy, raised only by the engine
+_POWER, _GRAVITY = 0.0015, 0.0025
+_FLAG, _LEFT_HILL = 0.45, -1.0
+
+
+def _energy(x, v):
+    return 0.5 * v * v + _GRAVITY / 3 * np.sin(3 * x)
+
+
+def _pump(x, v):
+    return np.where(v >= 0, 1.0, -1.0)
+
+
+def _left_hill(x, v):
+    # pump, braking on a swing to the right once the car could climb near the flag's height
+    safe = _energy(x, v) < _GRAVITY / 3 * np.sin(3 * (_FLAG - 0.05))
+    return np.where(v <= 0, -1.0, np.where(safe, 1.0, -1.0))
+
+
+def _flag(x, v):
+    safe = _energy(x, v) < _GRAVITY / 3 * np.sin(3 * (_LEFT_HILL + 0.03))
+    return np.where(v >= 0, 1.0, np.where(safe, -1.0, 1.0))
+
+
+def _hill_or_park(hill, valley: float) -> Policy:
+    """``hill`` while a hill is sought (whichever), else a damped push to rest in the valley."""
+    def act(obs):
+        x, v = obs[:, 0], obs[:, 1]
+        park = np.clip(-400.0 * v - 3.0 * (x - valley), -1.0, 1.0)
+        return np.where(obs[:, 2] == 0, park, hill(x, v))[:, None].astype(np.float32)
+    return act
+
+
 def scripted_shortcuts(task: SwitchingTask, seed: int = 0) -> dict[str, Policy]:
     """Every scripted shortcut of ``task`` (an instance), by name."""
     space = task.action_space
@@ -58,6 +95,9 @@ def scripted_shortcuts(task: SwitchingTask, seed: int = 0) -> dict[str, Policy]:
     high = None if isinstance(space, gym.spaces.Discrete) else space.high
     if isinstance(task, MountainCarWaypoints):  # obs: x, v
         out["energy-pump"] = lambda obs: np.where(obs[:, 1:2] >= 0, high, -high)
+        if hasattr(task, "PARK"):  # hills and parks: obs[2] is the waypoint's side, 0 a park
+            for name, hill in (("pump", _pump), ("left-hill", _left_hill), ("flag", _flag)):
+                out[f"{name}-and-park"] = _hill_or_park(hill, task.VALLEY)
     elif isinstance(task, PendulumModeSchedule):  # obs: cos, sin, angular velocity
         out["energy-pump"] = lambda obs: np.where(obs[:, 2:3] >= 0, high, -high)
     elif isinstance(task, CartPolePositionSchedule):  # obs: x, v, angle, angular velocity

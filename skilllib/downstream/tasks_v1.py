@@ -20,12 +20,17 @@ time running out) is ``terminated``, never truncated.
   mode's sign), still cos θ ≤ −0.9 and |θ̇| ≤ 0.5, each on ≥ 80 % of the segment's last 50
   steps; features one-hot (5); dense reward 1 − |θ̇ − θ̇*| / 4 toward the band's middle (3σ slow,
   6σ fast), and hang still's −cos θ − min(|θ̇|, 3)/3.
-- ``MountainCarWaypoints-v1``: 1500 steps, waypoints in order hill, park, hill, park, each hill
-  drawn per episode (the left hill x ≤ −1.0 or the flag x ≥ 0.45), a park is being in the valley
-  (|x + 0.52| ≤ 0.1) with |v| ≤ 0.005: a pump passes the valley fast and never parks; features
-  (the waypoint: −1 left hill, 0 park, +1 flag) and clocks (the share of waypoints reached, then
-  the episode's share left: every ``-v1`` observation ends with it); sparse +1 per waypoint reached in order, dense adds a potential-based
-  shaping toward the waypoint sought (the park's: toward the valley and toward rest).
+- ``MountainCarWaypoints-v1``: 2500 steps, ten waypoints in order: five hills, each drawn per
+  episode (the left hill x ≤ −1.0 or the flag x ≥ 0.45), a park after each, being in the valley
+  (|x + 0.52| ≤ 0.1) with |v| ≤ 0.005: a pump passes the valley fast and never parks. While a
+  hill is sought, reaching the other one ends the episode (a wrong turn): a policy that reads
+  whether a hill or a park is sought but not which hill (a pump, one side always, a fixed order
+  of sides) meets the first hills only while the draws happen to match, (1 − 2⁻⁵)/5 ≈ 0.19 of
+  the waypoints in expectation. Features (the waypoint: −1 left hill, 0 park, +1 flag) and
+  clocks (the share of waypoints reached, then the episode's share left: every ``-v1``
+  observation ends with it); sparse +1 per waypoint reached in order, dense adds a
+  potential-based shaping toward the waypoint sought (the park's: toward the valley and toward
+  rest).
 """
 
 from __future__ import annotations
@@ -102,10 +107,12 @@ class PendulumModeScheduleV1(PendulumModeSchedule):
 
 
 class MountainCarWaypointsV1(MountainCarWaypoints):
-    """Hill, park, hill, park, each hill drawn per episode (module docstring)."""
+    """Five hills, each drawn per episode, a park after each; the wrong hill ends the episode
+    (module docstring)."""
 
     edition = 1
-    horizon = 1500
+    horizon = 2500  # a scripted controller that reads the side meets all ten in <= 1534 steps
+    n_waypoints = 10
     PARK = 0.0  # the valley: -pi/6 is the bottom of the sine-shaped track
     VALLEY, NEAR, STILL = -math.pi / 6, 0.1, 0.005
     targets = (-1.0, 0.0, 0.45)
@@ -114,6 +121,18 @@ class MountainCarWaypointsV1(MountainCarWaypoints):
     def draw_schedule(self):
         hills = [self.HILLS[self.np_random.integers(2)] for _ in range(self.n_waypoints // 2)]
         return [w for hill in hills for w in (hill, self.PARK)]
+
+    def step(self, action):
+        target, segment = self._schedule[self._segment], self._segment
+        obs, reward, terminated, truncated, info = super().step(action)
+        other = self.HILLS[1] if target == self.HILLS[0] else self.HILLS[0]
+        if (not terminated and target != self.PARK and self._segment == segment
+                and self.reached(self._base_obs, other)):
+            # a wrong turn: the other hill while this one is sought ends the episode
+            terminated = True
+            info = {**info, "segment_success": False, "wrong_hill": True,
+                    "success": sum(self._successes) / self.n_waypoints}
+        return obs, reward, terminated, truncated, info
 
     def features(self, target):
         return np.array([0.0 if target == self.PARK else -1.0 if target < 0 else 1.0],
