@@ -233,8 +233,9 @@ def test_a_master_step_runs_the_chosen_skill_for_hold_steps():
     ("cartpole", "skilllib/CartPolePositionSchedule-v1", "latent"),
     ("mountaincar-continuous", "skilllib/MountainCarWaypoints-v1", "select")])
 def test_a_batch_of_master_envs_steps_as_each_alone(env_key, task, mode):
-    from meta.downstream import DownstreamMetaVecEnv
     from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from meta.downstream import DownstreamMetaVecEnv
 
     skills = skilllib.pretrained().load(f"{env_key}/lts")
 
@@ -249,7 +250,8 @@ def test_a_batch_of_master_envs_steps_as_each_alone(env_key, task, mode):
     space = make().action_space
     space.seed(5)
     ended = 0
-    for _ in range(180):  # past an episode's end: the auto-reset and terminal_observation
+    decisions = make().task.horizon // 9 + 20  # past an episode's end: the auto-reset and
+    for _ in range(decisions):  # the terminal_observation
         actions = np.stack([space.sample() for _ in range(3)])
         (o1, r1, d1, i1), (o2, r2, d2, i2) = batched.step(actions), alone.step(actions)
         np.testing.assert_allclose(o1, o2, atol=1e-5)

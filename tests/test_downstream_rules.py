@@ -122,7 +122,7 @@ def test_mountaincar_is_solved_by_reading_the_side_and_a_wrong_turn_ends_it():
     env = make()
     obs, _ = env.reset(seed=0)
     wrong = lambda o: _read_the_side(o * np.array([1, 1, -1, 1, 1], np.float32))  # noqa: E731
-    for step in range(env.unwrapped.horizon):
+    for step in range(env.unwrapped.horizon):  # noqa: B007 (read after the loop)
         obs, _, terminated, truncated, info = env.step(wrong(obs[None])[0])
         if terminated:
             break
