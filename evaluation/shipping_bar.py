@@ -9,7 +9,7 @@ manifest (:mod:`evaluation.library_quality`). The bar, for every version:
 - no static primitive (every primitive's feature moves within an episode);
 - HalfCheetah: every primitive moves (forward-velocity std > 0.1) and their mean velocities
   spread over >= 1 m/s;
-- LTS only: transition calibration error <= 0.1 and largest jump <= 0.2, the means over the
+- LTS only (and its variants, e.g. ``lts-spread``): transition calibration error <= 0.1 and largest jump <= 0.2, the means over the
   ordered pairs of primitives (:mod:`skilllib.quality`); the same figures over the pairs whose
   path crosses no third primitive's states are recorded beside them (``non_crossing``).
 """
@@ -26,7 +26,10 @@ CALIBRATION_BAR, JUMP_BAR = 0.1, 0.2  # LTS's smoothness bars, per library or pa
 def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
                  static: list[int] | None = None) -> list[str]:
     """The shipping bar's misses of one skill manifest's metrics (``purity`` and ``static``
-    override the manifest's judge purity and static primitives)."""
+    override the manifest's judge purity and static primitives); ``algorithm`` is a recipe
+    key (``lts``, ``diayn`` or a variant such as ``lts-spread``)."""
+    from skilllib.train.recipes import algorithm_of
+
     misses = []
     if m["heldout_primitive_accuracy"] < 0.95:
         misses.append("accuracy")
@@ -42,7 +45,7 @@ def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
             misses.append("a primitive does not move")
         if max(velocity) - min(velocity) < 1.0:
             misses.append("x-velocities spread < 1 m/s")
-    if algorithm == "lts":
+    if algorithm_of(algorithm) == "lts":
         if m["transition_calibration_error"] > CALIBRATION_BAR:
             misses.append("calibration")
         if m["transition_largest_jump"] > JUMP_BAR:

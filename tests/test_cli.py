@@ -200,6 +200,18 @@ def test_meta_ship_trains_judges_and_publishes_a_master_per_version(tmp_path, ca
     assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--library",
                  str(lib.root), "--versions", "7"]) == 2
     assert "has no versions [7]" in capsys.readouterr().err
+    # a recipe variant's library (ENV/ALGO-VARIANT): its masters in its algorithm's mode
+    lib.publish(exported, "pendulum/lts-wide")
+    assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--variant", "wide",
+                 "--library", str(lib.root), "--recipe", "smooth", "--trials", "1",
+                 "--jobs", "1"]) == 0
+    rows = _json_lines(capsys.readouterr().out)
+    assert [(r["name"], r["skills"]) for r in rows] == [("pendulum/lts-wide-master",
+                                                         "pendulum/lts-wide@1")]
+    assert lib.manifest("pendulum/lts-wide-master", 1)["mode"] == "path"
+    assert main(["meta", "ship", "--env", "pendulum", "--algo", "lts", "--variant", "narrow",
+                 "--library", str(lib.root)]) == 2
+    assert "no published versions of pendulum/lts-narrow" in capsys.readouterr().err
 
 
 def test_library_copy_as_recipe_checks_the_config_and_restates_the_recipe(tmp_path, capsys,

@@ -4,6 +4,7 @@ import pytest
 
 from skilllib import pretrained
 from skilllib.envs import ENVS
+from skilllib.train.recipes import algorithm_of
 
 LIB = pretrained()
 SKILLS = [(n, v) for n in LIB.names() if not n.endswith("-master") for v in LIB.versions(n)]
@@ -70,7 +71,9 @@ def test_master_manifest_holds_its_evaluation(name, version):
     trained_on = manifest["skills"]
     assert trained_on["name"] == name.removesuffix("-master")
     assert trained_on["version"] in LIB.versions(trained_on["name"])
-    assert manifest["mode"] == ("path" if trained_on["name"].endswith("/lts") else "weights")
+    # a variant's library (cartpole/lts-spread) is driven in its algorithm's mode
+    algorithm = algorithm_of(trained_on["name"].split("/")[1])
+    assert manifest["mode"] == ("path" if algorithm == "lts" else "weights")
 
 
 def test_every_shipped_skill_version_has_its_master():

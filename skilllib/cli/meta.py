@@ -73,6 +73,10 @@ def add_meta_commands(sub) -> None:
                     "and publish it with those figures as ENV/ALGO-master. One JSON line each.")
     ship.add_argument("--env", required=True)
     ship.add_argument("--algo", required=True, choices=("lts", "diayn"))
+    ship.add_argument("--variant", metavar="NAME",
+                      help="the masters of a recipe variant's library (--env cartpole --algo lts "
+                           "--variant spread: cartpole/lts-spread, published as "
+                           "cartpole/lts-spread-master)")
     ship.add_argument("--versions", default="all",
                       help="skill versions, comma separated, or all (default)")
     ship.add_argument("--library", type=Path,
@@ -198,7 +202,8 @@ def ship_masters(args: argparse.Namespace) -> int:
 
         args.library = user_library_root()
     lib = existing_library(args.library)
-    name = f"{args.env}/{args.algo}"
+    family = f"{args.algo}-{args.variant}" if args.variant else args.algo
+    name = f"{args.env}/{family}"
     present = lib.versions(name)
     if not present:
         raise UsageError(f"no published versions of {name} in {args.library}")
@@ -214,7 +219,7 @@ def ship_masters(args: argparse.Namespace) -> int:
             raise UsageError(f"{name} has no versions {missing}; published: {present}")
     with tempfile.TemporaryDirectory() as scratch:
         work = args.work or Path(scratch)
-        outs = {v: work / f"{args.env}-{args.algo}-v{v}" for v in versions}
+        outs = {v: work / f"{args.env}-{family}-v{v}" for v in versions}
         for out in outs.values():
             if out.exists() and any(out.iterdir()):
                 raise UsageError(f"run folder {out} exists and is not empty")
