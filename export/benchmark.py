@@ -13,6 +13,7 @@ line into a ``Benchmark`` and calls this module.
 from __future__ import annotations
 
 import json
+import math
 import re
 import sys
 import time
@@ -46,7 +47,7 @@ from skilllib.store import SkillLibrary, parse_reference
 __all__ = ["BASELINES", "BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "FAMILIES", "HELDOUT_SEED",
            "LEARNER", "METHODS", "QUICK_CHECKPOINTS", "QUICK_EPISODES", "QUICK_SCALE",
            "Benchmark", "methods_for", "plan_coverage", "plan_jobs", "plan_shortcuts",
-           "run_benchmark", "validation_seeds"]
+           "run_benchmark", "sac_budgets", "validation_seeds"]
 
 #: base env steps per method, by task (dense and sparse alike)
 BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
@@ -54,10 +55,13 @@ BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 2
 DEFAULT_BUDGET = 100_000  # base env steps for a task outside BUDGETS
 #: shares of the budget at which every job is evaluated
 CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
-#: the tasks on which SAC from scratch goes on past the budget (``sac_extend`` budgets; its
-#: checkpoints give both figures): does learning from scratch ever catch up?
+#: the tasks on which SAC from scratch goes on past the budget, to the cost of a library's
+#: master counted whole (its pretraining + the budget; ``sac_extend`` budgets where given), its
+#: checkpoints giving both figures: does learning from scratch catch up at the same total? The
+#: sparse tasks where a library's masters beat SAC at the budget (docs/downstream/report.md)
 EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
-            "skilllib/HalfCheetahVelocityScheduleSparse-v1")
+            "skilllib/HalfCheetahVelocityScheduleSparse-v1",
+            "skilllib/CartPolePositionScheduleSparse-v1")
 #: the master modes a library family of each algorithm is driven in
 FAMILY_MODES = {"lts": ("select", "weights", "latent", "grid", "latent-flat"),
                 "diayn": ("select", "weights")}
@@ -141,7 +145,7 @@ class Benchmark:
     versions: str = "latest"
     hold: int = 10
     episodes: int = 20
-    sac_extend: int = 4
+    sac_extend: int | None = None
     quick: bool = False
     budget_scale: float = 1.0
     fresh: bool = False
@@ -159,7 +163,7 @@ class Benchmark:
             raise InvalidInputError(f"budget_scale must be > 0, got {self.budget_scale}")
         methods_for(self.families)  # each family checked
         for name in ("hold", "episodes", "sac_extend"):
-            if int(getattr(self, name)) < 1:
+            if getattr(self, name) is not None and int(getattr(self, name)) < 1:
                 raise InvalidInputError(f"{name} must be >= 1, got {getattr(self, name)}")
 
     def heldout_seeds(self) -> list[int]:
@@ -224,8 +228,8 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
             if algorithm is not None and mode is None:
                 baselines.setdefault(algorithm, []).append(method)
                 continue
-            extend = (bench.sac_extend if method == "sac" and task_id in EXTENDED
-                      and not bench.quick else 1)
+            extend = (sac_budgets(bench, lib, env, budget) if method == "sac"
+                      and task_id in EXTENDED and not bench.quick else 1)
             shares = QUICK_CHECKPOINTS if bench.quick else CHECKPOINTS
             checkpoints = sorted({int(budget * f) for f in shares}
                                  | {budget * k for k in range(2, extend + 1)})
@@ -258,6 +262,19 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
     return sorted(jobs, key=lambda j: -(j["train_steps"] * (4 if j["method"] == "sac" else 1)
                                         or j["budget_steps"] * (1 if j.get("latent_episodes")
                                                                 else 0.25)))
+
+
+def sac_budgets(bench: Benchmark, lib: SkillLibrary, env: str, budget: int) -> int:
+    """How many budgets SAC from scratch trains on an :data:`EXTENDED` task: ``sac_extend``
+    where given, else enough for the pretraining of the most pretrained library the benchmark
+    drives on ``env`` plus the budget (a master's cost counted whole), in whole budgets."""
+    if bench.sac_extend is not None:
+        return int(bench.sac_extend)
+    names = set(lib.names())
+    pretrain = max((int(lib.manifest(name, v)["training"]["steps"])
+                    for name in (f"{env}/{f}" for f in bench.families) if name in names
+                    for v in lib.versions(name)), default=0)
+    return max(1, math.ceil((pretrain + budget) / budget))
 
 
 def _job(bench: Benchmark, lib: SkillLibrary, task_id: str, method: str, seed: int, budget: int,
@@ -423,6 +440,7 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
         "hold": bench.hold, "eval_episodes": len(bench.heldout_seeds()),
         "quick": bool(bench.quick),
         "executor": executor.kind, "jobs": executor.jobs, "versions": bench.versions,
+        # null: SAC extended to each library's pretraining + budget (:func:`sac_budgets`)
         "sac_extend": 1 if bench.quick else bench.sac_extend,
         "included": [str(p) for p in include]}, coverage, shortcuts)
     if evaluate_only:

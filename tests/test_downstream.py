@@ -592,6 +592,38 @@ def test_a_variant_family_runs_where_its_env_has_it(tmp_path):
         Benchmark(families=["lts", "ppo"])
 
 
+def test_sac_is_extended_to_a_masters_cost_counted_whole_on_the_extended_tasks(tmp_path):
+    from export.benchmark import EXTENDED, Benchmark, plan_jobs, sac_budgets
+    from skilllib.errors import InvalidInputError
+
+    sparse = "skilllib/CartPolePositionScheduleSparse-v1"
+    assert sparse in EXTENDED and "skilllib/CartPolePositionSchedule-v1" not in EXTENDED
+    lib = skilllib.pretrained()
+    pretrain = max(lib.manifest(f"cartpole/{a}", v)["training"]["steps"]
+                   for a in ("lts", "diayn") for v in lib.versions(f"cartpole/{a}"))
+    tasks = ["CartPolePositionSchedule", "CartPolePositionScheduleSparse"]
+
+    def sac_jobs(**given):
+        bench = Benchmark(out=tmp_path, tasks=tasks, methods=["sac"], seeds=[0], **given)
+        return {j["task"]: j for j in plan_jobs(bench)}, bench
+
+    jobs, bench = sac_jobs()
+    budget = jobs[sparse]["budget_steps"]
+    # by default to the most pretrained library's pretraining + the budget, in whole budgets
+    extend = sac_budgets(bench, lib, "cartpole", budget)
+    assert extend == -(-(pretrain + budget) // budget) and extend * budget >= pretrain + budget
+    assert jobs[sparse]["train_steps"] == extend * budget
+    assert jobs[sparse]["checkpoints"][-extend:] == [k * budget for k in range(1, extend + 1)]
+    dense = jobs["skilllib/CartPolePositionSchedule-v1"]
+    assert dense["train_steps"] == dense["budget_steps"]  # a dense task: the budget only
+    jobs, _ = sac_jobs(sac_extend=2)  # a stated number of budgets
+    assert jobs[sparse]["train_steps"] == 2 * budget
+    jobs, _ = sac_jobs(quick=True)  # a smoke run is never extended
+    assert jobs[sparse]["train_steps"] == jobs[sparse]["budget_steps"]
+    with pytest.raises(InvalidInputError, match="sac_extend must be >= 1, got 0"):
+        Benchmark(sac_extend=0)
+
+
 def test_the_latent_grid_holds_every_distinct_latent_of_the_library():
     from meta.downstream import DownstreamMetaEnv, latent_grid
 

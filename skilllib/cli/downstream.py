@@ -51,9 +51,11 @@ def add_downstream_command(sub) -> None:
     p.add_argument("--hold", type=positive_int, default=10, help="base steps per decision")
     p.add_argument("--episodes", type=positive_int, default=20,
                    help="held-out episodes per checkpoint")
-    p.add_argument("--sac-extend", type=positive_int, default=4,
-                   help="SAC from scratch on the sparse HalfCheetah task trains this many "
-                        "budgets (1: the budget only)")
+    p.add_argument("--sac-extend", type=positive_int, default=None, metavar="BUDGETS",
+                   help="SAC from scratch on the sparse HalfCheetah and CartPole tasks trains "
+                        "this many budgets (1: the budget only; default: to the pretraining of "
+                        "the most pretrained library driven there plus the budget, in whole "
+                        "budgets: a master's cost counted whole)")
     p.add_argument("--quick", action="store_true",
                    help="a smoke run of every part: one seed (the first), a sixteenth of every "
                         "budget, 10 held-out episodes at two checkpoints, SAC not extended")
