@@ -597,11 +597,11 @@ def test_sac_is_extended_to_a_masters_cost_counted_whole_on_the_extended_tasks(t
     from skilllib.errors import InvalidInputError
 
     sparse = "skilllib/CartPolePositionScheduleSparse-v1"
-    assert sparse in EXTENDED and "skilllib/CartPolePositionSchedule-v1" not in EXTENDED
+    assert sparse in EXTENDED and "skilllib/PendulumModeSchedule-v1" not in EXTENDED
     lib = skilllib.pretrained()
     pretrain = max(lib.manifest(f"cartpole/{a}", v)["training"]["steps"]
                    for a in ("lts", "diayn") for v in lib.versions(f"cartpole/{a}"))
-    tasks = ["CartPolePositionSchedule", "CartPolePositionScheduleSparse"]
+    tasks = ["PendulumModeSchedule", "CartPolePositionScheduleSparse"]
 
     def sac_jobs(**given):
         bench = Benchmark(out=tmp_path, tasks=tasks, methods=["sac"], seeds=[0], **given)
@@ -614,8 +614,8 @@ def test_sac_is_extended_to_a_masters_cost_counted_whole_on_the_extended_tasks(t
     assert extend == -(-(pretrain + budget) // budget) and extend * budget >= pretrain + budget
     assert jobs[sparse]["train_steps"] == extend * budget
     assert jobs[sparse]["checkpoints"][-extend:] == [k * budget for k in range(1, extend + 1)]
-    dense = jobs["skilllib/CartPolePositionSchedule-v1"]
-    assert dense["train_steps"] == dense["budget_steps"]  # a dense task: the budget only
+    other = jobs["skilllib/PendulumModeSchedule-v1"]
+    assert other["train_steps"] == other["budget_steps"]  # a task not extended: the budget
     jobs, _ = sac_jobs(sac_extend=2)  # a stated number of budgets
     assert jobs[sparse]["train_steps"] == 2 * budget
     jobs, _ = sac_jobs(quick=True)  # a smoke run is never extended
