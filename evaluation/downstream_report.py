@@ -169,13 +169,13 @@ def expectations(report: dict) -> list[str]:
                          f"budget ({_fmt_steps(last)}): {final:.2f} against the best LTS "
                          f"master's {lts['success_mean']:.2f} at 1× "
                          f"({'caught up' if caught else 'not caught up'})")
-        for algorithm in ("lts", "diayn"):
+        for library in families:  # lts, diayn and any variant family (lts-spread)
             held = {ref: c for ref, c in task.get("coverage", {}).items()
-                    if ref.split("@")[0].endswith(f"/{algorithm}")}
+                    if ref.split("@")[0].split("/")[-1] == library}
             if held:
                 n = len(next(iter(held.values()))["labels"])
                 counts = ", ".join(f"{len(covered(c))}" for c in held.values())
-                lines.append(f"{head} targets a {algorithm.upper()} primitive performs alone "
+                lines.append(f"{head} targets a {library.upper()} primitive performs alone "
                              f"(≥ {COVERED:.0%} of its segments), of {n}: {counts} (per "
                              f"library: {', '.join(held)})")
         passed = {k: v for k, v in task.get("shortcuts", {}).get("success", {}).items()

@@ -58,13 +58,13 @@ CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
 #: the tasks on which SAC from scratch goes on past the budget, to the cost of a library's
 #: master counted whole (its pretraining + the budget; ``sac_extend`` budgets where given), its
 #: checkpoints giving both figures: does learning from scratch catch up at the same total? The
-#: tasks where a library's masters beat SAC at the budget in the full run (docs/downstream/
-#: report.md): CartPole's two (lts-spread-select 0.78 / 0.60 against SAC's 0.33 / 0.03),
-#: sparse HalfCheetah (rounds 23-26) and sparse MountainCar (diayn-select 0.20 against 0.12)
+#: tasks where a library's best master beats SAC at the budget in the full run, the 95 %
+#: intervals apart (docs/downstream/report.md): CartPole's two (lts-spread-select 0.78 / 0.60
+#: against SAC's 0.33 / 0.03) and sparse HalfCheetah (rounds 23-26); on MountainCar the DIAYN
+#: select master's 0.20 against SAC's 0.13 / 0.12 is a tie
 EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
             "skilllib/HalfCheetahVelocityScheduleSparse-v1",
-            "skilllib/CartPolePositionSchedule-v1", "skilllib/CartPolePositionScheduleSparse-v1",
-            "skilllib/MountainCarWaypointsSparse-v1")
+            "skilllib/CartPolePositionSchedule-v1", "skilllib/CartPolePositionScheduleSparse-v1")
 #: the master modes a library family of each algorithm is driven in
 FAMILY_MODES = {"lts": ("select", "weights", "latent", "grid", "latent-flat"),
                 "diayn": ("select", "weights")}

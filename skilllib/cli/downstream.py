@@ -53,8 +53,8 @@ def add_downstream_command(sub) -> None:
                    help="held-out episodes per checkpoint")
     p.add_argument("--sac-extend", type=positive_int, default=None, metavar="BUDGETS",
                    help="SAC from scratch on the tasks where the libraries beat it (CartPole's "
-                        "two, the sparse HalfCheetah and MountainCar ones: export.benchmark."
-                        "EXTENDED) trains this many budgets (1: the budget only; default: to "
+                        "two and the sparse HalfCheetah one: export.benchmark.EXTENDED) "
+                        "trains this many budgets (1: the budget only; default: to "
                         "the pretraining of "
                         "the most pretrained library driven there plus the budget, in whole "
                         "budgets: a master's cost counted whole)")
