@@ -169,12 +169,15 @@ def masters_section(lib: SkillLibrary) -> list[str]:
 DOWNSTREAM = ROOT / "docs" / "downstream" / "report.json"
 
 
-def downstream_lines() -> list[str]:
-    """The downstream benchmark's table: per task, each method's held-out success at the
-    budget (mean over seeds) and its median steps to 80 %, from docs/downstream/report.json."""
-    if not DOWNSTREAM.is_file():
+def downstream_lines(path: Path = DOWNSTREAM) -> list[str]:
+    """The downstream benchmark's table from its report.json: the second edition's
+    (:func:`second_edition_lines`) where the report has each library's best master, else the
+    first edition's (each method's mean over seeds and its median steps to 80 %)."""
+    if not path.is_file():
         return ["The downstream benchmark has not been run into docs/downstream/ yet."]
-    report = json.loads(DOWNSTREAM.read_text())
+    report = json.loads(path.read_text())
+    if all("best" in task for task in report["tasks"].values()):
+        return second_edition_lines(report)
     methods = [m for m in ("sac", "diayn-select", "diayn-weights", "lts-select", "lts-weights",
                            "lts-latent", "lts-latent-flat")
                if any(m in t["methods"] for t in report["tasks"].values())]
@@ -220,6 +223,71 @@ def downstream_lines() -> list[str]:
                         "budget" if past else "")
                      + " (two or three jobs at once on 2 cores; the libraries' pretraining "
                      "not counted).")
+    return lines
+
+
+def _interval(m: dict | None) -> str:
+    if m is None:
+        return "—"
+    low, high = m["success_interval95"]
+    return f"{m['success_mean']:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def second_edition_lines(report: dict) -> list[str]:
+    """Per task: SAC from scratch, and for each library family its master chosen on
+    validation episodes and its scripted oracle, each at the budget with its 95 % interval;
+    then, per task, the best masters against SAC in words (a claim only where the intervals
+    separate) and SAC past the budget where it trained on."""
+    from evaluation.downstream_stats import split_method
+
+    tasks = report["tasks"]
+    found = [f for task in tasks.values() for f, _ in map(split_method, task["methods"]) if f]
+    families = sorted(set(found), key=lambda f: (f not in ("lts", "diayn"), f != "lts", f))
+    seeds = report["seeds"]
+    lines = [f"Held-out success at the budget: the mean over {len(seeds)} seeds × "
+             f"{report['eval_episodes']} held-out episodes with its 95 % stratified-bootstrap "
+             f"interval (rliable), from `docs/downstream/report.json` ({report['created'][:10]}; "
+             f"every job's wall time summed {jobs_seconds(report) / 3600:.1f} h). For each "
+             "library: its master chosen on validation episodes (the mode in brackets) and its "
+             "scripted oracle (for each target, the primitive that meets it most often):", "",
+             "| task | budget | SAC from scratch | " + " | ".join(
+                 f"{f}: best master | {f} oracle" for f in families) + " |",
+             "|---|---|---|" + "---|---|" * len(families)]
+    for task_id, task in tasks.items():
+        methods = task["methods"]
+        cells = [_interval(methods.get("sac"))]
+        for f in families:
+            best = task["best"].get(f)
+            cells.append("—" if best is None else
+                         f"{_interval(methods[best])} ({split_method(best)[1]})")
+            cells.append(_interval(methods.get(f"{f}-oracle")))
+        lines.append(f"| {short_name(task_id)} | {task['budget_steps'] // 1000}k | "
+                     + " | ".join(cells) + " |")
+    lines.append("")
+    for task_id, task in tasks.items():
+        words = []
+        for c in task.get("comparisons", ()):
+            name, other = c["methods"]
+            if c["b"] != "sac" or not c["a"].startswith("best-"):
+                continue
+            family = c["a"][5:]
+            if c["verdict"].startswith(f"{name} > "):
+                words.append(f"{family} above SAC")
+            elif c["verdict"].startswith(f"{other} > "):
+                words.append(f"{family} below SAC")
+            else:
+                words.append(f"{family} ties SAC")
+        past = sac_past_budget(task)
+        extended = ""
+        if past:
+            curve = task["methods"]["sac"]["curve"]
+            extended = "; SAC trained on past the budget: " + ", ".join(
+                f"{sum(row) / len(row):.2f} at {steps // 1000}k"
+                for steps, row in zip(curve["steps"], curve["success"])
+                if steps > task["budget_steps"])
+        if words:
+            lines.append(f"- {short_name(task_id)}, each library's best master at the budget "
+                         f"(the intervals apart or a tie): {', '.join(words)}{extended}.")
     return lines
 
 

@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -360,6 +361,26 @@ def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
     md = (out / "report.md").read_text()
     assert "primitives held alone" in md and "Scripted shortcuts" in md
     assert len(list((out / "jobs").glob("coverage-*.json"))) == 2
+    # README's block, as bench/results_page.py writes it from this report: SAC, each library's
+    # best master (its mode) and its oracle with their intervals, the claims in words
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from results_page import downstream_lines
+
+    lines = downstream_lines(out / "report.json")
+    (row,) = [line for line in lines if line.startswith("| PendulumModeScheduleSparse-v1 ")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    methods = task["methods"]
+    low, high = methods["sac"]["success_interval95"]
+    assert cells[:3] == ["PendulumModeScheduleSparse-v1", "1k",
+                         f"{methods['sac']['success_mean']:.2f} [{low:.2f}, {high:.2f}]"]
+    assert cells[3].endswith("(latent)") and cells[5].endswith("(select)")
+    assert cells[6] == "—"  # DIAYN's oracle was not run
+    (said,) = [line for line in lines if line.startswith("- PendulumModeScheduleSparse-v1")]
+    verdicts = {c["a"][5:]: c["verdict"] for c in task["comparisons"] if c["b"] == "sac"}
+    for family, verdict in verdicts.items():
+        word = ("above" if verdict.startswith(f"{task['best'][family]} > ") else
+                "below" if verdict.startswith("sac > ") else "ties")
+        assert f"{family} {word} SAC" in said
     # the report's figures are the jobs' own: each seed's success at every checkpoint and its
     # return at the budget, as the job that trained it saved them
     for name, m in task["methods"].items():
