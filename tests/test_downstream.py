@@ -571,6 +571,24 @@ def test_the_report_answers_whether_sac_past_the_budget_catches_up():
     assert not [x for x in expectations({"tasks": {"t": task}}) if "the budget (" in x]
 
 
+def test_the_report_says_what_each_familys_primitives_hold_a_variant_among_them():
+    from evaluation.downstream_report import expectations
+
+    def held(best):  # a coverage entry: the best primitive's share per target
+        return {"labels": ["a", "b", "c"], "best": best}
+
+    task = {"budget_steps": 1000, "methods": {
+        "lts-select": {"success_mean": 0.2, "steps_to_80": [None]},
+        "lts-spread-select": {"success_mean": 0.6, "steps_to_80": [None]}},
+        "coverage": {"cartpole/lts@4": held([0.9, 0.1, 0.0]),
+                     "cartpole/lts-spread@3": held([0.9, 0.8, 0.6])}}
+    said = [x for x in expectations({"tasks": {"t": task}}) if "performs alone" in x]
+    assert said == ["- `t`: targets a LTS primitive performs alone (≥ 50% of its segments), of "
+                    "3: 1 (per library: cartpole/lts@4)",
+                    "- `t`: targets a LTS-SPREAD primitive performs alone (≥ 50% of its "
+                    "segments), of 3: 3 (per library: cartpole/lts-spread@3)"]
+
+
 def test_a_variant_family_runs_where_its_env_has_it(tmp_path):
     import shutil
 
