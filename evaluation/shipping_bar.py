@@ -9,9 +9,10 @@ manifest (:mod:`evaluation.library_quality`). The bar, for every version:
 - no static primitive (every primitive's feature moves within an episode);
 - HalfCheetah: every primitive moves (forward-velocity std > 0.1) and their mean velocities
   spread over >= 1 m/s;
-- LTS only (and its variants, e.g. ``lts-spread``): transition calibration error <= 0.1 and largest jump <= 0.2, the means over the
-  ordered pairs of primitives (:mod:`skilllib.quality`); the same figures over the pairs whose
-  path crosses no third primitive's states are recorded beside them (``non_crossing``).
+- LTS only (and its variants, e.g. ``lts-spread``): transition calibration error <= 0.1 and
+  largest jump <= 0.2, the means over the ordered pairs of primitives (:mod:`skilllib.quality`);
+  the same figures over the pairs whose path crosses no third primitive's states are recorded
+  beside them (``non_crossing``).
 """
 
 from __future__ import annotations
