@@ -28,9 +28,7 @@ def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
                  static: list[int] | None = None) -> list[str]:
     """The shipping bar's misses of one skill manifest's metrics (``purity`` and ``static``
     override the manifest's judge purity and static primitives); ``algorithm`` is a recipe
-    key (``lts``, ``diayn`` or a variant such as ``lts-spread``)."""
-    from skilllib.train.recipes import algorithm_of
-
+    key (``lts``, ``diayn`` or a variant such as ``lts-spread``: ALGORITHM-VARIANT)."""
     misses = []
     if m["heldout_primitive_accuracy"] < 0.95:
         misses.append("accuracy")
@@ -46,7 +44,7 @@ def skill_misses(env: str, algorithm: str, m: dict, purity: float | None = None,
             misses.append("a primitive does not move")
         if max(velocity) - min(velocity) < 1.0:
             misses.append("x-velocities spread < 1 m/s")
-    if algorithm_of(algorithm) == "lts":
+    if algorithm.split("-", 1)[0] == "lts":
         if m["transition_calibration_error"] > CALIBRATION_BAR:
             misses.append("calibration")
         if m["transition_largest_jump"] > JUMP_BAR:
