@@ -334,9 +334,9 @@ def test_pretrained_is_read_only(library):
     shipped = sorted(str(p.parent.relative_to(lib.root)) for p in lib.root.glob("*/*/aliases.json"))
     assert lib.names() == shipped
     downstream = [n for n in shipped if "downstream" in lib.manifest(n)]
-    # 6 envs (the paper's five and hopper) x (lts, diayn) x (skills, master), and the
-    # downstream masters
-    assert len(shipped) - len(downstream) == 24
+    # 6 envs (the paper's five and hopper) x (lts, diayn) x (skills, master), a recipe
+    # variant (cartpole/lts-spread and its master), and the downstream masters
+    assert len(shipped) - len(downstream) == 26
     assert all(n.endswith("-master") for n in downstream)
 
 
