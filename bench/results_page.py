@@ -238,11 +238,10 @@ def second_edition_lines(report: dict) -> list[str]:
     validation episodes and its scripted oracle, each at the budget with its 95 % interval;
     then, per task, the best masters against SAC in words (a claim only where the intervals
     separate) and SAC past the budget where it trained on."""
-    from evaluation.downstream_stats import split_method
+    from evaluation.downstream_stats import ordered_families, split_method
 
     tasks = report["tasks"]
-    found = [f for task in tasks.values() for f, _ in map(split_method, task["methods"]) if f]
-    families = sorted(set(found), key=lambda f: (f not in ("lts", "diayn"), f != "lts", f))
+    families = ordered_families(m for task in tasks.values() for m in task["methods"])
     seeds = report["seeds"]
     lines = [f"Held-out success at the budget: the mean over {len(seeds)} seeds × "
              f"{report['eval_episodes']} held-out episodes with its 95 % stratified-bootstrap "

@@ -20,7 +20,7 @@ import numpy as np
 
 from skilllib.errors import MissingDependencyError
 
-__all__ = ["BOOTSTRAP_REPS", "analyse", "compare", "estimates", "iqm", "pairs_for",
+__all__ = ["BOOTSTRAP_REPS", "analyse", "compare", "estimates", "iqm", "ordered_families", "pairs_for",
            "probability_of_improvement", "split_method", "verdict"]
 
 BOOTSTRAP_REPS = 2000
@@ -134,14 +134,19 @@ def split_method(name: str) -> tuple[str | None, str | None]:
     return None, None
 
 
+def ordered_families(methods) -> list[str]:
+    """The library families the method names drive: lts, diayn, then any variant by name."""
+    found = {f for f, _ in map(split_method, methods) if f is not None}
+    return sorted(found, key=lambda f: (f not in ("lts", "diayn"), f != "lts", f))
+
+
 def pairs_for(methods) -> list[tuple[str, str]]:
     """The paired comparisons of a task, over the families its methods drive (``best-F`` is
     family F's master chosen on validation): each best master against SAC from scratch, LTS
     against DIAYN, a variant family against its base, ``lts-latent`` against ``lts-select``
     (transitional skills against primitives alone), each best master against its family's
     scripted oracles (of primitives; of latents, for LTS)."""
-    found = [f for f, _ in map(split_method, methods) if f is not None]
-    families = sorted(set(found), key=lambda f: (f not in ("lts", "diayn"), f != "lts", f))
+    families = ordered_families(methods)
     pairs = [(f"best-{f}", "sac") for f in families]
     pairs.append(("best-lts", "best-diayn"))
     pairs += [(f"best-{f}", f"best-{f.split('-')[0]}") for f in families if "-" in f]
