@@ -13,7 +13,11 @@ held-out episode's), ``"validation_success"`` (per seed, a master's), ``"success
 stratified bootstrap: :mod:`evaluation.downstream_stats`), ``"curve"`` (``{"steps": [...],
 "success": [[per seed] per checkpoint]}``), ``"steps_to_80"`` (per seed, the first checkpoint
 at which held-out success reached 0.8, None if none did), ``"budget_steps"``,
-``"pretrain_steps"``; per task ``"best"`` (library → its master chosen on validation
+``"pretrain_steps"``, and for a master trained on past the budget because it was still
+rising there (a job result with ``"past_budget": true``: ``export.benchmark.plan_past_budget``)
+``"past_budget"`` (``{"steps", "seeds", "success": [[per seed] per checkpoint],
+"success_mean", "trained_steps", "wall_seconds"}``; the figures at the budget stay the budget
+run's); per task ``"best"`` (library → its master chosen on validation
 episodes), ``"comparisons"`` (the paired comparisons with their probability of improvement and
 verdict), ``"shortcuts"`` (the scripted shortcuts' success and the bar) and ``"coverage"`` →
 library version → what it holds for the task (``meta.downstream.primitive_coverage``: each
@@ -32,11 +36,15 @@ import numpy as np
 
 from evaluation.downstream_figures import curve_file, draw_figures, short_name
 
-__all__ = ["COVERED", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds",
+__all__ = ["COVERED", "STILL_RISING", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds",
            "read_job_rows", "sac_past_budget", "short_name", "write_downstream_report"]
 
 SUCCESS_BAR = 0.8
 COVERED = 0.5  # a target is covered when some primitive alone succeeds on this share of them
+#: a master method whose mean success over the seeds rose by at least this much over the second
+#: half of its budget (the checkpoint at half the budget → the budget) is still rising there
+#: (``export.benchmark.plan_past_budget`` trains it on past the budget)
+STILL_RISING = 0.05
 def _steps_to(curve: list[dict], bar: float) -> int | None:
     return next((p["steps"] for p in curve if p["success"] >= bar), None)
 
@@ -49,6 +57,8 @@ def build_report(results: list[dict], meta: dict[str, Any],
     from evaluation.downstream_stats import analyse
 
     tasks: dict[str, Any] = {}
+    past = [r for r in results if r.get("past_budget")]
+    results = [r for r in results if not r.get("past_budget")]
     for r in sorted(results, key=lambda r: (r["task"], r["method"], r["seed"])):
         task = tasks.setdefault(r["task"], {"budget_steps": r["budget_steps"], "methods": {}})
         m = task["methods"].setdefault(r["method"], {
@@ -72,9 +82,24 @@ def build_report(results: list[dict], meta: dict[str, Any],
             m["curve"]["success"] = [[] for _ in steps]
         for row, point in zip(m["curve"]["success"], r["curve"]):
             row.append(point["success"])
+    for r in sorted(past, key=lambda r: (r["task"], r["method"], r["seed"])):
+        m = tasks.get(r["task"], {}).get("methods", {}).get(r["method"])
+        if m is None:  # a run past the budget without its budget's run: nothing to stand beside
+            continue
+        p = m.setdefault("past_budget", {"steps": [p["steps"] for p in r["curve"]], "seeds": [],
+                                         "success": [[] for _ in r["curve"]],
+                                         "trained_steps": [], "wall_seconds": []})
+        p["seeds"].append(r["seed"])
+        p["trained_steps"].append(r["trained_steps"])
+        p["wall_seconds"].append(r["wall_seconds"])
+        for row, point in zip(p["success"], r["curve"]):
+            row.append(point["success"])
     for task_id, task in tasks.items():
         for m in task["methods"].values():
             m["success_mean"] = float(np.mean(m["success"]))
+            if "past_budget" in m:
+                m["past_budget"]["success_mean"] = [float(np.mean(row))
+                                                    for row in m["past_budget"]["success"]]
         task.update(analyse(task["methods"]))
         used = {ref for m in task["methods"].values() for ref in m["skills"] if ref}
         family = re.sub(r"Sparse(-v\d+)$", r"\1", task_id)  # a sparse task: its dense twin's rules
@@ -169,6 +194,7 @@ def expectations(report: dict) -> list[str]:
                          f"budget ({_fmt_steps(last)}): {final:.2f} against the best LTS "
                          f"master's {lts['success_mean']:.2f} at 1× "
                          f"({'caught up' if caught else 'not caught up'})")
+        lines += _past_budget_lines(head, task)
         for library in families:  # lts, diayn and any variant family (lts-spread)
             held = {ref: c for ref, c in task.get("coverage", {}).items()
                     if ref.split("@")[0].split("/")[-1] == library}
@@ -183,6 +209,26 @@ def expectations(report: dict) -> list[str]:
         if passed:
             lines.append(f"{head} shortcuts above the bar {task['shortcuts']['bar']}: "
                          + ", ".join(f"{k} {v:.2f}" for k, v in passed.items()))
+    return lines
+
+
+def _past_budget_lines(head: str, task: dict) -> list[str]:
+    """The masters still rising at the budget, trained on past it: where they end, beside SAC
+    from scratch at the same steps where it trained that far."""
+    lines = []
+    sac = task["methods"].get("sac")
+    sac_at = dict(zip(sac["curve"]["steps"], sac["curve"]["success"])) if sac else {}
+    for name, m in task["methods"].items():
+        p = m.get("past_budget")
+        if not p:
+            continue
+        last, final = p["steps"][-1], p["success_mean"][-1]
+        versus = (f"; SAC from scratch there {float(np.mean(sac_at[last])):.2f}"
+                  if last in sac_at else "")
+        lines.append(f"{head} `{name}`, still rising at the budget, trained on to "
+                     f"{last / task['budget_steps']:g}× it ({_fmt_steps(last)}): "
+                     f"{final:.2f} (at the budget {m['success_mean']:.2f}; "
+                     f"{len(p['seeds'])} seeds){versus}")
     return lines
 
 
@@ -274,6 +320,7 @@ def markdown(report: dict) -> str:
             lines += ["", "Best master of each library, chosen on validation episodes: "
                       + ", ".join(f"{lib.upper()} `{name}`" for lib, name in task["best"].items())
                       + "."]
+        lines += _past_budget_table(task)
         if task.get("comparisons"):
             lines += ["", "| comparison | means | P(a > b) [95% CI] | verdict |",
                       "|---|---|---|---|"]
@@ -305,6 +352,31 @@ def markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _past_budget_table(task: dict) -> list[str]:
+    """The masters trained on past the budget (still rising at it): their mean success at
+    every whole budget of that run, SAC's beside where it trained as far."""
+    past = {name: m["past_budget"] for name, m in task["methods"].items() if "past_budget" in m}
+    if not past:
+        return []
+    steps = sorted({s for p in past.values() for s in p["steps"]})
+    rows = {**past}
+    sac = task["methods"].get("sac")
+    if sac is not None:
+        rows["sac"] = {"steps": sac["curve"]["steps"],
+                       "success_mean": [float(np.mean(r)) for r in sac["curve"]["success"]]}
+    lines = ["", "Masters still rising at the budget (their mean success rose by "
+             f"{STILL_RISING:g} or more over its second half), trained again past it with "
+             "their schedules anchored to the budget (mean success over the seeds; the figures "
+             "at the budget above are the budget's own run):", "",
+             "| method | " + " | ".join(f"@{s / 1000:g}k" for s in steps) + " |",
+             "|---|" + "---|" * len(steps)]
+    for name, p in rows.items():
+        at = dict(zip(p["steps"], p["success_mean"]))
+        lines.append(f"| {name} | " + " | ".join(f"{at[s]:.2f}" if s in at else ""
+                                                 for s in steps) + " |")
+    return lines
+
+
 def sac_past_budget(task: dict) -> int:
     """The base env steps of SAC's last checkpoint where it trained on past the task's budget
     (``--sac-extend``), else 0."""
@@ -322,8 +394,9 @@ def _extended(report: dict) -> str:
 
 def jobs_seconds(report: dict) -> float:
     """Every job's own wall time, summed (a job reused or joined counts what it cost then)."""
-    return float(sum(sum(m["wall_seconds"]) for task in report["tasks"].values()
-                     for m in task["methods"].values()))
+    return float(sum(sum(m["wall_seconds"]) + sum(m.get("past_budget", {}).get(
+        "wall_seconds", ())) for task in report["tasks"].values()
+        for m in task["methods"].values()))
 
 
 def _all_steps(task: dict) -> list[int]:

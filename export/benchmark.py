@@ -22,6 +22,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from evaluation.downstream_report import STILL_RISING
 from export.benchmark_jobs import (
     baseline_job,
     coverage_job,
@@ -46,8 +47,9 @@ from skilllib.store import SkillLibrary, parse_reference
 
 __all__ = ["BASELINES", "BUDGETS", "CHECKPOINTS", "DEFAULT_BUDGET", "FAMILIES", "HELDOUT_SEED",
            "LEARNER", "METHODS", "QUICK_CHECKPOINTS", "QUICK_EPISODES", "QUICK_SCALE",
-           "Benchmark", "methods_for", "plan_coverage", "plan_jobs", "plan_shortcuts",
-           "run_benchmark", "sac_budgets", "validation_seeds"]
+           "Benchmark", "methods_for", "plan_coverage", "plan_jobs",
+           "plan_past_budget", "plan_shortcuts", "run_benchmark", "sac_budgets",
+           "validation_seeds"]
 
 #: base env steps per method, by task (dense and sparse alike)
 BUDGETS = {"HalfCheetahVelocitySchedule": 200_000, "CartPolePositionSchedule": 200_000,
@@ -60,11 +62,14 @@ CHECKPOINTS = (0.05, 0.125, 0.25, 0.5, 1.0)
 #: checkpoints giving both figures: does learning from scratch catch up at the same total? The
 #: tasks where a library's best master beats SAC at the budget in the full run, the 95 %
 #: intervals apart (docs/downstream/report.md): CartPole's two (lts-spread-select 0.78 / 0.60
-#: against SAC's 0.33 / 0.03) and sparse HalfCheetah (rounds 23-26); on MountainCar the DIAYN
-#: select master's 0.20 against SAC's 0.13 / 0.12 is a tie
+#: against SAC's 0.33 / 0.03), dense HalfCheetah (lts-grid 0.69, lts-select 0.55 against SAC's
+#: 0.06) and sparse HalfCheetah (rounds 23-26); on MountainCar the DIAYN select master's 0.20
+#: against SAC's 0.13 / 0.12 is a tie
 EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
+            "skilllib/HalfCheetahVelocitySchedule-v1",
             "skilllib/HalfCheetahVelocityScheduleSparse-v1",
             "skilllib/CartPolePositionSchedule-v1", "skilllib/CartPolePositionScheduleSparse-v1")
+
 #: the master modes a library family of each algorithm is driven in
 FAMILY_MODES = {"lts": ("select", "weights", "latent", "grid", "latent-flat"),
                 "diayn": ("select", "weights")}
@@ -324,8 +329,52 @@ def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[
             for task, skills in wanted]
 
 
+def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
+                     results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The masters that train on past the budget: on an :data:`EXTENDED` task, every seed of
+    a master method whose mean success over its seeds rose by ``evaluation.downstream_report.STILL_RISING`` or more
+    from half the budget to the budget in ``results`` (the jobs' results, in ``jobs``' order)
+    trains again, to as many budgets as SAC from scratch there (:func:`sac_budgets`), evaluated
+    at every whole budget. Its schedules are anchored to the budget
+    (``meta.downstream.train_master``'s ``schedule_steps``), so it explores as the budget's run
+    did; nothing of it is exported or validated (the report's figures at the budget and its
+    choice of master stay the budget run's). None in a smoke run, nor with ``sac_extend`` 1."""
+    if bench.quick:
+        return []
+    lib = bench.library_store()
+    rises: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    for job, result in zip(jobs, results):
+        if job["master"] is None or job["task"] not in EXTENDED:
+            continue
+        at = {p["steps"]: p["success"] for p in result["curve"]}
+        budget = job["budget_steps"]
+        if budget in at and budget // 2 in at:
+            rises.setdefault((job["task"], job["method"]), []).append((at[budget // 2],
+                                                                        at[budget]))
+    rising = {key for key, pairs in rises.items()
+              if sum(b - a for a, b in pairs) / len(pairs) >= STILL_RISING - 1e-9}
+    planned = []
+    for job in jobs:
+        if (job["task"], job["method"]) not in rising:
+            continue
+        budget = job["budget_steps"]
+        extend = sac_budgets(bench, lib, library_env(job["task"]), budget)
+        if extend < 2:
+            continue
+        stem = Path(job["result_path"]).stem
+        planned.append({**job, "train_steps": budget * extend, "schedule_steps": budget,
+                        "checkpoints": [budget * k for k in range(1, extend + 1)],
+                        "validation_seeds": [], "export_dir": None,
+                        "result_path": str(Path(job["result_path"]).with_name(
+                            f"{stem}-past.json"))})
+    return planned
+
+
 def _signature(job: dict[str, Any]) -> dict[str, Any]:
-    return {k: job.get(k) for k in _SIGNATURE}
+    # a past-budget job (plan_past_budget) is told apart by its schedule's budget; the others'
+    # signatures are as they were saved before it existed
+    extra = {"schedule_steps": job["schedule_steps"]} if "schedule_steps" in job else {}
+    return {**{k: job.get(k) for k in _SIGNATURE}, **extra}
 
 
 _COVERAGE_SIGNATURE = ("task", "skills", "seeds", "hold")
@@ -419,10 +468,17 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
             save_result(todo[index]["result_path"], _signature(todo[index]), result)
 
     computed = executor.run(work, None if quiet else "downstream", finished)
+    ran = dict(zip([*done, *(i for i in range(len(jobs)) if i not in done)],
+                   [*done.values(), *computed]))
+    pairs = [(job, ran[i]) for i, job in enumerate(jobs)]
+    if not evaluate_only:  # the masters still rising at the budget train on past it
+        past = plan_past_budget(bench, *map(list, zip(*pairs))) if pairs else []
+        pairs += zip(past, _run_cached(bench, past, run_job, _signature, executor,
+                                       None if quiet else "past the budget"))
     if not report:
         return bench.out / "jobs"
     results = []
-    for job, result in zip([*(jobs[i] for i in done), *todo], [*done.values(), *computed]):
+    for job, result in pairs:
         # a baseline job's rows: the picked ones of its family's baselines
         results += ([r for r in result["rows"] if r["method"] in job["picked"]]
                     if "rows" in result else [result])
@@ -464,12 +520,13 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     return md
 
 
-def _run_cached(bench: Benchmark, planned: list[dict], fn, signature: tuple[str, ...],
+def _run_cached(bench: Benchmark, planned: list[dict], fn, signature: tuple[str, ...] | Any,
                 executor: Executor, progress: str | None) -> list[dict]:
-    """Run the planned auxiliary jobs (coverage, shortcuts) that ``out/jobs`` does not hold
-    for the same settings; every result, in plan order."""
+    """Run the planned jobs of a later phase (past the budget, coverage, shortcuts) that
+    ``out/jobs`` does not hold for the same settings (``signature``: the job's keys that tell,
+    or a function of the job); every result, in plan order."""
     def sign(job: dict) -> dict:
-        return {k: job[k] for k in signature}
+        return signature(job) if callable(signature) else {k: job[k] for k in signature}
 
     found = {i: saved_result(j["result_path"], sign(j)) for i, j in enumerate(planned)}
     found = {i: r for i, r in found.items() if r is not None and not bench.fresh}

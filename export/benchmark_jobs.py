@@ -63,11 +63,13 @@ def run_job(job: dict[str, Any], library: str, out: str | None = None) -> dict[s
         result = train_master(skills, job["task"], job["mode"], job["train_steps"],
                               job["checkpoints"], job["seed"], job["eval_seeds"],
                               hold=job["hold"], out_dir=out, learner=job["learner"],
-                              validation_seeds=job["validation_seeds"])
+                              validation_seeds=job["validation_seeds"],
+                              schedule_steps=job.get("schedule_steps"))
         validation = result["validation"]
+    past = {"past_budget": True} if job.get("schedule_steps") else {}
     return {**{k: job[k] for k in KEEP}, "curve": result["curve"], "learner": job["learner"],
             "trained_steps": result["trained_steps"], "validation": validation,
-            "wall_seconds": time.perf_counter() - start}
+            "wall_seconds": time.perf_counter() - start, **past}
 
 
 def evaluate_job(job: dict[str, Any], library: str) -> dict[str, Any]:

@@ -252,7 +252,8 @@ def primitive_coverage(skills, task_id: str, seeds: Sequence[int], hold: int = 1
 def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints: Sequence[int],
                  seed: int, eval_seeds: Sequence[int], hold: int = 10,
                  out_dir: str | Path | None = None, learner: str = "ppo",
-                 validation_seeds: Sequence[int] = (), **settings: Any) -> dict[str, Any]:
+                 validation_seeds: Sequence[int] = (), schedule_steps: int | None = None,
+                 **settings: Any) -> dict[str, Any]:
     """A master over ``skills`` on ``task_id`` trained by ``learner`` (``meta.learners``:
     ppo, dqn for select, sac for weights / latent; ``settings`` override its
     :data:`~meta.learners.MASTER_LEARNERS` entry; an off-policy learner's random warm-up is at
@@ -265,21 +266,40 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     meta) and its final figures are measured through it. Returns ``{"curve": [...], "model",
     "act", "trained_steps", "validation"}``, ``act`` the final deterministic policy on a batch
     of raw task observations (normalised inside where the learner normalises; through
-    onnxruntime where exported)."""
+    onnxruntime where exported).
+
+    ``schedule_steps`` (default ``budget_steps``): the budget that the learner's schedules are
+    anchored to — the off-policy warm-up and DQN's epsilon decay — so that a master trained on
+    past its budget (``budget_steps`` > ``schedule_steps``) explores as the budget's run did and
+    its curve through the budget is that run's."""
     from meta.learners import build_learner, check_learner, obs_normalizer, policy_act, settings_of
 
     check_learner(learner, mode)
+    schedule = int(budget_steps if schedule_steps is None else schedule_steps)
+    if not 0 < schedule <= int(budget_steps):
+        raise InvalidInputError(f"schedule_steps must be in (0, budget_steps = {budget_steps}], "
+                                f"got {schedule_steps!r}")
     given = settings
     settings = settings_of(learner, settings)
     if "learning_starts" in settings and "learning_starts" not in given:
         # a short budget (a smoke run, a test) still learns: random choices for at most the
         # first fifth of its decisions
         settings["learning_starts"] = min(int(settings["learning_starts"]),
-                                          max(1, int(budget_steps) // int(hold) // 5))
+                                          max(1, schedule // int(hold) // 5))
+    n_envs = int(settings["n_envs"])
+    rollout = int(settings["n_steps"]) * n_envs if learner == "ppo" else n_envs
+
+    def whole(steps: int) -> int:  # decisions in whole rollouts (vector steps), at least one
+        return max(rollout, int(steps) // hold // rollout * rollout)
+
+    decisions = whole(budget_steps)
+    if "exploration_fraction" in settings and schedule < int(budget_steps):
+        # SB3 decays epsilon over a share of the whole run: the share that spans the budget's
+        settings["exploration_fraction"] = (float(settings["exploration_fraction"])
+                                            * whole(schedule) / decisions)
     seed_everything(seed)
     model, env = build_learner(learner, lambda: DownstreamMetaEnv(skills, task_id, mode, hold),
                                seed, settings, DownstreamMetaVecEnv)
-    n_envs = int(settings["n_envs"])
 
     def evaluate_act(act, seeds) -> dict[str, Any]:
         result = run_episodes(lambda: DownstreamMetaEnv(skills, task_id, mode, hold), act,
@@ -294,8 +314,6 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     # whole rollouts (whole vector steps off-policy), at most the budget: the trained model has
     # used no more base steps than it is reported at; checkpoints before the end are evaluated
     # as training passes them
-    rollout = model.n_steps * n_envs if learner == "ppo" else n_envs
-    decisions = max(rollout, int(budget_steps) // hold // rollout * rollout)
     end = decisions * hold
     callback = CheckpointCurve(evaluate, [c for c in checkpoints if c < end], hold)
     model.learn(decisions, callback=callback)

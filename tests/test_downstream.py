@@ -663,6 +663,108 @@ def test_sac_is_extended_to_a_masters_cost_counted_whole_on_the_extended_tasks(t
         Benchmark(sac_extend=0)
 
 
+@pytest.mark.parametrize("learner,mode", [("dqn", "select"), ("ppo", "weights")])
+def test_a_master_trained_past_its_budget_explores_as_the_budgets_run(learner, mode):
+    from meta.downstream import train_master
+    from skilllib.errors import InvalidInputError
+
+    skills = skilllib.pretrained().load("pendulum/lts")
+    small = {"n_envs": 2} | ({"n_steps": 16, "batch_size": 32, "n_epochs": 1}
+                             if learner == "ppo" else {"learning_starts": 10})
+    task = "skilllib/PendulumModeSchedule-v1"
+
+    def run(total, **given):
+        return train_master(skills, task, mode, total, [800, 1600, 2400], seed=3,
+                            eval_seeds=[5, 6], hold=10, learner=learner, **small, **given)
+
+    budget, past = run(800), run(2400, schedule_steps=800)
+    assert [p["steps"] for p in past["curve"]] == [800, 1600, 2400]
+    assert 2400 - 320 < past["trained_steps"] <= 2400  # whole rollouts (PPO: 320 base steps)
+    if learner == "dqn":  # epsilon reaches its floor at a fifth of the budget, not of the run
+        assert past["model"].exploration_schedule.end_fraction == pytest.approx(0.2 / 3)
+        assert budget["model"].exploration_schedule.end_fraction == pytest.approx(0.2)
+        assert past["model"].exploration_rate == budget["model"].exploration_rate == 0.05
+    else:  # PPO schedules nothing over the run: through the budget it is the budget's run
+        assert past["curve"][0] == budget["curve"][0]
+    with pytest.raises(InvalidInputError, match="schedule_steps must be in .* got 3000"):
+        run(2400, schedule_steps=3000)
+
+
+def _rising(job, before, after):
+    """A saved result of ``job`` whose success is ``before`` at half its budget, then
+    ``after``."""
+    budget = job["budget_steps"]
+    return {"task": job["task"], "method": job["method"], "seed": job["seed"],
+            "curve": [{"steps": budget // 2, "success": before},
+                      {"steps": budget, "success": after}]}
+
+
+def test_masters_still_rising_at_the_budget_train_on_past_it_on_the_extended_tasks(tmp_path):
+    from export.benchmark import Benchmark, plan_jobs, plan_past_budget, sac_budgets
+    from export.benchmark import _signature
+
+    tasks = ["CartPolePositionScheduleSparse", "PendulumModeSchedule"]
+    bench = Benchmark(out=tmp_path, tasks=tasks, methods=["sac", "lts-select", "diayn-select"],
+                      seeds=[0, 1])
+    jobs = plan_jobs(bench)
+    # lts-select rises by 0.05 on average (0.1 and 0.0), diayn-select by less (0.04)
+    rise = {"lts-select": (0.1, 0.0), "diayn-select": (0.04, 0.04), "sac": (0.5, 0.5)}
+    results = [_rising(j, 0.1, 0.1 + rise[j["method"]][j["seed"]]) for j in jobs]
+    past = plan_past_budget(bench, jobs, results)
+    sparse = "skilllib/CartPolePositionScheduleSparse-v1"  # Pendulum's task is not extended
+    assert [(j["task"], j["method"], j["seed"]) for j in past] == [
+        (sparse, "lts-select", 0), (sparse, "lts-select", 1)]
+    budget = past[0]["budget_steps"]
+    extend = sac_budgets(bench, bench.library_store(), "cartpole", budget)
+    for job, seed in zip(past, (0, 1)):
+        (first,) = [j for j in jobs if (j["task"], j["method"], j["seed"]) ==
+                    (sparse, "lts-select", seed)]
+        assert job["train_steps"] == extend * budget == jobs[0]["train_steps"]  # SAC's reach
+        assert job["schedule_steps"] == budget and job["skills"] == first["skills"]
+        assert job["checkpoints"] == [k * budget for k in range(1, extend + 1)]
+        assert job["export_dir"] is None and job["validation_seeds"] == []
+        assert job["result_path"].endswith(f"lts-select-seed{seed}-past.json")
+        assert _signature(job) != _signature(first)
+        assert _signature(first) == {k: first.get(k) for k in _signature(first)}
+    for given in ({"sac_extend": 1}, {"quick": True}):
+        other = Benchmark(out=tmp_path, tasks=tasks, methods=["lts-select"], seeds=[0, 1],
+                          **given)
+        mine = plan_jobs(other)
+        assert plan_past_budget(other, mine, [_rising(j, 0.0, 1.0) for j in mine]) == []
+
+
+@pytest.mark.slow
+def test_a_run_trains_its_rising_masters_past_the_budget_and_reports_them(tmp_path,
+                                                                          monkeypatch):
+    from export.benchmark import Benchmark, run_benchmark
+    from skilllib.parallel import Executor
+
+    monkeypatch.setattr("export.benchmark.STILL_RISING", -1.0)  # every master "still rising"
+    bench = Benchmark(out=tmp_path, tasks=["CartPolePositionScheduleSparse"],
+                      methods=["sac", "diayn-select"], seeds=[0], budget=2000, sac_extend=2,
+                      episodes=2)
+    run_benchmark(bench, Executor("serial"), quiet=True)
+    saved = json.loads((tmp_path / "jobs" / "cartpole-position-sparse-v1-diayn-select-seed0-"
+                                             "past.json").read_text())
+    assert saved["job"]["schedule_steps"] == 2000 and saved["job"]["train_steps"] == 4000
+    report = json.loads((tmp_path / "report.json").read_text())
+    m = report["tasks"]["skilllib/CartPolePositionScheduleSparse-v1"]["methods"]
+    past = m["diayn-select"]["past_budget"]
+    assert past["steps"] == [2000, 4000] and past["seeds"] == [0]
+    assert past["success"] == [[p["success"]] for p in saved["result"]["curve"]]
+    assert "past_budget" not in m["sac"]  # SAC's own curve goes past the budget
+    assert m["diayn-select"]["curve"]["steps"][-1] == 2000  # the budget's run stays the figure
+    md = (tmp_path / "report.md").read_text()
+    assert "Masters still rising at the budget" in md
+    assert "`diayn-select`, still rising at the budget, trained on to 2× it (4k)" in md
+    # a second run reuses every job, the past one too
+    before = (tmp_path / "jobs" / "cartpole-position-sparse-v1-diayn-select-seed0-past.json"
+              ).stat().st_mtime_ns
+    run_benchmark(bench, Executor("serial"), quiet=True, report=False)
+    assert (tmp_path / "jobs" / "cartpole-position-sparse-v1-diayn-select-seed0-past.json"
+            ).stat().st_mtime_ns == before
+
+
 def test_the_latent_grid_holds_every_distinct_latent_of_the_library():
     from meta.downstream import DownstreamMetaEnv, latent_grid
 

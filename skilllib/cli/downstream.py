@@ -53,10 +53,11 @@ def add_downstream_command(sub) -> None:
                    help="held-out episodes per checkpoint")
     p.add_argument("--sac-extend", type=positive_int, default=None, metavar="BUDGETS",
                    help="SAC from scratch on the tasks where the libraries beat it (CartPole's "
-                        "two and the sparse HalfCheetah one: export.benchmark.EXTENDED) "
-                        "trains this many budgets (1: the budget only; default: to the "
-                        "pretraining of the most pretrained library driven there plus the "
-                        "budget, in whole budgets: a master's cost counted whole)")
+                        "two and HalfCheetah's two: export.benchmark.EXTENDED) trains this "
+                        "many budgets (1: the budget only; default: to the pretraining of the "
+                        "most pretrained library driven there plus the budget, in whole "
+                        "budgets: a master's cost counted whole); the masters still rising at "
+                        "the budget there train again as far")
     p.add_argument("--quick", action="store_true",
                    help="a smoke run of every part: one seed (the first), a sixteenth of every "
                         "budget, 10 held-out episodes at two checkpoints, SAC not extended")
