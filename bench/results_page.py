@@ -237,7 +237,8 @@ def second_edition_lines(report: dict) -> list[str]:
     """Per task: SAC from scratch, and for each library family its master chosen on
     validation episodes and its scripted oracle, each at the budget with its 95 % interval;
     then, per task, the best masters against SAC in words (a claim only where the intervals
-    separate) and SAC past the budget where it trained on."""
+    separate), SAC past the budget where it trained on, and a chosen master past the budget
+    where it was still rising there."""
     from evaluation.downstream_stats import ordered_families, split_method
 
     tasks = report["tasks"]
@@ -284,6 +285,12 @@ def second_edition_lines(report: dict) -> list[str]:
                 f"{sum(row) / len(row):.2f} at {steps // 1000}k"
                 for steps, row in zip(curve["steps"], curve["success"])
                 if steps > task["budget_steps"])
+        for name in task["best"].values():  # a chosen master still rising, trained on
+            past = task["methods"][name].get("past_budget")
+            if past:
+                extended += f"; `{name}` trained on past the budget: " + ", ".join(
+                    f"{mean:.2f} at {steps // 1000}k" for steps, mean in
+                    zip(past["steps"], past["success_mean"]) if steps > task["budget_steps"])
         if words:
             lines.append(f"- {short_name(task_id)}, each library's best master at the budget "
                          f"(the intervals apart or a tie): {', '.join(words)}{extended}.")

@@ -757,6 +757,14 @@ def test_a_run_trains_its_rising_masters_past_the_budget_and_reports_them(tmp_pa
     md = (tmp_path / "report.md").read_text()
     assert "Masters still rising at the budget" in md
     assert "`diayn-select`, still rising at the budget, trained on to 2× it (4k)" in md
+    # README's block names the chosen master's figure past the budget
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from results_page import downstream_lines
+
+    (said,) = [line for line in downstream_lines(tmp_path / "report.json")
+               if line.startswith("- CartPolePositionScheduleSparse-v1")]
+    assert (f"`diayn-select` trained on past the budget: {past['success_mean'][1]:.2f} at 4k"
+            in said)
     # a second run reuses every job, the past one too
     before = (tmp_path / "jobs" / "cartpole-position-sparse-v1-diayn-select-seed0-past.json"
               ).stat().st_mtime_ns
