@@ -365,9 +365,8 @@ def _past_budget_table(task: dict) -> list[str]:
         rows["sac"] = {"steps": sac["curve"]["steps"],
                        "success_mean": [float(np.mean(r)) for r in sac["curve"]["success"]]}
     lines = ["", "Masters still rising at the budget (their mean success rose by "
-             f"{STILL_RISING:g} or more over its second half), trained again past it with "
-             "their schedules anchored to the budget (mean success over the seeds; the figures "
-             "at the budget above are the budget's own run):", "",
+             f"{STILL_RISING:g} or more over its second half), trained again: the budget's run, "
+             "then on past it (mean success over the seeds):", "",
              "| method | " + " | ".join(f"@{s / 1000:g}k" for s in steps) + " |",
              "|---|" + "---|" * len(steps)]
     for name, p in rows.items():

@@ -268,10 +268,11 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     of raw task observations (normalised inside where the learner normalises; through
     onnxruntime where exported).
 
-    ``schedule_steps`` (default ``budget_steps``): the budget that the learner's schedules are
-    anchored to — the off-policy warm-up and DQN's epsilon decay — so that a master trained on
-    past its budget (``budget_steps`` > ``schedule_steps``) explores as the budget's run did and
-    its curve through the budget is that run's."""
+    ``schedule_steps`` < ``budget_steps``: a master trained on past its budget. It trains the
+    budget's run first (``schedule_steps`` base steps, its warm-up and DQN's epsilon decay those
+    of that budget), measured at its checkpoints as that run would be, then trains on from
+    where it stands (epsilon at its floor) to ``budget_steps``: its curve through the budget
+    is the budget's run's."""
     from meta.learners import build_learner, check_learner, obs_normalizer, policy_act, settings_of
 
     check_learner(learner, mode)
@@ -292,11 +293,8 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     def whole(steps: int) -> int:  # decisions in whole rollouts (vector steps), at least one
         return max(rollout, int(steps) // hold // rollout * rollout)
 
-    decisions = whole(budget_steps)
-    if "exploration_fraction" in settings and schedule < int(budget_steps):
-        # SB3 decays epsilon over a share of the whole run: the share that spans the budget's
-        settings["exploration_fraction"] = (float(settings["exploration_fraction"])
-                                            * whole(schedule) / decisions)
+    decisions = whole(schedule)  # the budget's run ...
+    more = whole(budget_steps) - decisions if schedule < int(budget_steps) else 0  # ... then on
     seed_everything(seed)
     model, env = build_learner(learner, lambda: DownstreamMetaEnv(skills, task_id, mode, hold),
                                seed, settings, DownstreamMetaVecEnv)
@@ -317,7 +315,19 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
     end = decisions * hold
     callback = CheckpointCurve(evaluate, [c for c in checkpoints if c < end], hold)
     model.learn(decisions, callback=callback)
-    final = [c for c in checkpoints if c >= end]
+    if more:
+        # the budget's run is over, as it would end alone: the checkpoints it would measure on
+        # its final policy are measured now; then on, from where it stands, with epsilon at its
+        # floor (DQN's schedule spans the budget's run, not the whole)
+        callback.points += [{"steps": c, **evaluate(model)} for c in checkpoints
+                            if end <= c <= schedule]
+        if learner == "dqn":
+            floor = float(model.exploration_final_eps)
+            model.exploration_schedule = lambda _progress: floor
+        end = (decisions + more) * hold
+        callback.pending = sorted(c for c in checkpoints if schedule < c < end)
+        model.learn(more, callback=callback, reset_num_timesteps=False)
+    final = [c for c in checkpoints if c >= end and (not more or c > schedule)]
     normalizer = obs_normalizer(env)
     act = policy_act(model, env)
     if out_dir is not None:

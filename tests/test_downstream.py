@@ -680,12 +680,12 @@ def test_a_master_trained_past_its_budget_explores_as_the_budgets_run(learner, m
     budget, past = run(800), run(2400, schedule_steps=800)
     assert [p["steps"] for p in past["curve"]] == [800, 1600, 2400]
     assert 2400 - 320 < past["trained_steps"] <= 2400  # whole rollouts (PPO: 320 base steps)
-    if learner == "dqn":  # epsilon reaches its floor at a fifth of the budget, not of the run
-        assert past["model"].exploration_schedule.end_fraction == pytest.approx(0.2 / 3)
-        assert budget["model"].exploration_schedule.end_fraction == pytest.approx(0.2)
+    # through the budget it is the budget's run, to the last update (DQN's epsilon decayed over
+    # a fifth of the budget's decisions, not of the whole run's, and stays at its floor after)
+    assert past["curve"][0] == budget["curve"][0]
+    if learner == "dqn":
         assert past["model"].exploration_rate == budget["model"].exploration_rate == 0.05
-    else:  # PPO schedules nothing over the run: through the budget it is the budget's run
-        assert past["curve"][0] == budget["curve"][0]
+    assert past["curve"][1:] != [past["curve"][0]] * 2  # and then it trained on
     with pytest.raises(InvalidInputError, match="schedule_steps must be in .* got 3000"):
         run(2400, schedule_steps=3000)
 
@@ -747,6 +747,9 @@ def test_a_run_trains_its_rising_masters_past_the_budget_and_reports_them(tmp_pa
     saved = json.loads((tmp_path / "jobs" / "cartpole-position-sparse-v1-diayn-select-seed0-"
                                              "past.json").read_text())
     assert saved["job"]["schedule_steps"] == 2000 and saved["job"]["train_steps"] == 4000
+    first = json.loads((tmp_path / "jobs" / "cartpole-position-sparse-v1-diayn-select-seed0.json"
+                        ).read_text())["result"]
+    assert saved["result"]["curve"][0] == first["curve"][-1]  # through the budget: its run
     report = json.loads((tmp_path / "report.json").read_text())
     m = report["tasks"]["skilllib/CartPolePositionScheduleSparse-v1"]["methods"]
     past = m["diayn-select"]["past_budget"]
