@@ -686,7 +686,7 @@ def test_a_master_trained_past_its_budget_explores_as_the_budgets_run(learner, m
     if learner == "dqn":
         assert past["model"].exploration_rate == budget["model"].exploration_rate == 0.05
     assert past["curve"][1:] != [past["curve"][0]] * 2  # and then it trained on
-    with pytest.raises(InvalidInputError, match="schedule_steps must be in .* got 3000"):
+    with pytest.raises(InvalidInputError, match=r"schedule_steps must be in .* got 3000"):
         run(2400, schedule_steps=3000)
 
 
@@ -700,8 +700,13 @@ def _rising(job, before, after):
 
 
 def test_masters_still_rising_at_the_budget_train_on_past_it_on_the_extended_tasks(tmp_path):
-    from export.benchmark import Benchmark, plan_jobs, plan_past_budget, sac_budgets
-    from export.benchmark import _signature
+    from export.benchmark import (
+        Benchmark,
+        _signature,
+        plan_jobs,
+        plan_past_budget,
+        sac_budgets,
+    )
 
     tasks = ["CartPolePositionScheduleSparse", "PendulumModeSchedule"]
     bench = Benchmark(out=tmp_path, tasks=tasks, methods=["sac", "lts-select", "diayn-select"],
