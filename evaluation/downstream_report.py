@@ -258,7 +258,8 @@ def _cost_counted_whole(head: str, task: dict) -> list[str]:
             lines.append(f"{head} cost counted whole: `{name}` used {_fmt_steps(total)} steps "
                          f"(pretraining + budget); SAC from scratch was trained to "
                          f"{_fmt_steps(max(sac['curve']['steps']))} only — the win holds per "
-                         f"budget, not per total cost, until SAC runs to {_fmt_steps(total)}")
+                         f"budget, not per total cost, until SAC runs to {_fmt_steps(total)} "
+                         f"(`skilllib downstream --extend TASK`)")
     return lines
 
 

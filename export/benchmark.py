@@ -137,7 +137,9 @@ class Benchmark:
     task's base env steps per job (default: :data:`BUDGETS`, :data:`DEFAULT_BUDGET` for another
     task); ``quick`` is a smoke run of every part: the first seed, :data:`QUICK_SCALE` of every
     budget, :data:`QUICK_EPISODES` held-out episodes (5 for validation and coverage) at
-    :data:`QUICK_CHECKPOINTS`, SAC not extended, the latent oracle choosing on one episode. ``library`` is the root of
+    :data:`QUICK_CHECKPOINTS`, SAC not extended, the latent oracle choosing on one episode.
+    ``extend_tasks``: the tasks (ids or names, a user's too) on which SAC from scratch and the
+    masters still rising train on past the budget (None: :data:`EXTENDED`); ``library`` is the root of
     the skill libraries (None: the shipped one); ``versions`` "latest" drives every seed's
     master over the latest version, "per-seed" over the version trained with its seed;
     ``families`` names the libraries driven (``ENV/FAMILY``: :func:`methods_for`; a variant
@@ -154,6 +156,7 @@ class Benchmark:
     hold: int = 10
     episodes: int = 20
     sac_extend: int | None = None
+    extend_tasks: list[str] | None = None
     quick: bool = False
     budget_scale: float = 1.0
     fresh: bool = False
@@ -173,6 +176,13 @@ class Benchmark:
         for name in ("hold", "episodes", "sac_extend"):
             if getattr(self, name) is not None and int(getattr(self, name)) < 1:
                 raise InvalidInputError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def extended(self) -> set[str]:
+        """The task ids on which SAC from scratch (and a master still rising) trains on past
+        the budget: ``extend_tasks`` resolved, :data:`EXTENDED` by default."""
+        if self.extend_tasks is None:
+            return set(EXTENDED)
+        return {resolve_task(t.strip()) for t in self.extend_tasks if t.strip()}
 
     def heldout_seeds(self) -> list[int]:
         """The held-out episodes' reset seeds, the same for every job."""
@@ -223,6 +233,7 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
     scale = (QUICK_SCALE if bench.quick else 1.0) * bench.budget_scale
     lib = bench.library_store()
     names = set(lib.names())
+    extended = bench.extended()
     jobs = []
     for task_id in tasks:
         given = bench.budget or BUDGETS.get(task_name(task_id), DEFAULT_BUDGET)
@@ -237,7 +248,7 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
                 baselines.setdefault(algorithm, []).append(method)
                 continue
             extend = (sac_budgets(bench, lib, env, budget) if method == "sac"
-                      and task_id in EXTENDED and not bench.quick else 1)
+                      and task_id in extended and not bench.quick else 1)
             shares = QUICK_CHECKPOINTS if bench.quick else CHECKPOINTS
             checkpoints = sorted({int(budget * f) for f in shares}
                                  | {budget * k for k in range(2, extend + 1)})
@@ -273,7 +284,8 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
 
 
 def sac_budgets(bench: Benchmark, lib: SkillLibrary, env: str, budget: int) -> int:
-    """How many budgets SAC from scratch trains on an :data:`EXTENDED` task: ``sac_extend``
+    """How many budgets SAC from scratch trains on an extended task (``bench.extended()``,
+    :data:`EXTENDED` by default): ``sac_extend``
     where given, else enough for the pretraining of the most pretrained library the benchmark
     drives on ``env`` plus the budget (a master's cost counted whole), in whole budgets."""
     if bench.sac_extend is not None:
@@ -331,7 +343,8 @@ def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[
 
 def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
                      results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The masters that train on past the budget: on an :data:`EXTENDED` task, every seed of
+    """The masters that train on past the budget: on an extended task (``bench.extended()``,
+    :data:`EXTENDED` by default), every seed of
     a master method whose mean success over its seeds rose by ``evaluation.downstream_report.STILL_RISING`` or more
     from half the budget to the budget in ``results`` (the jobs' results, in ``jobs``' order)
     trains again, to as many budgets as SAC from scratch there (:func:`sac_budgets`), evaluated
@@ -342,9 +355,10 @@ def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
     if bench.quick:
         return []
     lib = bench.library_store()
+    extended = bench.extended()
     rises: dict[tuple[str, str], list[tuple[float, float]]] = {}
     for job, result in zip(jobs, results):
-        if job["master"] is None or job["task"] not in EXTENDED:
+        if job["master"] is None or job["task"] not in extended:
             continue
         at = {p["steps"]: p["success"] for p in result["curve"]}
         budget = job["budget_steps"]
@@ -501,6 +515,7 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
         "executor": executor.kind, "jobs": executor.jobs, "versions": bench.versions,
         # null: SAC extended to each library's pretraining + budget (:func:`sac_budgets`)
         "sac_extend": 1 if bench.quick else bench.sac_extend,
+        "extended": [] if bench.quick else sorted(bench.extended() & {r["task"] for r in results}),
         "included": [str(p) for p in include]}, coverage, shortcuts)
     if evaluate_only:
         # exact for masters whose published figures were measured through onnxruntime;

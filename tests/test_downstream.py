@@ -403,7 +403,8 @@ def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):
                          (["--tasks", "Acrobot-v1"],  # an env gymnasium makes, but no task
                           "'Acrobot-v1' is a AcrobotEnv, not a skilllib.downstream.SwitchingTask"),
                          (["--tasks", "gone_module_xyz:MyTask-v0"], "gone_module_xyz"),
-                         (["--methods", "sac,ppo"], "unknown 'ppo'")):
+                         (["--methods", "sac,ppo"], "unknown 'ppo'"),
+                         (["--extend", "NoSuchTask-v9"], "unknown task 'NoSuchTask-v9'")):
         assert main(["downstream", *args, "--out", str(tmp_path / "r")]) == 2
         assert needle in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
@@ -659,6 +660,16 @@ def test_sac_is_extended_to_a_masters_cost_counted_whole_on_the_extended_tasks(t
     assert jobs[sparse]["train_steps"] == 2 * budget
     jobs, _ = sac_jobs(quick=True)  # a smoke run is never extended
     assert jobs[sparse]["train_steps"] == jobs[sparse]["budget_steps"]
+    # any task may be named (a user's too): Pendulum's then, CartPole's not
+    jobs, bench = sac_jobs(extend_tasks=["PendulumModeSchedule"])
+    pendulum = jobs["skilllib/PendulumModeSchedule-v1"]
+    extend = sac_budgets(bench, lib, "pendulum", pendulum["budget_steps"])
+    assert extend > 1 and pendulum["train_steps"] == extend * pendulum["budget_steps"]
+    assert jobs[sparse]["train_steps"] == jobs[sparse]["budget_steps"]
+    jobs, _ = sac_jobs(extend_tasks=[])  # none
+    assert all(j["train_steps"] == j["budget_steps"] for j in jobs.values())
+    with pytest.raises(InvalidInputError, match="unknown task 'NoSuchTask-v9'"):
+        sac_jobs(extend_tasks=["NoSuchTask-v9"])
     with pytest.raises(InvalidInputError, match="sac_extend must be >= 1, got 0"):
         Benchmark(sac_extend=0)
 
@@ -731,7 +742,7 @@ def test_masters_still_rising_at_the_budget_train_on_past_it_on_the_extended_tas
         assert job["result_path"].endswith(f"lts-select-seed{seed}-past.json")
         assert _signature(job) != _signature(first)
         assert _signature(first) == {k: first.get(k) for k in _signature(first)}
-    for given in ({"sac_extend": 1}, {"quick": True}):
+    for given in ({"sac_extend": 1}, {"quick": True}, {"extend_tasks": []}):
         other = Benchmark(out=tmp_path, tasks=tasks, methods=["lts-select"], seeds=[0, 1],
                           **given)
         mine = plan_jobs(other)

@@ -52,12 +52,16 @@ def add_downstream_command(sub) -> None:
     p.add_argument("--episodes", type=positive_int, default=20,
                    help="held-out episodes per checkpoint")
     p.add_argument("--sac-extend", type=positive_int, default=None, metavar="BUDGETS",
-                   help="SAC from scratch on the tasks where the libraries beat it (CartPole's "
-                        "two and HalfCheetah's two: export.benchmark.EXTENDED) trains this "
-                        "many budgets (1: the budget only; default: to the pretraining of the "
+                   help="SAC from scratch on the tasks where the libraries beat it (--extend; "
+                        "by default CartPole's two and HalfCheetah's two) trains this many "
+                        "budgets (1: the budget only; default: to the pretraining of the "
                         "most pretrained library driven there plus the budget, in whole "
                         "budgets: a master's cost counted whole); the masters still rising at "
                         "the budget there train again as far")
+    p.add_argument("--extend", metavar="TASKS", default=None,
+                   help="comma-separated tasks (ids or names, a user's too) on which SAC from "
+                        "scratch and the masters still rising train on past the budget, or "
+                        "none (default: export.benchmark.EXTENDED)")
     p.add_argument("--quick", action="store_true",
                    help="a smoke run of every part: one seed (the first), a sixteenth of every "
                         "budget, 10 held-out episodes at two checkpoints, SAC not extended")
@@ -116,6 +120,8 @@ def run_downstream(args: argparse.Namespace) -> int:
                       seeds=seeds, budget=args.budget, library=args.library,
                       versions=args.versions, hold=args.hold, episodes=args.episodes,
                       sac_extend=args.sac_extend, quick=args.quick,
+                      extend_tasks=(None if args.extend is None else [] if args.extend == "none"
+                                    else args.extend.split(",")),
                       budget_scale=args.budget_scale, fresh=args.fresh,
                       families=[f.strip() for f in args.families.split(",") if f.strip()])
     publish = existing_library(args.library, create=True) if args.publish else None
