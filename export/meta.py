@@ -5,7 +5,9 @@ PPO: MultiDiscrete actions (latent mode) are the argmax of each dimension's logi
 (B, 3); Box actions (weights mode) the Gaussian mean clipped to the space. DQN: the argmax of
 the Q-values, int64 (B, 1). SAC: the squashed mean, tanh(μ), scaled to the space. A master
 trained on normalised observations (``VecNormalize``) carries the frozen statistics in its
-graph, so it takes the task's raw observation.
+graph, so it takes the task's raw observation. A choice (an argmax) is checked against torch
+by the score of what onnxruntime chose (:func:`check_choice_parity`): two Q-values or logits
+that tie to float32's precision may fall either way between the runtimes.
 """
 
 from __future__ import annotations
@@ -15,15 +17,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import onnxruntime as ort
 import torch
 from gymnasium import spaces
 from torch import nn
 
 from export.onnx_graphs import to_onnx
-from export.skills import EXPORT_FILE, check_parity, package_versions, space_to_json
+from export.skills import (
+    EXPORT_FILE,
+    PARITY_ATOL,
+    check_parity,
+    package_versions,
+    space_to_json,
+)
 
-__all__ = ["DQNPolicyGraph", "ObsNormalizer", "PPOPolicyGraph", "SACPolicyGraph", "export_master",
-           "export_ppo"]
+__all__ = ["DQNPolicyGraph", "ObsNormalizer", "PPOPolicyGraph", "SACPolicyGraph",
+           "check_choice_parity", "choice_gap", "export_master", "export_ppo"]
 
 META_POLICY_FILE = "policy.onnx"
 
@@ -47,9 +56,13 @@ class PPOPolicyGraph(nn.Module):
         else:
             raise TypeError(f"cannot export a PPO policy for {action_space}")
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+    def scores(self, obs: torch.Tensor) -> torch.Tensor:
+        """The action net's output: every component's logits side by side (Box: the mean)."""
         features = self.policy.extract_features(obs, self.policy.pi_features_extractor)
-        out = self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
+        return self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        out = self.scores(obs)
         if self.split is not None:
             return torch.stack([x.argmax(dim=-1) for x in torch.split(out, self.split, -1)], -1)
         return torch.maximum(torch.minimum(out, self.high), self.low)
@@ -61,9 +74,14 @@ class DQNPolicyGraph(nn.Module):
     def __init__(self, q_net: nn.Module):
         super().__init__()
         self.q_net = q_net
+        self.split = [int(q_net.action_space.n)]
+
+    def scores(self, obs: torch.Tensor) -> torch.Tensor:
+        """The Q-values."""
+        return self.q_net(obs)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.q_net(obs).argmax(dim=-1, keepdim=True)
+        return self.scores(obs).argmax(dim=-1, keepdim=True)
 
 
 class SACPolicyGraph(nn.Module):
@@ -92,8 +110,58 @@ class ObsNormalizer(nn.Module):
                                                       dtype=torch.float32))
         self.clip = float(clip)
 
+    @property
+    def split(self) -> list[int] | None:
+        return getattr(self.graph, "split", None)
+
+    def _normalised(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.clamp((obs - self.mean) * self.scale, -self.clip, self.clip)
+
+    def scores(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.graph.scores(self._normalised(obs))
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.graph(torch.clamp((obs - self.mean) * self.scale, -self.clip, self.clip))
+        return self.graph(self._normalised(obs))
+
+
+def choice_gap(choices: np.ndarray, scores: np.ndarray, split: list[int]) -> float:
+    """How far below the best the choices fall: for each component (``split``: its sizes, the
+    columns of ``scores`` side by side), the largest shortfall of the chosen action's score
+    under the row's best, relative to ``max(1, |best|)``. 0 where every choice is the argmax;
+    float32's rounding where two runtimes broke a near-tie differently."""
+    choices = np.asarray(choices).reshape(len(scores), -1)
+    worst, start = 0.0, 0
+    for c, n in enumerate(split):
+        part = np.asarray(scores, np.float64)[:, start:start + n]
+        start += n
+        picked = choices[:, c].astype(np.int64)
+        if picked.min(initial=0) < 0 or picked.max(initial=0) >= n:
+            raise AssertionError(f"choice {picked.max()} out of range for {n} actions")
+        best = part.max(axis=-1)
+        gap = (best - part[np.arange(len(part)), picked]) / np.maximum(1.0, np.abs(best))
+        worst = max(worst, float(gap.max(initial=0.0)))
+    return worst
+
+
+def check_choice_parity(graph: nn.Module, model_bytes: bytes, make_inputs,
+                        batches=(1, 7, 1024), atol: float = PARITY_ATOL) -> float:
+    """ONNX parity of a graph whose output is a choice (the argmax of ``graph.scores``, per
+    component of ``graph.split``): onnxruntime's choice on random observations must be one
+    whose torch score is the best within ``atol`` (:func:`choice_gap`), not the same index —
+    two scores that tie to float32's precision may fall either way between the runtimes.
+    Raises AssertionError above ``atol``; returns the worst gap."""
+    session = ort.InferenceSession(model_bytes, providers=["CPUExecutionProvider"])
+    worst = 0.0
+    for batch in batches:
+        (obs,) = make_inputs(batch)
+        with torch.no_grad():
+            scores = graph.scores(obs).numpy()
+        got = session.run(None, {"obs": obs.numpy()})[0]
+        worst = max(worst, choice_gap(got, scores, graph.split))
+        if worst > atol:
+            raise AssertionError(f"ONNX parity failed at batch {batch}: a choice {worst:.3g} "
+                                 f"below the best score")
+    return worst
 
 
 def _example(obs_dim: int, batch: int, seed: int) -> tuple[torch.Tensor]:
@@ -129,7 +197,10 @@ def export_master(model, out_dir: str | Path, fields: dict[str, Any],
     graph = graph.eval()
     obs_dim = int(model.observation_space.shape[0])
     data = to_onnx(graph, _example(obs_dim, 4, 0), ["obs"], ["action"])
-    parity = check_parity(graph, data, lambda b: _example(obs_dim, b, b), ["obs"])
+    if getattr(graph, "split", None) is not None:  # a choice: argmax of scores
+        parity = check_choice_parity(graph, data, lambda b: _example(obs_dim, b, b))
+    else:
+        parity = check_parity(graph, data, lambda b: _example(obs_dim, b, b), ["obs"])
     (out / META_POLICY_FILE).write_bytes(data)
     info = {
         **fields,

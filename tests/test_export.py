@@ -101,3 +101,57 @@ def test_trace_batch_must_be_at_least_two(trained):
     _, _, disc = _graphs(trainer)
     with pytest.raises(ValueError, match="at least 2"):
         to_onnx(disc, (torch.zeros(1, 3),), ["obs"], ["log_probs"])
+
+
+def test_a_choice_may_break_a_float32_tie_either_way_but_no_more():
+    from export.meta import choice_gap
+
+    scores = np.array([[1.0, 3.0, 2.0], [5.0, 5.0 + 1e-7, -1.0]])
+    assert choice_gap([[1], [1]], scores, [3]) == 0.0  # every choice the argmax
+    # the second row's near-tie broken the other way: float32's rounding, relative to |best|
+    assert choice_gap([[1], [0]], scores, [3]) == pytest.approx(1e-7 / 5, rel=1e-3)
+    assert choice_gap([[2], [1]], scores, [3]) == pytest.approx(1 / 3)  # a real miss
+    # components side by side (MultiDiscrete): each judged within its own columns
+    two = np.array([[0.0, 1.0, 4.0, 2.0, 0.0]])
+    assert choice_gap([[1, 0]], two, [2, 3]) == 0.0
+    assert choice_gap([[1, 1]], two, [2, 3]) == pytest.approx(2 / 4)
+    with pytest.raises(AssertionError, match="choice 3 out of range for 3 actions"):
+        choice_gap([[3], [0]], scores, [3])
+
+
+def test_a_dqn_master_exports_its_greedy_choice_and_refuses_another(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import DQN
+
+    from export.meta import DQNPolicyGraph, _example, check_choice_parity, export_master
+    from export.onnx_graphs import to_onnx
+
+    env = gym.make("CartPole-v1")
+    model = DQN("MlpPolicy", env, seed=0, device="cpu", learning_starts=0)
+    info = export_master(model, tmp_path, {"mode": "select"})
+    assert info["parity_max_abs_diff"]["policy"] <= 1e-5
+    session = ort.InferenceSession(str(tmp_path / "policy.onnx"))
+    (obs,) = _example(4, 64, 3)
+    want = model.predict(obs.numpy(), deterministic=True)[0]
+    np.testing.assert_array_equal(session.run(None, {"obs": obs.numpy()})[0].ravel(), want)
+    # with VecNormalize's frozen statistics in the graph: the raw observation goes in
+    mean, var = np.array([0.5, -1.0, 0.0, 2.0]), np.array([4.0, 0.25, 1.0, 9.0])
+    export_master(model, tmp_path / "normalised", {"mode": "select"}, (mean, var, 1e-8, 10.0))
+    session = ort.InferenceSession(str(tmp_path / "normalised" / "policy.onnx"))
+    scaled = np.clip((obs.numpy() - mean) / np.sqrt(var + 1e-8), -10, 10).astype(np.float32)
+    np.testing.assert_array_equal(session.run(None, {"obs": obs.numpy()})[0].ravel(),
+                                  model.predict(scaled, deterministic=True)[0])
+    # a graph that chooses otherwise (the worst action) is refused, not published
+    graph = DQNPolicyGraph(model.q_net).eval()
+
+    class Worst(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.graph = graph
+
+        def forward(self, x):
+            return self.graph.scores(x).argmin(dim=-1, keepdim=True)
+
+    data = to_onnx(Worst().eval(), _example(4, 4, 0), ["obs"], ["action"])
+    with pytest.raises(AssertionError, match="below the best score"):
+        check_choice_parity(graph, data, lambda b: _example(4, b, b))
