@@ -69,7 +69,6 @@ EXTENDED = ("skilllib/HalfCheetahVelocityScheduleSparse-v0",
             "skilllib/HalfCheetahVelocitySchedule-v1",
             "skilllib/HalfCheetahVelocityScheduleSparse-v1",
             "skilllib/CartPolePositionSchedule-v1", "skilllib/CartPolePositionScheduleSparse-v1")
-
 #: the master modes a library family of each algorithm is driven in
 FAMILY_MODES = {"lts": ("select", "weights", "latent", "grid", "latent-flat"),
                 "diayn": ("select", "weights")}
@@ -139,9 +138,9 @@ class Benchmark:
     budget, :data:`QUICK_EPISODES` held-out episodes (5 for validation and coverage) at
     :data:`QUICK_CHECKPOINTS`, SAC not extended, the latent oracle choosing on one episode.
     ``extend_tasks``: the tasks (ids or names, a user's too) on which SAC from scratch and the
-    masters still rising train on past the budget (None: :data:`EXTENDED`); ``library`` is the root of
-    the skill libraries (None: the shipped one); ``versions`` "latest" drives every seed's
-    master over the latest version, "per-seed" over the version trained with its seed;
+    masters still rising train on past the budget (None: :data:`EXTENDED`). ``library`` is the
+    root of the skill libraries (None: the shipped one); ``versions`` "latest" drives every
+    seed's master over the latest version, "per-seed" over the version trained with its seed;
     ``families`` names the libraries driven (``ENV/FAMILY``: :func:`methods_for`; a variant
     family runs on the tasks whose env has it, ``lts`` and ``diayn`` on every task).
     """
@@ -285,9 +284,9 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
 
 def sac_budgets(bench: Benchmark, lib: SkillLibrary, env: str, budget: int) -> int:
     """How many budgets SAC from scratch trains on an extended task (``bench.extended()``,
-    :data:`EXTENDED` by default): ``sac_extend``
-    where given, else enough for the pretraining of the most pretrained library the benchmark
-    drives on ``env`` plus the budget (a master's cost counted whole), in whole budgets."""
+    :data:`EXTENDED` by default): ``sac_extend`` where given, else enough for the pretraining
+    of the most pretrained library the benchmark drives on ``env`` plus the budget (a master's
+    cost counted whole), in whole budgets."""
     if bench.sac_extend is not None:
         return int(bench.sac_extend)
     names = set(lib.names())
@@ -344,14 +343,14 @@ def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[
 def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
                      results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The masters that train on past the budget: on an extended task (``bench.extended()``,
-    :data:`EXTENDED` by default), every seed of
-    a master method whose mean success over its seeds rose by ``evaluation.downstream_report.STILL_RISING`` or more
-    from half the budget to the budget in ``results`` (the jobs' results, in ``jobs``' order)
-    trains again, to as many budgets as SAC from scratch there (:func:`sac_budgets`), evaluated
-    at every whole budget. It trains the budget's run first, then on
-    (``meta.downstream.train_master``'s ``schedule_steps``): its curve through the budget is
-    the budget run's; nothing of it is exported or validated (the report's figures at the budget and its
-    choice of master stay the budget run's). None in a smoke run, nor with ``sac_extend`` 1."""
+    :data:`EXTENDED` by default), every seed of a master method whose mean success over its
+    seeds rose by ``evaluation.downstream_report.STILL_RISING`` or more from half the budget to
+    the budget in ``results`` (the jobs' results, in ``jobs``' order) trains again, to as many
+    budgets as SAC from scratch there (:func:`sac_budgets`), evaluated at every whole budget.
+    It trains the budget's run first, then on (``meta.downstream.train_master``'s
+    ``schedule_steps``): its curve through the budget is the budget run's; nothing of it is
+    exported or validated (the report's figures at the budget and its choice of master stay the
+    budget run's). None in a smoke run, nor with ``sac_extend`` 1."""
     if bench.quick:
         return []
     lib = bench.library_store()
