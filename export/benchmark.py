@@ -348,7 +348,7 @@ def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
     the budget in ``results`` (the jobs' results, in ``jobs``' order) trains again, to as many
     budgets as SAC from scratch there (:func:`sac_budgets`), evaluated at every whole budget.
     It trains the budget's run first, then on (``meta.downstream.train_master``'s
-    ``schedule_steps``): its curve through the budget is the budget run's; nothing of it is
+    ``schedule_steps``): its training through the budget is the budget run's; nothing of it is
     exported or validated (the report's figures at the budget and its choice of master stay the
     budget run's). None in a smoke run, nor with ``sac_extend`` 1."""
     if bench.quick:

@@ -270,9 +270,9 @@ def train_master(skills, task_id: str, mode: str, budget_steps: int, checkpoints
 
     ``schedule_steps`` < ``budget_steps``: a master trained on past its budget. It trains the
     budget's run first (``schedule_steps`` base steps, its warm-up and DQN's epsilon decay those
-    of that budget), measured at its checkpoints as that run would be, then trains on from
-    where it stands (epsilon at its floor) to ``budget_steps``: its curve through the budget
-    is the budget's run's."""
+    of that budget), measured at its checkpoints as that run would be (through torch: without
+    ``out_dir``, as the budget's run's without), then trains on from where it stands (epsilon
+    at its floor) to ``budget_steps``."""
     from meta.learners import build_learner, check_learner, obs_normalizer, policy_act, settings_of
 
     check_learner(learner, mode)
