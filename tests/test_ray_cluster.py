@@ -74,6 +74,24 @@ def test_a_job_sees_only_the_versions_sent_and_its_files_come_back(cluster, tmp_
     assert (out / "kept.txt").read_text() == "the driver's"
 
 
+def _square_or_fail(x: int) -> int:
+    if x == 2:
+        raise ValueError(f"job of {x} failed on purpose")
+    return x * x
+
+
+def test_a_failed_job_on_the_cluster_stops_none_of_the_others(cluster):
+    from ray import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # tests/ is no package
+    done = {}
+    jobs = [Job(_square_or_fail, {"x": x}) for x in range(4)]
+    with pytest.raises(ValueError, match="job of 2 failed on purpose") as caught:
+        Executor("ray", 2, cluster).run(jobs, on_done=lambda i, r: done.__setitem__(i, r))
+    assert done == {0: 0, 1: 1, 3: 9}
+    assert caught.value.__notes__[-1] == "1 of 4 jobs failed (job 2); the others ran to their end"
+
+
 @pytest.mark.slow
 def test_ship_two_seeds_and_table1_on_the_cluster(cluster, tmp_path, capsys):
     root = tmp_path / "lib"

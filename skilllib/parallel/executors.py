@@ -10,7 +10,9 @@ the written folder back with the result), so a cluster needs no shared filesyste
 skilllib (and a user's env module) installed on every node.
 
 Results come back in job order whichever executor ran them, so the same seeds give the same
-numbers; ``on_done`` sees each as it finishes.
+numbers; ``on_done`` sees each as it finishes. A job that fails stops none of the others: every
+other job runs to its end (and ``on_done`` sees it), then the first failure is raised, with a
+note of how many failed.
 """
 
 from __future__ import annotations
@@ -100,12 +102,17 @@ def _local_call(job: Job) -> Any:
     return job.fn(**job.kwargs, **reads, **out)
 
 
-def _serial(jobs: Sequence[Job], executor: Executor, finished) -> None:
+def _serial(jobs: Sequence[Job], executor: Executor, finished, failed) -> None:
     for index, job in enumerate(jobs):
-        finished(index, _local_call(job))
+        try:
+            result = _local_call(job)
+        except Exception as err:  # the others still run; run_jobs raises it at the end
+            failed(index, err)
+            continue
+        finished(index, result)
 
 
-def _process(jobs: Sequence[Job], executor: Executor, finished) -> None:
+def _process(jobs: Sequence[Job], executor: Executor, finished, failed) -> None:
     workers = min(executor.jobs or os.cpu_count() or 1, len(jobs))
     # spawn, not fork: onnxruntime and torch thread pools do not survive a fork
     context = multiprocessing.get_context("spawn")
@@ -113,7 +120,12 @@ def _process(jobs: Sequence[Job], executor: Executor, finished) -> None:
                              initializer=worker_init) as pool:
         futures = {pool.submit(_local_call, job): index for index, job in enumerate(jobs)}
         for future in as_completed(futures):
-            finished(futures[future], future.result())
+            try:
+                result = future.result()
+            except Exception as err:
+                failed(futures[future], err)
+                continue
+            finished(futures[future], result)
 
 
 def _ray_call(fn: Callable, kwargs: dict, reads: dict, wants_out: bool) -> tuple[Any, bytes | None]:
@@ -146,7 +158,7 @@ def _connect(address: str | None) -> bool:
     return True
 
 
-def _ray(jobs: Sequence[Job], executor: Executor, finished) -> None:
+def _ray(jobs: Sequence[Job], executor: Executor, finished, failed) -> None:
     import ray
 
     started = _connect(executor.address)
@@ -172,7 +184,11 @@ def _ray(jobs: Sequence[Job], executor: Executor, finished) -> None:
                 running[remote.remote(job.fn, job.kwargs, reads, job.writes is not None)] = index
             done, _ = ray.wait(list(running), num_returns=1)
             index = running.pop(done[0])
-            result, files = ray.get(done[0])
+            try:
+                result, files = ray.get(done[0])
+            except Exception as err:  # a RayTaskError: the job's own error inside
+                failed(index, err)
+                continue
             if files is not None:
                 merge_into(files, jobs[index].writes)
             finished(index, result)
@@ -189,12 +205,15 @@ def run_jobs(jobs: Sequence[Job], executor: Executor | None = None, progress: st
     """Run every job on ``executor`` (default: a process per core); their results in job order.
 
     ``progress`` labels a tqdm bar on stderr (None: no bar); ``on_done(index, result)`` is
-    called in the driver as each job finishes (its ``writes`` folder already in place).
+    called in the driver as each job finishes (its ``writes`` folder already in place). A job
+    that raises stops none of the others: when every other job is done, the first failure (in
+    job order) is raised, noted with how many failed and which.
     """
     executor = executor or Executor()
     results: list[Any] = [None] * len(jobs)
     if not jobs:
         return results
+    failures: dict[int, Exception] = {}
     with tqdm(total=len(jobs), desc=progress, unit="job", disable=progress is None,
               leave=False) as bar:
         def finished(index: int, result: Any) -> None:
@@ -203,8 +222,19 @@ def run_jobs(jobs: Sequence[Job], executor: Executor | None = None, progress: st
             if on_done is not None:
                 on_done(index, result)
 
+        def failed(index: int, err: Exception) -> None:
+            failures[index] = err
+            bar.update()
+
         kind = "serial" if executor.kind == "process" and len(jobs) == 1 else executor.kind
-        _RUNNERS[kind](jobs, executor, finished)
+        _RUNNERS[kind](jobs, executor, finished, failed)
+    if failures:
+        first = min(failures)
+        err = failures[first]
+        shown = ", ".join(str(i) for i in sorted(failures)[:20])
+        err.add_note(f"{len(failures)} of {len(jobs)} jobs failed (job {shown}"
+                     f"{', ...' if len(failures) > 20 else ''}); the others ran to their end")
+        raise err
     return results
 
 
