@@ -367,7 +367,8 @@ def _past_budget_table(task: dict) -> list[str]:
                        "success_mean": [float(np.mean(r)) for r in sac["curve"]["success"]]}
     lines = ["", "Masters still rising at the budget (their mean success rose by "
              f"{STILL_RISING:g} or more over its second half), trained again: the budget's run, "
-             "then on past it (mean success over the seeds):", "",
+             "then on past it (mean success over the seeds; at the budget this run's own "
+             "measure, through torch, where the table above has the exported policy's):", "",
              "| method | " + " | ".join(f"@{s / 1000:g}k" for s in steps) + " |",
              "|---|" + "---|" * len(steps)]
     for name, p in rows.items():
