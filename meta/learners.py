@@ -3,8 +3,9 @@
 A master's decision holds a skill for ``hold`` base steps, so a budget of base env steps buys
 ten times fewer samples than SAC from scratch gets; the learner must make the most of each.
 :data:`MASTER_LEARNERS` holds every learner's settings with the reason for each choice
-(``docs/downstream.md`` has the search behind them); :func:`build_learner` makes one over a
-vectorised meta env, with observation normalisation (SB3's ``VecNormalize``) where asked.
+(``docs/history/round-26.md`` has the search behind them, run by ``bench/master_learners.py``);
+:func:`build_learner` makes one over a vectorised meta env, with observation normalisation
+(SB3's ``VecNormalize``) where asked.
 
 - ``ppo``: on-policy, every mode (``latent-flat``'s MultiDiscrete included);
 - ``dqn``: off-policy, ``select`` and ``grid`` (a Discrete choice of skill);
