@@ -6,7 +6,7 @@ each target's best primitive alone.
     python bench/library_baselines.py --tasks all --families lts,diayn --episodes 20
 
 prints one JSON line per (task, library): the three baselines' held-out success and the
-oracle's choice per target. docs/downstream.md records the figures.
+oracle's choice per target. docs/history/round-26.md records the figures.
 """
 
 from __future__ import annotations

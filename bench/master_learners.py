@@ -5,7 +5,7 @@ on training seeds and scored on their validation episodes (never the held-out on
         halfcheetah/lts --mode select --learner dqn --seeds 0,1,2 --set learning_rate=1e-3
 
 prints one JSON object: the settings, every seed's validation success at each checkpoint, the
-mean over seeds at the budget and the wall time. docs/downstream.md records the search.
+mean over seeds at the budget and the wall time. docs/history/round-26.md records the search.
 """
 
 from __future__ import annotations

@@ -106,7 +106,7 @@ METHODS = methods_for()
 LEARNER = {"select": "dqn", "grid": "dqn", "weights": "ppo", "latent": "ppo",
            "latent-flat": "ppo"}
 HELDOUT_SEED = 1_000_000  # held-out episodes reset from HELDOUT_SEED + e
-#: ``--quick``: a smoke run of every part on 2 cores in under 15 minutes (docs/downstream.md):
+#: ``--quick``: a smoke run of every part on 2 cores in under 15 minutes (docs/history/round-28.md):
 #: a sixteenth of every budget, 10 held-out episodes, two checkpoints (half-way and the end)
 QUICK_SCALE, QUICK_EPISODES, QUICK_CHECKPOINTS = 0.0625, 10, (0.5, 1.0)
 #: a training seed's own validation episodes reset from VALIDATION_SEED + 1000 · seed + e (its
