@@ -36,8 +36,9 @@ import numpy as np
 
 from evaluation.downstream_figures import curve_file, draw_figures, short_name
 
-__all__ = ["COVERED", "STILL_RISING", "SUCCESS_BAR", "build_report", "expectations", "jobs_seconds",
-           "read_job_rows", "sac_past_budget", "short_name", "write_downstream_report"]
+__all__ = ["COVERED", "STILL_RISING", "SUCCESS_BAR", "build_report", "expectations",
+           "jobs_seconds", "read_job_rows", "sac_past_budget", "short_name",
+           "write_downstream_report"]
 
 SUCCESS_BAR = 0.8
 COVERED = 0.5  # a target is covered when some primitive alone succeeds on this share of them
@@ -45,6 +46,8 @@ COVERED = 0.5  # a target is covered when some primitive alone succeeds on this 
 #: half of its budget (the checkpoint at half the budget → the budget) is still rising there
 #: (``export.benchmark.plan_past_budget`` trains it on past the budget)
 STILL_RISING = 0.05
+
+
 def _steps_to(curve: list[dict], bar: float) -> int | None:
     return next((p["steps"] for p in curve if p["success"] >= bar), None)
 
@@ -86,13 +89,13 @@ def build_report(results: list[dict], meta: dict[str, Any],
         m = tasks.get(r["task"], {}).get("methods", {}).get(r["method"])
         if m is None:  # a run past the budget without its budget's run: nothing to stand beside
             continue
-        p = m.setdefault("past_budget", {"steps": [p["steps"] for p in r["curve"]], "seeds": [],
-                                         "success": [[] for _ in r["curve"]],
-                                         "trained_steps": [], "wall_seconds": []})
-        p["seeds"].append(r["seed"])
-        p["trained_steps"].append(r["trained_steps"])
-        p["wall_seconds"].append(r["wall_seconds"])
-        for row, point in zip(p["success"], r["curve"]):
+        on = m.setdefault("past_budget", {"steps": [point["steps"] for point in r["curve"]],
+                                          "seeds": [], "success": [[] for _ in r["curve"]],
+                                          "trained_steps": [], "wall_seconds": []})
+        on["seeds"].append(r["seed"])
+        on["trained_steps"].append(r["trained_steps"])
+        on["wall_seconds"].append(r["wall_seconds"])
+        for row, point in zip(on["success"], r["curve"]):
             row.append(point["success"])
     for task_id, task in tasks.items():
         for m in task["methods"].values():
