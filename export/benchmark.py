@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from evaluation.downstream_report import STILL_RISING
@@ -534,7 +535,8 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     return md
 
 
-def _run_cached(bench: Benchmark, planned: list[dict], fn, signature: tuple[str, ...] | Any,
+def _run_cached(bench: Benchmark, planned: list[dict], fn,
+                signature: tuple[str, ...] | Callable[[dict], dict],
                 executor: Executor, progress: str | None) -> list[dict]:
     """Run the planned jobs of a later phase (past the budget, coverage, shortcuts) that
     ``out/jobs`` does not hold for the same settings (``signature``: the job's keys that tell,
