@@ -41,6 +41,7 @@ from skilllib.downstream import (
     short_name,
     task_ids,
     task_name,
+    task_rules,
 )
 from skilllib.errors import InvalidInputError, VersionNotFoundError
 from skilllib.parallel import Executor, Job, LibraryPart
@@ -236,6 +237,7 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
     extended = bench.extended()
     jobs = []
     for task_id in tasks:
+        first = len(jobs)
         given = bench.budget or BUDGETS.get(task_name(task_id), DEFAULT_BUDGET)
         budget = max(1000, int(given * scale))
         env = library_env(task_id)
@@ -276,6 +278,7 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
                                           else 1 if bench.quick else LATENT_EPISODES)
                 _drive(job, lib, f"{env}/{algorithm}", seed, bench.versions)
                 jobs.append(job)
+        _keyed_by_rules(jobs[first:], task_id)
     # the longest first, so that the workers finish together (a baseline trains nothing, but
     # the latent oracle holds every latent of the grid: about a master's time)
     return sorted(jobs, key=lambda j: -(j["train_steps"] * (4 if j["method"] == "sac" else 1)
@@ -311,6 +314,15 @@ def _job(bench: Benchmark, lib: SkillLibrary, task_id: str, method: str, seed: i
             "result_path": str(bench.out / "jobs" / f"{stem}.json")}
 
 
+def _keyed_by_rules(jobs: list[dict[str, Any]], task_id: str) -> None:
+    """A user task's jobs carry its rules (:func:`~skilllib.downstream.task_rules`), so that
+    their saved results are reused only while the rules stay as they were trained under."""
+    rules = task_rules(task_id)
+    if rules is not None:
+        for job in jobs:
+            job["rules"] = rules
+
+
 def _drive(job: dict[str, Any], lib: SkillLibrary, name: str, seed: int, versions: str) -> None:
     """The job drives library ``name``: the version for its seed, and its pretraining."""
     version = _version_for(lib, name, seed, versions)
@@ -334,11 +346,14 @@ def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[
                      for r in results if r.get("skills")})
     episodes = 5 if bench.quick else bench.episodes
     library = str(bench.library_store().root)
-    return [{"task": task, "skills": skills, "hold": bench.hold, "library": library,
-             "seeds": [HELDOUT_SEED + e for e in range(episodes)],
-             "result_path": str(bench.out / "jobs" / f"coverage-{short_name(task)}-"
-                                f"{skills.replace('/', '-').replace('@', '-v')}.json")}
-            for task, skills in wanted]
+    planned = [{"task": task, "skills": skills, "hold": bench.hold, "library": library,
+                "seeds": [HELDOUT_SEED + e for e in range(episodes)],
+                "result_path": str(bench.out / "jobs" / f"coverage-{short_name(task)}-"
+                                   f"{skills.replace('/', '-').replace('@', '-v')}.json")}
+               for task, skills in wanted]
+    for task in {job["task"] for job in planned}:
+        _keyed_by_rules([job for job in planned if job["task"] == task], task)
+    return planned
 
 
 def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
@@ -387,11 +402,14 @@ def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
 def _signature(job: dict[str, Any]) -> dict[str, Any]:
     # a past-budget job (plan_past_budget) is told apart by its schedule's budget; the others'
     # signatures are as they were saved before it existed
-    extra = {"schedule_steps": job["schedule_steps"]} if "schedule_steps" in job else {}
+    # signatures are as they were saved before it existed; so is a built-in task's (its id
+    # fixes its rules), a user task's holds its rules
+    extra = {k: job[k] for k in ("schedule_steps", "rules") if k in job}
     return {**{k: job.get(k) for k in _SIGNATURE}, **extra}
 
 
-_COVERAGE_SIGNATURE = ("task", "skills", "seeds", "hold")
+def _coverage_signature(job: dict[str, Any]) -> dict[str, Any]:
+    return {k: job[k] for k in ("task", "skills", "seeds", "hold", "rules") if k in job}
 
 
 def _reads(job: dict[str, Any]) -> dict[str, LibraryPart]:
@@ -503,7 +521,7 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
         ran |= {(r["task"], r["method"], r["seed"]) for r in rows}
         results += rows
     coverage = _run_cached(bench, plan_coverage(bench, results), coverage_job,
-                           _COVERAGE_SIGNATURE, executor, None if quiet else "coverage")
+                           _coverage_signature, executor, None if quiet else "coverage")
     shortcuts = _run_cached(bench, plan_shortcuts(bench, sorted({r["task"] for r in results})),
                             shortcut_job, ("task", "seeds"), executor,
                             None if quiet else "shortcuts")

@@ -835,3 +835,63 @@ def test_temporally_extended_exploration_holds_a_random_choice():
 
     assert runs(0) < 1.1  # 58 choices drawn anew each decision
     assert runs(25) > 1.5  # zeta(2) durations up to 25 decisions: a choice is held
+
+
+class _SpinSchedule(skilllib.downstream.SwitchingTask):
+    """A user's task (the tutorial's Pendulum speeds), for the benchmark's keying by rules."""
+
+    env = "pendulum"
+    horizon, segment_steps = 400, 200
+    targets = (-4.0, -2.0, 2.0, 4.0)
+    feature_low, feature_high = (-4.0,), (4.0,)
+
+    def measure(self, obs, target):
+        return float(obs[2])
+
+    def dense_reward(self, prev_obs, obs, target):
+        return -abs(float(obs[2]) - target) / 4.0
+
+    def segment_succeeded(self, measures, target):
+        return abs(float(np.mean(measures[-50:])) - target) <= 1.0
+
+
+class _SpinScheduleLooser(_SpinSchedule):
+    """The same task, its success rule edited in code only."""
+
+    def segment_succeeded(self, measures, target):
+        return abs(float(np.mean(measures[-50:])) - target) <= 1.5
+
+
+def test_a_user_tasks_saved_jobs_are_reused_only_under_the_same_rules(tmp_path, monkeypatch):
+    from export.benchmark import Benchmark, _signature, plan_jobs
+    from export.benchmark_jobs import save_result, saved_result
+
+    task_id = "testuser/SpinSchedule-v0"
+
+    def planned(entry_point):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # re-registering the same id
+            gym.register(id=task_id, entry_point=entry_point)
+        bench = Benchmark(out=tmp_path, tasks=[task_id, "PendulumModeSchedule"],
+                          methods=["sac", "lts-select", "lts-oracle"], seeds=[0])
+        return {(j["task"], j["method"]): j for j in plan_jobs(bench)}
+
+    jobs = planned(_SpinSchedule)
+    for job in jobs.values():
+        save_result(job["result_path"], _signature(job), {"curve": [], "marker": job["method"]})
+    user = [j for (task, _), j in jobs.items() if task == task_id]
+    assert len(user) == 3 and all(j["rules"]["data"]["targets"] == [-4.0, -2.0, 2.0, 4.0]
+                                  for j in user)
+    # a built-in task's jobs are keyed by its id (their signatures as saved before rules were)
+    assert not any("rules" in j for (task, _), j in jobs.items() if task != task_id)
+
+    def reused(jobs):
+        return {key for key, j in jobs.items() if saved_result(j["result_path"], _signature(j))}
+
+    assert reused(planned(_SpinSchedule)) == set(jobs)
+    monkeypatch.setattr(_SpinSchedule, "targets", (-4.0, 4.0))  # a rule's data changed
+    again = planned(_SpinSchedule)
+    assert reused(again) == {k for k in jobs if k[0] != task_id}
+    monkeypatch.undo()
+    assert reused(planned(_SpinSchedule)) == set(jobs)
+    assert reused(planned(_SpinScheduleLooser)) == {k for k in jobs if k[0] != task_id}

@@ -143,3 +143,31 @@ def test_no_known_shortcut_passes_a_second_edition_task(task_id):
 def test_the_first_editions_rules_let_the_energy_pump_pass(task_id):
     # the check above can fail: under the first edition's rules the pump clears the bar
     assert shortcut_success(task_id, SEEDS)["energy-pump"] > SHORTCUT_BAR
+
+
+#: each built-in second-edition task's rules (SwitchingTask.rules), as a digest: the benchmark
+#: keys a built-in task's saved jobs by its id alone, so a change here is a new edition
+RULES_V1 = {
+    "skilllib/HalfCheetahVelocitySchedule-v1": "0021fdbf010934ab",
+    "skilllib/HalfCheetahVelocityScheduleSparse-v1": "a3105a9ae76481eb",
+    "skilllib/CartPolePositionSchedule-v1": "8c03823cc4bfb5e0",
+    "skilllib/CartPolePositionScheduleSparse-v1": "f34a8a40b32dd3e7",
+    "skilllib/PendulumModeSchedule-v1": "b707594266a7b57f",
+    "skilllib/PendulumModeScheduleSparse-v1": "a215f5f08add7cb7",
+    "skilllib/MountainCarWaypoints-v1": "3e44cc3012c9eb4b",
+    "skilllib/MountainCarWaypointsSparse-v1": "452a550962b9b8a3",
+}
+
+
+@pytest.mark.parametrize("task_id", task_ids(1))
+def test_a_built_in_tasks_rules_are_fixed_by_its_id(task_id):
+    import hashlib
+    import json
+
+    env = gym.make(task_id)
+    rules = env.unwrapped.rules()
+    env.close()
+    digest = hashlib.sha256(json.dumps(rules, sort_keys=True).encode()).hexdigest()[:16]
+    assert digest == RULES_V1[task_id], (
+        f"{task_id}'s rules changed ({json.dumps(rules)}): saved benchmark jobs and reports "
+        f"are keyed by the id, so changed rules are a new edition (-v2), not an edit of -v1")

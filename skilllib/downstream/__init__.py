@@ -10,6 +10,7 @@ from skilllib.downstream.names import (
                                        resolve_task,
                                        short_name,
                                        task_name,
+                                       task_rules,
 )
 from skilllib.downstream.tasks import (
                                        EDITION,
@@ -28,4 +29,4 @@ __all__ = ["EDITION", "LIBRARY_ENV", "SHORT", "TASKS", "CartPolePositionSchedule
            "CheckpointCurve",
            "HalfCheetahVelocitySchedule", "MountainCarWaypoints", "PendulumModeSchedule",
            "SwitchingTask", "library_env", "master_name", "register_tasks", "resolve_task",
-           "run_episodes", "short_name", "task_ids", "task_name"]
+           "run_episodes", "short_name", "task_ids", "task_name", "task_rules"]

@@ -9,7 +9,7 @@ from skilllib.downstream.tasks import EDITION, TASKS, SwitchingTask, task_ids
 from skilllib.errors import InvalidInputError
 
 __all__ = ["LIBRARY_ENV", "SHORT", "library_env", "master_name", "resolve_task", "short_name",
-           "task_name"]
+           "task_name", "task_rules"]
 
 #: task -> the env key of the skill libraries it uses
 LIBRARY_ENV = {"HalfCheetahVelocitySchedule": "halfcheetah", "CartPolePositionSchedule":
@@ -46,6 +46,20 @@ def resolve_task(text: str) -> str:
         raise InvalidInputError(f"task {text!r} is a {type(inner).__name__}, not a "
                                 f"skilllib.downstream.SwitchingTask")
     return text
+
+
+def task_rules(task_id: str) -> dict | None:
+    """A user task's rules (:meth:`SwitchingTask.rules`), which key its saved benchmark jobs;
+    None for a built-in task, whose id fixes its rules."""
+    if task_id in task_ids():
+        return None
+    import gymnasium as gym
+
+    task = gym.make(task_id)
+    try:
+        return task.unwrapped.rules()
+    finally:
+        task.close()
 
 
 def task_name(task_id: str) -> str:

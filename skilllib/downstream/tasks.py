@@ -121,6 +121,27 @@ class SwitchingTask(gym.Env):
             schedule.append(others[self.np_random.integers(len(others))])
         return schedule
 
+    def rules(self) -> dict[str, Any]:
+        """What fixes this task's rules, as JSON: its class, the base env's spec, ``sparse``,
+        every public data attribute of its classes and of the instance (targets, tolerances,
+        lengths, ...), and a digest of the source of its classes defined outside skilllib (so a
+        changed ``measure`` or ``segment_succeeded`` counts too; None where the source cannot
+        be read, e.g. a class made in ``exec``). The benchmark keys a user task's saved jobs by
+        it, so that a changed rule retrains them; a built-in task's rules are fixed by its id
+        (a change is a new edition)."""
+        data: dict[str, Any] = {}
+        classes = [c for c in reversed(type(self).__mro__) if issubclass(c, SwitchingTask)]
+        for owner in [*(vars(c) for c in classes), vars(self)]:
+            for name, value in owner.items():
+                if not name.startswith("_") and name not in ("env", "metadata", "env_spec"):
+                    plain = _plain(value)
+                    if plain is not _NOT_PLAIN:
+                        data[name] = plain
+        own = [c for c in classes if not c.__module__.startswith("skilllib.")]
+        return {"class": f"{type(self).__module__}:{type(self).__qualname__}",
+                "env": self.env_spec.to_json(), "data": dict(sorted(data.items())),
+                "source": _source_digest(own) if own else ""}
+
     # -- gymnasium ----------------------------------------------------------------------------
 
     def _clocks(self, left: float) -> list[float]:
@@ -183,6 +204,33 @@ class SwitchingTask(gym.Env):
 
     def close(self) -> None:
         self._env.close()
+
+
+_NOT_PLAIN = object()
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as JSON data (numbers, strings, booleans, None, and lists of them), else
+    ``_NOT_PLAIN`` (methods, properties, spaces, envs)."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (tuple, list, np.ndarray)):
+        items = [_plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+        return _NOT_PLAIN if any(v is _NOT_PLAIN for v in items) else items
+    return _NOT_PLAIN
+
+
+def _source_digest(classes: list[type]) -> str | None:
+    import hashlib
+    import inspect
+
+    try:
+        text = "\n".join(inspect.getsource(c) for c in classes)
+    except (OSError, TypeError):
+        return None
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 class HalfCheetahVelocitySchedule(SwitchingTask):
