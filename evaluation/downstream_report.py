@@ -176,6 +176,7 @@ def expectations(report: dict) -> list[str]:
                              f"{ORACLE_GAP}: `{name}` {best['success_mean']:.2f} against "
                              f"{oracle['success_mean']:.2f} ({'met' if ok else 'missed'}"
                              f"{trivial})")
+                lines += _reward_not_success(head, name, best, f"{library}-oracle", oracle)
         if lts is not None and sac is not None and "HalfCheetah" in task_id and \
                 "Sparse" in task_id:
             ok = lts["success_mean"] >= max(HC_TARGET, sac["success_mean"] + HC_MARGIN)
@@ -213,6 +214,23 @@ def expectations(report: dict) -> list[str]:
             lines.append(f"{head} shortcuts above the bar {task['shortcuts']['bar']}: "
                          + ", ".join(f"{k} {v:.2f}" for k, v in passed.items()))
     return lines
+
+
+def _reward_not_success(head: str, name: str, master: dict, oracle_name: str,
+                        oracle: dict) -> list[str]:
+    """Where a master earns more of the task's reward than its library's oracle yet meets
+    fewer segments (by more than ``ORACLE_GAP``), the learner did its job on a reward that does
+    not lead to the success rule: a dense shaping that pays nearness to a target, not its
+    window. Said so, since it is the task's reward, not the learner, to mend."""
+    if not (master.get("return") and oracle.get("return")):
+        return []
+    ours, theirs = float(np.mean(master["return"])), float(np.mean(oracle["return"]))
+    if ours <= theirs or master["success_mean"] >= oracle["success_mean"] - ORACLE_GAP:
+        return []
+    return [f"{head} `{name}` earns more reward than `{oracle_name}` (return {ours:.1f} against "
+            f"{theirs:.1f}) yet meets fewer segments ({master['success_mean']:.2f} against "
+            f"{oracle['success_mean']:.2f}): it learned its reward, and on this task the reward "
+            f"and the success rule disagree"]
 
 
 def _past_budget_lines(head: str, task: dict) -> list[str]:

@@ -116,3 +116,17 @@ def test_a_win_over_sac_is_counted_whole_pretraining_included():
     sac["curve"] = {"steps": [1000, 4000], "success": [[0.0] * 3, [1.0, 1.0, 0.9]]}
     line = [x for x in expectations({"tasks": {"t": task}}) if "counted whole" in x]
     assert "SAC from scratch at 4k: 0.97 (SAC catches up" in line[0]
+
+
+def test_a_master_that_earns_its_reward_but_not_the_success_rule_is_told_apart():
+    rng = np.random.default_rng(6)
+    master = _method(np.zeros((3, 10)), validation=[0.0, 0.0, 0.0])
+    oracle = _method(_binary(rng, (3, 10), 0.3))
+    master["return"], oracle["return"] = [-1080.0, -1100.0, -1090.0], [-2040.0] * 3
+    methods = {"diayn-select": master, "diayn-oracle": oracle}
+    task = {"budget_steps": 1000, "methods": methods, **analyse(methods)}
+    (line,) = [x for x in expectations({"tasks": {"t": task}}) if "disagree" in x]
+    assert "`diayn-select` earns more reward than `diayn-oracle` (return -1090.0 against " \
+           "-2040.0)" in line
+    master["return"] = [-2100.0] * 3  # less reward and less success: a learner's shortfall
+    assert not [x for x in expectations({"tasks": {"t": task}}) if "disagree" in x]
