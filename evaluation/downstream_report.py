@@ -28,13 +28,13 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from evaluation.downstream_figures import curve_file, draw_figures, short_name
+from skilllib.downstream.names import success_twin
 
 __all__ = ["COVERED", "STILL_RISING", "SUCCESS_BAR", "build_report", "expectations",
            "jobs_seconds", "read_job_rows", "sac_past_budget", "short_name",
@@ -105,7 +105,7 @@ def build_report(results: list[dict], meta: dict[str, Any],
                                                     for row in m["past_budget"]["success"]]
         task.update(analyse(task["methods"]))
         used = {ref for m in task["methods"].values() for ref in m["skills"] if ref}
-        family = re.sub(r"Sparse(-v\d+)$", r"\1", task_id)  # a sparse task: its dense twin's rules
+        family = success_twin(task_id)  # a built-in sparse task: its dense twin's rules
         held = {c["skills"]: {k: v for k, v in c.items() if k not in ("task", "skills")}
                 for c in coverage or () if c["task"] == family and c["skills"] in used}
         if held:
@@ -354,7 +354,7 @@ def markdown(report: dict) -> str:
         if task.get("shortcuts"):
             bar = task["shortcuts"]["bar"]
             lines += ["", f"Scripted shortcuts (no library, never reading the schedule) on the "
-                      f"held-out episodes; the rules hold each at or below {bar}:", "",
+                      f"held-out episodes; fair rules hold each at or below {bar}:", "",
                       "| shortcut | success |", "|---|---|"]
             lines += [f"| {k} | {v:.2f}{' (above the bar)' if v > bar else ''} |"
                       for k, v in task["shortcuts"]["success"].items()]

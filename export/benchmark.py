@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import sys
 import time
 from collections.abc import Callable
@@ -39,6 +38,7 @@ from skilllib.downstream import (
     master_name,
     resolve_task,
     short_name,
+    success_twin,
     task_ids,
     task_name,
     task_rules,
@@ -331,18 +331,21 @@ def _drive(job: dict[str, Any], lib: SkillLibrary, name: str, seed: int, version
 
 
 def plan_shortcuts(bench: Benchmark, tasks: list[str]) -> list[dict[str, Any]]:
-    """One shortcut job per task family (a sparse task has its dense twin's rules) of the
-    built-in tasks (a user's task has no shortcuts written down)."""
-    families = sorted({re.sub(r"Sparse(-v\d+)$", r"\1", t) for t in tasks} & set(task_ids()))
-    return [{"task": task, "seeds": bench.heldout_seeds(),
-             "result_path": str(bench.out / "jobs" / f"shortcuts-{short_name(task)}.json")}
-            for task in families]
+    """One shortcut job per task family (a built-in sparse task has its dense twin's rules):
+    the generic shortcuts of any task and those its class writes down
+    (:func:`~skilllib.downstream.shortcuts.scripted_shortcuts`)."""
+    planned = [{"task": task, "seeds": bench.heldout_seeds(),
+                "result_path": str(bench.out / "jobs" / f"shortcuts-{short_name(task)}.json")}
+               for task in sorted({success_twin(t) for t in tasks})]
+    for job in planned:
+        _keyed_by_rules([job], job["task"])
+    return planned
 
 
 def plan_coverage(bench: Benchmark, results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One coverage job per (task family, library version) the results' masters drove (a
     sparse task has its dense twin's rules, so one measurement serves both)."""
-    wanted = sorted({(re.sub(r"Sparse(-v\d+)$", r"\1", r["task"]), r["skills"])
+    wanted = sorted({(success_twin(r["task"]), r["skills"])
                      for r in results if r.get("skills")})
     episodes = 5 if bench.quick else bench.episodes
     library = str(bench.library_store().root)
@@ -410,6 +413,10 @@ def _signature(job: dict[str, Any]) -> dict[str, Any]:
 
 def _coverage_signature(job: dict[str, Any]) -> dict[str, Any]:
     return {k: job[k] for k in ("task", "skills", "seeds", "hold", "rules") if k in job}
+
+
+def _shortcut_signature(job: dict[str, Any]) -> dict[str, Any]:
+    return {k: job[k] for k in ("task", "seeds", "rules") if k in job}
 
 
 def _reads(job: dict[str, Any]) -> dict[str, LibraryPart]:
@@ -523,7 +530,7 @@ def run_benchmark(bench: Benchmark, executor: Executor | None = None, *,
     coverage = _run_cached(bench, plan_coverage(bench, results), coverage_job,
                            _coverage_signature, executor, None if quiet else "coverage")
     shortcuts = _run_cached(bench, plan_shortcuts(bench, sorted({r["task"] for r in results})),
-                            shortcut_job, ("task", "seeds"), executor,
+                            shortcut_job, _shortcut_signature, executor,
                             None if quiet else "shortcuts")
     report = build_report(results, {
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),

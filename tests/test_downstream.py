@@ -895,3 +895,47 @@ def test_a_user_tasks_saved_jobs_are_reused_only_under_the_same_rules(tmp_path, 
     monkeypatch.undo()
     assert reused(planned(_SpinSchedule)) == set(jobs)
     assert reused(planned(_SpinScheduleLooser)) == {k for k in jobs if k[0] != task_id}
+
+
+class _SpinWithShortcut(_SpinSchedule):
+    """The user's task with a shortcut of its own written down."""
+
+    def shortcuts(self, seed=0):
+        # an energy pump: torque along the angular velocity, whatever the target
+        return {"pump": lambda obs: np.where(obs[:, 2:3] >= 0, 2.0, -2.0).astype(np.float32)}
+
+
+def test_a_user_tasks_shortcuts_are_its_own_beside_the_generic_ones(tmp_path):
+    from export.benchmark import Benchmark, plan_coverage, plan_shortcuts
+    from export.benchmark_jobs import shortcut_job
+    from skilllib.downstream import success_twin
+    from skilllib.downstream.shortcuts import scripted_shortcuts
+    from skilllib.errors import InvalidInputError
+
+    task_id = "testuser/SpinScheduleSparse-v0"  # named Sparse, with no dense twin
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gym.register(id=task_id, entry_point=_SpinWithShortcut, kwargs={"sparse": True})
+    assert success_twin(task_id) == task_id
+    assert success_twin("skilllib/CartPolePositionScheduleSparse-v1") == \
+        "skilllib/CartPolePositionSchedule-v1"
+    task = gym.make(task_id).unwrapped
+    assert set(scripted_shortcuts(task)) == {"random-actions", "constant-low", "constant-zero",
+                                             "constant-high", "pump"}
+    bench = Benchmark(out=tmp_path, tasks=[task_id], seeds=[0], episodes=3)
+    planned = plan_shortcuts(bench, [task_id, "skilllib/CartPolePositionScheduleSparse-v1"])
+    assert [j["task"] for j in planned] == ["skilllib/CartPolePositionSchedule-v1", task_id]
+    assert "rules" in planned[1] and "rules" not in planned[0]
+    found = shortcut_job(planned[1])
+    assert set(found["success"]) == set(scripted_shortcuts(task))
+    assert all(0.0 <= v <= 1.0 for v in found["success"].values())
+    # the coverage of a user task is measured on the task itself, keyed by its rules
+    (coverage,) = plan_coverage(bench, [{"task": task_id, "skills": "pendulum/lts@1"}])
+    assert coverage["task"] == task_id and "rules" in coverage
+
+    for bad, message in (([], "returned list"), ({"pump": 3}, "'pump' -> 3 is not"),
+                         ({"random-actions": lambda obs: obs}, "generic shortcut's already")):
+        task.shortcuts = lambda seed=0, bad=bad: bad
+        with pytest.raises(InvalidInputError, match=message):
+            scripted_shortcuts(task)
+    task.close()

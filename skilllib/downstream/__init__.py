@@ -9,6 +9,7 @@ from skilllib.downstream.names import (
                                        master_name,
                                        resolve_task,
                                        short_name,
+                                       success_twin,
                                        task_name,
                                        task_rules,
 )
@@ -29,4 +30,4 @@ __all__ = ["EDITION", "LIBRARY_ENV", "SHORT", "TASKS", "CartPolePositionSchedule
            "CheckpointCurve",
            "HalfCheetahVelocitySchedule", "MountainCarWaypoints", "PendulumModeSchedule",
            "SwitchingTask", "library_env", "master_name", "register_tasks", "resolve_task",
-           "run_episodes", "short_name", "task_ids", "task_name", "task_rules"]
+           "run_episodes", "short_name", "success_twin", "task_ids", "task_name", "task_rules"]

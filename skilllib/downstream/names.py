@@ -9,7 +9,7 @@ from skilllib.downstream.tasks import EDITION, TASKS, SwitchingTask, task_ids
 from skilllib.errors import InvalidInputError
 
 __all__ = ["LIBRARY_ENV", "SHORT", "library_env", "master_name", "resolve_task", "short_name",
-           "task_name", "task_rules"]
+           "success_twin", "task_name", "task_rules"]
 
 #: task -> the env key of the skill libraries it uses
 LIBRARY_ENV = {"HalfCheetahVelocitySchedule": "halfcheetah", "CartPolePositionSchedule":
@@ -46,6 +46,15 @@ def resolve_task(text: str) -> str:
         raise InvalidInputError(f"task {text!r} is a {type(inner).__name__}, not a "
                                 f"skilllib.downstream.SwitchingTask")
     return text
+
+
+def success_twin(task_id: str) -> str:
+    """The task whose success rules ``task_id`` shares, whose coverage and shortcuts serve it
+    too: a built-in sparse task's dense twin, any other task itself (a user's ``...Sparse-v0``
+    may have no dense twin)."""
+    if task_id in task_ids():
+        return re.sub(r"Sparse(-v\d+)$", r"\1", task_id)
+    return task_id
 
 
 def task_rules(task_id: str) -> dict | None:

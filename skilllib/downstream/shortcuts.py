@@ -6,7 +6,9 @@ where one exists an energy pump (MountainCar: push along the velocity; Pendulum:
 the angular velocity, a spin) or a balance at the centre (CartPole). On the second edition's
 MountainCar, whose waypoints are hills and parks, three more read whether a hill or a park is
 sought but never which hill: the pump and a park controller, and one side always (the left
-hill, or the flag, each approached without the energy to reach the other) and park. The second edition's rules
+hill, or the flag, each approached without the energy to reach the other) and park. A task
+of one's own adds its known shortcuts in :meth:`SwitchingTask.shortcuts`, beside the generic
+ones (random actions, each constant action) that every task gets. The second edition's rules
 hold each below 0.3 of the segments (``tests/test_downstream_rules.py``); every benchmark report
 measures them on its held-out episodes. The shortcuts that need a library — the best primitive
 held alone, random switching among the primitives — are the benchmark's ``LIB-best-primitive``
@@ -27,6 +29,7 @@ from skilllib.downstream.tasks import (
     SwitchingTask,
     run_episodes,
 )
+from skilllib.errors import InvalidInputError
 
 __all__ = ["SHORTCUT_BAR", "scripted_shortcuts", "shortcut_success"]
 
@@ -103,7 +106,19 @@ def scripted_shortcuts(task: SwitchingTask, seed: int = 0) -> dict[str, Policy]:
     elif isinstance(task, CartPolePositionSchedule):  # obs: x, v, angle, angular velocity
         out["balance-centre"] = lambda obs: (obs[:, 2] + 0.5 * obs[:, 3] + 0.05 * obs[:, 0]
                                              + 0.1 * obs[:, 1] > 0).astype(np.int64)
-    return out
+    own = task.shortcuts(seed)  # the task's own (a user's task writes its down there)
+    where = f"{type(task).__name__}.shortcuts"
+    if not isinstance(own, dict):
+        raise InvalidInputError(f"{where} returned {type(own).__name__}: expected a dict of "
+                                f"name -> policy")
+    for name, policy in own.items():
+        if not isinstance(name, str) or not callable(policy):
+            raise InvalidInputError(f"{where}: {name!r} -> {policy!r} is not a name and a "
+                                    f"policy (a function of a batch of observations)")
+        if name in out:
+            raise InvalidInputError(f"{where}: the name {name!r} is a generic shortcut's "
+                                    f"already; known: {', '.join(out)}")
+    return {**out, **own}
 
 
 def shortcut_success(task_id: str, seeds: Sequence[int], env=None) -> dict[str, float]:

@@ -113,6 +113,14 @@ class SwitchingTask(gym.Env):
         """Whether the base env's termination ends the task (a fallen pole)."""
         return bool(terminated)
 
+    def shortcuts(self, seed: int = 0) -> dict[str, Callable[[np.ndarray], np.ndarray]]:
+        """The shortcuts known for this task beyond the generic ones (random actions, each
+        constant action), by name: scripted policies from a batch of task observations to base
+        actions that fair rules must not let pass (a gait held whatever the target, an energy
+        pump). The benchmark measures each on its held-out episodes and reports those above
+        ``skilllib.downstream.shortcuts.SHORTCUT_BAR``. None by default."""
+        return {}
+
     def draw_schedule(self) -> list:
         """The episode's targets, from the reset seed, never the same twice in a row."""
         schedule = [self.targets[self.np_random.integers(len(self.targets))]]
