@@ -246,6 +246,13 @@ def plan_jobs(bench: Benchmark) -> list[dict[str, Any]]:
             algorithm, mode = known[method]
             if algorithm not in (None, *FAMILIES) and f"{env}/{algorithm}" not in names:
                 continue  # a variant family held for some envs only (cartpole/lts-spread)
+            if algorithm is not None and f"{env}/{algorithm}" not in names:
+                held = sorted(n.split("/", 1)[1] for n in names
+                              if n.startswith(f"{env}/") and not n.endswith("-master"))
+                raise InvalidInputError(
+                    f"task {task_id} drives the library {env}/{algorithm} ({method}), which "
+                    f"{lib.root} does not hold: train and publish it, or name the families to "
+                    f"drive (--families; held for {env}: {', '.join(held) or 'none'})")
             if algorithm is not None and mode is None:
                 baselines.setdefault(algorithm, []).append(method)
                 continue

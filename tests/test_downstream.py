@@ -408,6 +408,16 @@ def test_the_command_refuses_an_unknown_task_or_method(tmp_path, capsys):
         assert main(["downstream", *args, "--out", str(tmp_path / "r")]) == 2
         assert needle in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+    # a library root that lacks a family the run drives: named, with the families it holds
+    import shutil
+
+    shutil.copytree(skilllib.pretrained().root / "pendulum/lts", tmp_path / "lib/pendulum/lts")
+    args = ["downstream", "--library", str(tmp_path / "lib"), "--tasks", "PendulumModeSchedule",
+            "--out", str(tmp_path / "r")]
+    assert main(args) == 2
+    assert ("drives the library pendulum/diayn (diayn-select), which" in
+            (err := capsys.readouterr().err)) and "(--families; held for pendulum: lts)" in err
+    assert not (tmp_path / "r").exists()
 
 
 @pytest.mark.parametrize("mode", ["select", "weights", "latent", "grid", "latent-flat"])
