@@ -177,8 +177,8 @@ def expectations(report: dict) -> list[str]:
                              f"{oracle['success_mean']:.2f} ({'met' if ok else 'missed'}"
                              f"{trivial})")
                 lines += _reward_not_success(head, name, best, f"{library}-oracle", oracle)
-        if lts is not None and sac is not None and "HalfCheetah" in task_id and \
-                "Sparse" in task_id:
+        if lts is not None and sac is not None and \
+                task_id.startswith("skilllib/HalfCheetahVelocityScheduleSparse-"):
             ok = lts["success_mean"] >= max(HC_TARGET, sac["success_mean"] + HC_MARGIN)
             lines.append(f"{head} target best LTS master ≥ {HC_TARGET} and ≥ SAC + {HC_MARGIN}: "
                          f"{lts['success_mean']:.2f} against SAC's {sac['success_mean']:.2f} "

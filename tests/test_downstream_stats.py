@@ -130,3 +130,17 @@ def test_a_master_that_earns_its_reward_but_not_the_success_rule_is_told_apart()
            "-2040.0)" in line
     master["return"] = [-2100.0] * 3  # less reward and less success: a learner's shortfall
     assert not [x for x in expectations({"tasks": {"t": task}}) if "disagree" in x]
+
+
+def test_the_halfcheetah_target_is_the_built_in_sparse_tasks_alone():
+    rng = np.random.default_rng(7)
+    methods = {"lts-select": _method(_binary(rng, (3, 10), 0.85), validation=[0.8, 0.9, 0.8]),
+               "sac": _method(_binary(rng, (3, 10), 0.1))}
+    found = analyse(methods)
+    for task_id, expected in (("skilllib/HalfCheetahVelocityScheduleSparse-v1", 1),
+                              ("my_tasks:HalfCheetahSparse-v0", 0)):
+        lines = expectations({"tasks": {task_id: {"budget_steps": 1000, "methods": methods,
+                                                  **found}}})
+        hits = [x for x in lines if "≥ 0.8 and ≥ SAC + 0.3" in x]
+        assert len(hits) == expected
+        assert all("(met)" in x for x in hits) or methods["lts-select"]["success_mean"] < 0.8
