@@ -63,3 +63,10 @@ def test_the_your_env_tutorial_runs_in_fresh_processes(tmp_path):
     assert set(methods) == {"sac", "lts-select", "diayn-weights"}
     assert methods["lts-select"]["skills"][0].startswith("pointmass/lts@")
     assert methods["sac"]["curve"]["steps"][-1] == 2000
+    # the task's own shortcut beside the generic ones, above the bar as the tutorial says
+    shortcuts = downstream["tasks"]["my_robots:TargetSchedule-v0"]["shortcuts"]
+    assert set(shortcuts["success"]) == {"random-actions", "constant-low", "constant-zero",
+                                         "constant-high", "hold-left"}
+    assert shortcuts["success"]["hold-left"] == 0.5 > shortcuts["bar"]
+    assert "shortcuts above the bar 0.3: hold-left 0.50" in (
+        tmp_path / "downstream" / "report.md").read_text()
