@@ -410,10 +410,9 @@ def plan_past_budget(bench: Benchmark, jobs: list[dict[str, Any]],
 
 
 def _signature(job: dict[str, Any]) -> dict[str, Any]:
-    # a past-budget job (plan_past_budget) is told apart by its schedule's budget; the others'
-    # signatures are as they were saved before it existed
-    # signatures are as they were saved before it existed; so is a built-in task's (its id
-    # fixes its rules), a user task's holds its rules
+    # a past-budget job (plan_past_budget) is told apart by its schedule's budget, a user
+    # task's job by its rules; the others' signatures are as they were saved before either
+    # existed (a built-in task's id fixes its rules)
     extra = {k: job[k] for k in ("schedule_steps", "rules") if k in job}
     return {**{k: job.get(k) for k in _SIGNATURE}, **extra}
 

@@ -118,7 +118,7 @@ class SwitchingTask(gym.Env):
         constant action), by name: scripted policies from a batch of task observations to base
         actions that fair rules must not let pass (a gait held whatever the target, an energy
         pump). The benchmark measures each on its held-out episodes and reports those above
-        ``skilllib.downstream.shortcuts.SHORTCUT_BAR``. None by default."""
+        ``skilllib.downstream.shortcuts.SHORTCUT_BAR``. None of its own by default."""
         return {}
 
     def draw_schedule(self) -> list:
@@ -218,7 +218,8 @@ _NOT_PLAIN = object()
 
 
 def _plain(value: Any) -> Any:
-    """``value`` as JSON data (numbers, strings, booleans, None, and lists of them), else
+    """``value`` as JSON data (numbers, strings, booleans, None, lists and string-keyed dicts
+    of them), else
     ``_NOT_PLAIN`` (methods, properties, spaces, envs)."""
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
@@ -227,6 +228,9 @@ def _plain(value: Any) -> Any:
     if isinstance(value, (tuple, list, np.ndarray)):
         items = [_plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
         return _NOT_PLAIN if any(v is _NOT_PLAIN for v in items) else items
+    if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+        items = {k: _plain(v) for k, v in sorted(value.items())}
+        return _NOT_PLAIN if any(v is _NOT_PLAIN for v in items.values()) else items
     return _NOT_PLAIN
 
 
