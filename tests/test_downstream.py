@@ -905,6 +905,10 @@ def test_a_user_tasks_saved_jobs_are_reused_only_under_the_same_rules(tmp_path, 
     monkeypatch.undo()
     assert reused(planned(_SpinSchedule)) == set(jobs)
     assert reused(planned(_SpinScheduleLooser)) == {k for k in jobs if k[0] != task_id}
+    # a long data attribute (a lookup table) keys the jobs by its digest, not its values
+    monkeypatch.setattr(_SpinSchedule, "table", tuple(range(5000)), raising=False)
+    (job, *_) = [j for (task, _), j in planned(_SpinSchedule).items() if task == task_id]
+    assert set(job["rules"]["data"]) == {"sha256"} and len(json.dumps(job["rules"])) < 2000
 
 
 class _SpinWithShortcut(_SpinSchedule):

@@ -39,6 +39,8 @@ flat learner must explore). Success is the same in both.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -132,7 +134,7 @@ class SwitchingTask(gym.Env):
     def rules(self) -> dict[str, Any]:
         """What fixes this task's rules, as JSON: its class, the base env's spec, ``sparse``,
         every public data attribute of its classes and of the instance (targets, tolerances,
-        lengths, ...), and a digest of the source of its classes defined outside skilllib (so a
+        lengths, ...; their digest where they run long), and a digest of the source of its classes defined outside skilllib (so a
         changed ``measure`` or ``segment_succeeded`` counts too; None where the source cannot
         be read, e.g. a class made in ``exec``). The benchmark keys a user task's saved jobs by
         it, so that a changed rule retrains them; a built-in task's rules are fixed by its id
@@ -146,8 +148,12 @@ class SwitchingTask(gym.Env):
                     if plain is not _NOT_PLAIN:
                         data[name] = plain
         own = [c for c in classes if not c.__module__.startswith("skilllib.")]
+        data = dict(sorted(data.items()))
+        text = json.dumps(data, sort_keys=True)
+        if len(text) > _RULES_INLINE:  # a lookup table, say: its digest, not its values
+            data = {"sha256": hashlib.sha256(text.encode()).hexdigest()}
         return {"class": f"{type(self).__module__}:{type(self).__qualname__}",
-                "env": self.env_spec.to_json(), "data": dict(sorted(data.items())),
+                "env": self.env_spec.to_json(), "data": data,
                 "source": _source_digest(own) if own else ""}
 
     # -- gymnasium ----------------------------------------------------------------------------
@@ -215,6 +221,7 @@ class SwitchingTask(gym.Env):
 
 
 _NOT_PLAIN = object()
+_RULES_INLINE = 4096  # a task's data attributes longer than this (as JSON) key its jobs by digest
 
 
 def _plain(value: Any) -> Any:
@@ -235,7 +242,6 @@ def _plain(value: Any) -> Any:
 
 
 def _source_digest(classes: list[type]) -> str | None:
-    import hashlib
     import inspect
 
     try:
