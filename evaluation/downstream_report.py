@@ -12,12 +12,12 @@ held-out episode's), ``"validation_success"`` (per seed, a master's), ``"success
 ``"success_interval95"``, ``"iqm"`` and ``"iqm_interval95"`` (over seeds × episodes, rliable's
 stratified bootstrap: :mod:`evaluation.downstream_stats`), ``"curve"`` (``{"steps": [...],
 "success": [[per seed] per checkpoint]}``), ``"steps_to_80"`` (per seed, the first checkpoint
-at which held-out success reached 0.8, None if none did), ``"budget_steps"``,
-``"pretrain_steps"``, and for a master trained on past the budget because it was still
-rising there (a job result with ``"past_budget": true``: ``export.benchmark.plan_past_budget``)
-``"past_budget"`` (``{"steps", "seeds", "success": [[per seed] per checkpoint],
-"success_mean", "trained_steps", "wall_seconds"}``; the figures at the budget stay the budget
-run's); per task ``"best"`` (library → its master chosen on validation
+at which held-out success reached 0.8, None if none did; 0 for a baseline that meets it, as it
+trains nothing), ``"budget_steps"``, ``"pretrain_steps"``, and for a master trained on past
+the budget because it was still rising there (a job result with ``"past_budget": true``:
+``export.benchmark.plan_past_budget``) ``"past_budget"`` (``{"steps", "seeds", "success":
+[[per seed] per checkpoint], "success_mean", "trained_steps", "wall_seconds"}``; the figures at
+the budget stay the budget run's); per task ``"best"`` (library → its master chosen on validation
 episodes), ``"comparisons"`` (the paired comparisons with their probability of improvement and
 verdict), ``"shortcuts"`` (the scripted shortcuts' success and the bar) and ``"coverage"`` →
 library version → what it holds for the task (``meta.downstream.primitive_coverage``: each
@@ -73,7 +73,9 @@ def build_report(results: list[dict], meta: dict[str, Any],
         m["seeds"].append(r["seed"])
         m["success"].append(at_budget["success"])
         m["return"].append(at_budget["return"])
-        m["steps_to_80"].append(_steps_to(r["curve"], SUCCESS_BAR))
+        untrained = 0 if at_budget["success"] >= SUCCESS_BAR else None  # a baseline trains nothing
+        m["steps_to_80"].append(_steps_to(r["curve"], SUCCESS_BAR) if r["trained_steps"]
+                                else untrained)
         m["wall_seconds"].append(r["wall_seconds"])
         m["trained_steps"].append(r["trained_steps"])
         m["skills"].append(r["skills"])
@@ -297,7 +299,7 @@ def _claim(c: dict) -> str:
 def _fmt_steps(steps: float | None) -> str:
     if steps is None or math.isinf(steps):
         return "never"
-    return f"{steps / 1000:g}k"
+    return f"{steps / 1000:g}k" if steps else "0"
 
 
 def markdown(report: dict) -> str:

@@ -338,6 +338,7 @@ def test_the_command_writes_its_report_on_a_tiny_budget(tmp_path, capsys):
         if name.endswith(("-oracle", "-random")):  # a baseline trains nothing: one point
             assert m["curve"]["steps"] == [1000] and m["trained_steps"] == [0, 0]
             assert m["validation_success"] == [None, None]
+            assert m["steps_to_80"] == [0 if x >= 0.8 else None for x in m["success"]]
             continue
         assert m["curve"]["steps"] == [50, 125, 250, 500, 1000]
         assert [len(row) for row in m["curve"]["success"]] == [2] * 5
