@@ -36,9 +36,18 @@ def cluster(tmp_path_factory):
     temp = tmp_path_factory.mktemp("ray")
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("RAY_ADDRESS", None)
-    subprocess.run([str(ray_bin), "start", "--head", f"--port={port}", "--num-cpus=2",
-                    "--include-dashboard=false", f"--temp-dir={temp}", "--disable-usage-stats"],
-                   check=True, capture_output=True, env=env, timeout=120)
+    for _ in (1, 2):  # a first start on a loaded machine can miss Ray's own deadlines
+        started = subprocess.run([str(ray_bin), "start", "--head", f"--port={port}",
+                                  "--num-cpus=2", "--include-dashboard=false",
+                                  f"--temp-dir={temp}", "--disable-usage-stats"],
+                                 capture_output=True, text=True, env=env, timeout=120)
+        if started.returncode == 0:
+            break
+        subprocess.run([str(ray_bin), "stop", "--force"], capture_output=True, env=env,
+                       timeout=120)
+    else:
+        pytest.fail(f"ray start failed twice (exit {started.returncode}):\n"
+                    f"{started.stdout[-2000:]}\n{started.stderr[-2000:]}")
     try:
         yield f"127.0.0.1:{port}"
     finally:
