@@ -266,17 +266,23 @@ def second_edition_lines(report: dict) -> list[str]:
     lines.append("")
     for task_id, task in tasks.items():
         words = []
-        for c in task.get("comparisons", ()):
+
+        def word(c: dict) -> str:
             name, other = c["methods"]
+            return ("above" if c["verdict"].startswith(f"{name} > ") else
+                    "below" if c["verdict"].startswith(f"{other} > ") else "ties")
+
+        comparisons = task.get("comparisons", ())
+        for c in comparisons:
             if c["b"] != "sac" or not c["a"].startswith("best-"):
                 continue
             family = c["a"][5:]
-            if c["verdict"].startswith(f"{name} > "):
-                words.append(f"{family} above SAC")
-            elif c["verdict"].startswith(f"{other} > "):
-                words.append(f"{family} below SAC")
-            else:
-                words.append(f"{family} ties SAC")
+            said = f"{family} {word(c)} SAC"
+            whole = next((w for w in comparisons if w["a"] == c["a"] and "b_steps" in w), None)
+            if whole is not None:  # SAC trained to the library's whole cost
+                said += (f" (at the library's whole cost, SAC at {whole['b_steps'] // 1000}k: "
+                         f"{word(whole)})")
+            words.append(said)
         past = sac_past_budget(task)
         extended = ""
         if past:

@@ -13,13 +13,16 @@ held-out episode's), ``"validation_success"`` (per seed, a master's), ``"success
 stratified bootstrap: :mod:`evaluation.downstream_stats`), ``"curve"`` (``{"steps": [...],
 "success": [[per seed] per checkpoint]}``), ``"steps_to_80"`` (per seed, the first checkpoint
 at which held-out success reached 0.8, None if none did; 0 for a baseline that meets it, as it
-trains nothing), ``"budget_steps"``, ``"pretrain_steps"``, and for a master trained on past
-the budget because it was still rising there (a job result with ``"past_budget": true``:
-``export.benchmark.plan_past_budget``) ``"past_budget"`` (``{"steps", "seeds", "success":
-[[per seed] per checkpoint], "success_mean", "trained_steps", "wall_seconds"}``; the figures at
-the budget stay the budget run's); per task ``"best"`` (library → its master chosen on validation
-episodes), ``"comparisons"`` (the paired comparisons with their probability of improvement and
-verdict), ``"shortcuts"`` (the scripted shortcuts' success and the bar) and ``"coverage"`` →
+trains nothing), ``"budget_steps"``, ``"pretrain_steps"``, for SAC trained on past the budget
+``"episode_success_past_budget"`` (``{"steps", "success": [[per seed, each held-out episode's]
+per checkpoint]}``), and for a master trained on past the budget because it was still rising
+there (a job result with ``"past_budget": true``: ``export.benchmark.plan_past_budget``)
+``"past_budget"`` (``{"steps", "seeds", "success": [[per seed] per checkpoint],
+"success_mean", "trained_steps", "wall_seconds"}``; the figures at the budget stay the budget
+run's); per task ``"best"`` (library → its master chosen on validation episodes),
+``"comparisons"`` (the paired comparisons with their probability of improvement and verdict;
+a best master against SAC trained to its whole cost, the library's pretraining plus the
+budget, has ``"b": "sac@STEPS"`` and ``"b_steps"``), ``"shortcuts"`` (the scripted shortcuts' success and the bar) and ``"coverage"`` →
 library version → what it holds for the task (``meta.downstream.primitive_coverage``: each
 primitive held alone, its share of successful segments per target, the best primitive's per
 target).
@@ -87,6 +90,13 @@ def build_report(results: list[dict], meta: dict[str, Any],
             m["curve"]["success"] = [[] for _ in steps]
         for row, point in zip(m["curve"]["success"], r["curve"]):
             row.append(point["success"])
+        past_points = [p for p in r["curve"] if p["steps"] > r["budget_steps"]]
+        if past_points:  # SAC trained on past the budget: its episodes, to compare at a cost
+            on = m.setdefault("episode_success_past_budget", {
+                "steps": [p["steps"] for p in past_points],
+                "success": [[] for _ in past_points]})
+            for row, point in zip(on["success"], past_points):
+                row.append(point.get("episode_success"))
     for r in sorted(past, key=lambda r: (r["task"], r["method"], r["seed"])):
         m = tasks.get(r["task"], {}).get("methods", {}).get(r["method"])
         if m is None:  # a run past the budget without its budget's run: nothing to stand beside
@@ -256,27 +266,41 @@ def _past_budget_lines(head: str, task: dict) -> list[str]:
 
 
 def _cost_counted_whole(head: str, task: dict) -> list[str]:
-    """Where a family's best master beats SAC from scratch (the intervals separate), the cost
-    counted whole: its library's pretraining plus the budget, against SAC trained to that
-    total (or the note that SAC was not)."""
+    """Where a family's best master beats SAC from scratch at the budget (the intervals
+    separate), the cost counted whole: its library's pretraining plus the budget, against SAC
+    trained to that total (the whole-cost comparison; a claim only where the intervals
+    separate), or the note that SAC was not trained as far."""
     lines = []
     sac = task["methods"].get("sac")
-    for c in task.get("comparisons", ()):
-        name, other = c["methods"]
-        if other != "sac" or not c["verdict"].startswith(f"{name} > "):
+    comparisons = task.get("comparisons", ())
+    for c in comparisons:
+        name = c["methods"][0]
+        if c["b"] != "sac" or not c["verdict"].startswith(f"{name} > "):
             continue
         m = task["methods"][name]
         total = (m.get("pretrain_steps") or 0) + task["budget_steps"]
+        whole = next((w for w in comparisons if w["a"] == c["a"] and "b_steps" in w), None)
         reached = [(s, row) for s, row in zip(sac["curve"]["steps"], sac["curve"]["success"])
                    if s >= total]
-        if reached:
+        if whole is not None:
+            low, high = whole["b_interval95"]
+            lines.append(f"{head} cost counted whole: `{name}` used {_fmt_steps(total)} steps "
+                         f"(pretraining + budget), {m['success_mean']:.2f}; SAC from scratch at "
+                         f"{_fmt_steps(whole['b_steps'])}: {whole['b_mean']:.2f} [{low:.2f}, "
+                         f"{high:.2f}]; P({name} > SAC) = {whole['p_improvement']:.2f}: "
+                         + ("the library still wins (the 95 % intervals separate)"
+                            if whole["verdict"].startswith(f"{name} > ") else
+                            "SAC wins at the same cost (the 95 % intervals separate)"
+                            if whole["verdict"].startswith("sac > ") else
+                            "a tie at the same cost (the 95 % intervals overlap)"))
+        elif reached:  # an older report: SAC's per-seed means there, no episodes to compare
             steps, row = reached[0]
             won = m["success_mean"] > max(row) if row else False
             lines.append(f"{head} cost counted whole: `{name}` used {_fmt_steps(total)} steps "
                          f"(pretraining + budget), {m['success_mean']:.2f}; SAC from scratch at "
                          f"{_fmt_steps(steps)}: {float(np.mean(row)):.2f} "
                          f"({'the library still wins' if won else 'SAC catches up'}; "
-                         f"per-seed SAC best {max(row):.2f})")
+                         f"per-seed SAC best {max(row):.2f}; no episodes to compare)")
         else:
             lines.append(f"{head} cost counted whole: `{name}` used {_fmt_steps(total)} steps "
                          f"(pretraining + budget); SAC from scratch was trained to "

@@ -180,7 +180,8 @@ def analyse(methods: dict[str, dict], seed: int = 0) -> dict[str, Any]:
     (``iqm``, ``iqm_interval95``, ``success_interval95``: stratified bootstrap over seeds and
     episodes); returns ``{"best": {library: method}, "comparisons": [...]}``, a comparison
     ``{"a", "b", "methods", "a_mean", "b_mean", "p_improvement", "ci", "verdict"}`` with the
-    verdict on the mean's intervals."""
+    verdict on the mean's intervals; last, each best master against SAC at its whole cost
+    (``"b": "sac@STEPS"``, with ``"b_steps"`` and SAC's ``"b_interval95"`` there)."""
     matrices = {name: score_matrix(m) for name, m in methods.items()}
     found = estimates(matrices, seed)
     for name, m in methods.items():
@@ -203,4 +204,35 @@ def analyse(methods: dict[str, dict], seed: int = 0) -> dict[str, Any]:
         comparisons.append({"a": a, "b": b, "methods": [name_a, name_b],
                             "a_mean": found[name_a]["mean"], "b_mean": found[name_b]["mean"],
                             **poi, "verdict": verdict(name_a, name_b, found, "mean_ci")})
+    comparisons += _at_whole_cost(methods, best, matrices, found, seed)
     return {"best": best, "comparisons": comparisons}
+
+
+def _at_whole_cost(methods: dict[str, dict], best: dict[str, str],
+                   matrices: dict[str, np.ndarray], found: dict[str, dict],
+                   seed: int) -> list[dict[str, Any]]:
+    """Each family's best master at the budget against SAC from scratch trained to the
+    master's whole cost (its library's pretraining plus the budget), where SAC trained as far
+    (``episode_success_past_budget``: a checkpoint at that total or past it) on the same
+    held-out episodes of every seed."""
+    past = (methods.get("sac") or {}).get("episode_success_past_budget")
+    if not past:
+        return []
+    found_here = []
+    for family, name in best.items():
+        m = methods[name]
+        total = (m.get("pretrain_steps") or 0) + (m.get("budget_steps") or 0)
+        at = next((i for i, steps in enumerate(past["steps"]) if steps >= total), None)
+        if at is None or not all(past["success"][at]):
+            continue
+        y = np.asarray(past["success"][at], dtype=np.float64)
+        x = matrices[name]
+        if y.ndim != 2 or x.shape[1] != y.shape[1]:
+            continue
+        stats = {name: found[name], "sac": estimates({"sac": y}, seed)["sac"]}
+        found_here.append({"a": f"best-{family}", "b": f"sac@{past['steps'][at] // 1000}k",
+                           "b_steps": past["steps"][at], "methods": [name, "sac"],
+                           "a_mean": found[name]["mean"], "b_mean": stats["sac"]["mean"],
+                           "b_interval95": stats["sac"]["mean_ci"], **compare(x, y, seed),
+                           "verdict": verdict(name, "sac", stats, "mean_ci")})
+    return found_here

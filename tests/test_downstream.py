@@ -783,6 +783,12 @@ def test_a_run_trains_its_rising_masters_past_the_budget_and_reports_them(tmp_pa
     assert past["steps"] == [2000, 4000] and past["seeds"] == [0]
     assert past["success"] == [[p["success"]] for p in saved["result"]["curve"]]
     assert "past_budget" not in m["sac"]  # SAC's own curve goes past the budget
+    sac = json.loads((tmp_path / "jobs" / "cartpole-position-sparse-v1-sac-seed0.json"
+                      ).read_text())["result"]
+    assert m["sac"]["episode_success_past_budget"] == {  # its episodes there, to compare at a cost
+        "steps": [4000], "success": [[sac["curve"][-1]["episode_success"]]]}
+    comparisons = report["tasks"]["skilllib/CartPolePositionScheduleSparse-v1"]["comparisons"]
+    assert not [c for c in comparisons if "b_steps" in c]  # SAC not trained to 802k
     assert m["diayn-select"]["curve"]["steps"][-1] == 2000  # the budget's run stays the figure
     md = (tmp_path / "report.md").read_text()
     assert "Masters still rising at the budget" in md

@@ -1,6 +1,9 @@
 """The downstream report's statistics: rliable's estimates, the probability of improvement, the
 verdicts (a claim only where intervals separate), the best master chosen on validation."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import stats as scipy_stats
@@ -105,7 +108,7 @@ def test_an_exact_tie_at_the_trivial_level_reads_as_a_tie():
 
 def test_a_win_over_sac_is_counted_whole_pretraining_included():
     rng = np.random.default_rng(5)
-    lts = _method(_binary(rng, (3, 10), 0.9), validation=[0.9, 0.9, 0.9])
+    lts = _method(_binary(rng, (3, 10), 0.6), validation=[0.6, 0.6, 0.6])
     lts["pretrain_steps"] = 3000
     sac = _method(np.zeros((3, 10)))
     sac["pretrain_steps"] = None
@@ -115,7 +118,33 @@ def test_a_win_over_sac_is_counted_whole_pretraining_included():
     assert line and "SAC from scratch was trained to 1k only" in line[0] and "4k" in line[0]
     sac["curve"] = {"steps": [1000, 4000], "success": [[0.0] * 3, [1.0, 1.0, 0.9]]}
     line = [x for x in expectations({"tasks": {"t": task}}) if "counted whole" in x]
-    assert "SAC from scratch at 4k: 0.97 (SAC catches up" in line[0]
+    assert "SAC from scratch at 4k: 0.97 (SAC catches up" in line[0]  # means only, no episodes
+    # SAC's held-out episodes at the master's whole cost: a comparison with intervals there
+    lts["budget_steps"] = sac["budget_steps"] = 1000
+    for episodes, said in ((np.ones((3, 10)), "SAC wins at the same cost"),
+                           (np.zeros((3, 10)), "the library still wins"),
+                           (_binary(rng, (3, 10), 0.6), "a tie at the same cost")):
+        sac["episode_success_past_budget"] = {"steps": [2000, 4000],
+                                              "success": [[None] * 3, episodes.tolist()]}
+        task = {"budget_steps": 1000, "methods": methods, **analyse(methods)}
+        (whole,) = [c for c in task["comparisons"] if c["b"] == "sac@4k"]
+        assert whole["methods"] == ["lts-select", "sac"] and whole["b_steps"] == 4000
+        assert whole["b_mean"] == float(episodes.mean())
+        (line,) = [x for x in expectations({"tasks": {"t": task}}) if "counted whole" in x]
+        assert f"SAC from scratch at 4k: {episodes.mean():.2f} [" in line and said in line
+    # README's block says it beside the win at the budget (bench/results_page.py)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from results_page import second_edition_lines
+
+    for m in methods.values():
+        m.update(wall_seconds=[1.0] * 3, skills=[None] * 3)
+    report = {"seeds": [0, 1, 2], "eval_episodes": 10, "created": "2026-12-24",
+              "tasks": {"skilllib/T-v1": task}}
+    (said,) = [x for x in second_edition_lines(report) if x.startswith("- T-v1")]
+    assert "lts above SAC (at the library's whole cost, SAC at 4k: ties)" in said
+    # SAC not trained as far as the master's whole cost: no comparison at a cost
+    sac["episode_success_past_budget"] = {"steps": [2000], "success": [np.ones((3, 10)).tolist()]}
+    assert not [c for c in analyse(methods)["comparisons"] if "b_steps" in c]
 
 
 def test_a_master_that_earns_its_reward_but_not_the_success_rule_is_told_apart():
