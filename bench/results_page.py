@@ -170,60 +170,10 @@ DOWNSTREAM = ROOT / "docs" / "downstream" / "report.json"
 
 
 def downstream_lines(path: Path = DOWNSTREAM) -> list[str]:
-    """The downstream benchmark's table from its report.json: the second edition's
-    (:func:`second_edition_lines`) where the report has each library's best master, else the
-    first edition's (each method's mean over seeds and its median steps to 80 %)."""
+    """The downstream benchmark's table from its report.json (:func:`second_edition_lines`)."""
     if not path.is_file():
         return ["The downstream benchmark has not been run into docs/downstream/ yet."]
-    report = json.loads(path.read_text())
-    if all("best" in task for task in report["tasks"].values()):
-        return second_edition_lines(report)
-    methods = [m for m in ("sac", "diayn-select", "diayn-weights", "lts-select", "lts-weights",
-                           "lts-latent", "lts-latent-flat")
-               if any(m in t["methods"] for t in report["tasks"].values())]
-    lines = [f"Held-out success at the budget, mean over seeds {report['seeds']} (steps to 80 % "
-             f"success, median over seeds; — never), from `docs/downstream/report.json` "
-             f"({report['created'][:10]}; every job's wall time summed "
-             f"{jobs_seconds(report) / 3600:.1f} h, two or three jobs at once on 2 cores):", "",
-             "| task | budget | " + " | ".join(methods) + " |",
-             "|---|---|" + "---|" * len(methods)]
-    for task_id, task in report["tasks"].items():
-        cells = []
-        for name in methods:
-            m = task["methods"].get(name)
-            if m is None:
-                cells.append("")
-                continue
-            steps = sorted(s if s is not None else float("inf") for s in m["steps_to_80"])
-            median = steps[len(steps) // 2]
-            reach = "—" if median == float("inf") else f"{median / 1000:g}k"
-            cells.append(f"{m['success_mean']:.2f} ({reach})")
-        lines.append(f"| {short_name(task_id)} | "
-                     f"{task['budget_steps'] // 1000}k | " + " | ".join(cells) + " |")
-    lines.append("")
-    for task_id, task in report["tasks"].items():
-        if sac_past_budget(task):
-            curve = task["methods"]["sac"]["curve"]
-            lines.append(f"SAC from scratch on {short_name(task_id)}, "
-                         "trained on past the budget: " + ", ".join(
-                             f"{sum(row) / len(row):.2f} at {steps // 1000}k"
-                             for steps, row in zip(curve["steps"], curve["success"])
-                             if steps > task["budget_steps"]) + ".")
-    seconds = {"master": [], "sac": [], "past": []}
-    for task in report["tasks"].values():
-        for name, m in task["methods"].items():
-            kind = "master" if name != "sac" else "past" if sac_past_budget(task) else "sac"
-            seconds[kind] += m["wall_seconds"]
-    if seconds["sac"] and seconds["master"]:
-        past = seconds["past"]
-        lines.append(f"One seed's training and held-out evaluation took "
-                     f"{min(seconds['master']):.0f}–{max(seconds['master']):.0f} s for a "
-                     f"master, {min(seconds['sac']):.0f}–{max(seconds['sac']):.0f} s for SAC"
-                     + (f", {min(past):.0f}–{max(past):.0f} s for SAC trained on past the "
-                        "budget" if past else "")
-                     + " (two or three jobs at once on 2 cores; the libraries' pretraining "
-                     "not counted).")
-    return lines
+    return second_edition_lines(json.loads(path.read_text()))
 
 
 def _interval(m: dict | None) -> str:
