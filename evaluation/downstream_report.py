@@ -22,10 +22,10 @@ there (a job result with ``"past_budget": true``: ``export.benchmark.plan_past_b
 run's); per task ``"best"`` (library → its master chosen on validation episodes),
 ``"comparisons"`` (the paired comparisons with their probability of improvement and verdict;
 a best master against SAC trained to its whole cost, the library's pretraining plus the
-budget, has ``"b": "sac@STEPS"`` and ``"b_steps"``), ``"shortcuts"`` (the scripted shortcuts' success and the bar) and ``"coverage"`` →
-library version → what it holds for the task (``meta.downstream.primitive_coverage``: each
-primitive held alone, its share of successful segments per target, the best primitive's per
-target).
+budget, has ``"b": "sac@STEPS"`` and ``"b_steps"``), ``"shortcuts"`` (the scripted shortcuts'
+success and the bar) and ``"coverage"`` → library version → what it holds for the task
+(``meta.downstream.primitive_coverage``: each primitive held alone, its share of successful
+segments per target, the best primitive's per target).
 """
 from __future__ import annotations
 
