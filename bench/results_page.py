@@ -189,7 +189,7 @@ def second_edition_lines(report: dict) -> list[str]:
     then, per task, the best masters against SAC in words (a claim only where the intervals
     separate), SAC past the budget where it trained on, and a chosen master past the budget
     where it was still rising there."""
-    from evaluation.downstream_stats import ordered_families, split_method
+    from evaluation.downstream_stats import at_whole_cost, ordered_families, split_method
 
     tasks = report["tasks"]
     families = ordered_families(m for task in tasks.values() for m in task["methods"])
@@ -228,7 +228,7 @@ def second_edition_lines(report: dict) -> list[str]:
                 continue
             family = c["a"][5:]
             said = f"{family} {word(c)} SAC"
-            whole = next((w for w in comparisons if w["a"] == c["a"] and "b_steps" in w), None)
+            whole = at_whole_cost(comparisons, c["a"])
             if whole is not None:  # SAC trained to the library's whole cost
                 said += (f" (at the library's whole cost, SAC at {whole['b_steps'] // 1000}k: "
                          f"{word(whole)})")

@@ -270,6 +270,8 @@ def _cost_counted_whole(head: str, task: dict) -> list[str]:
     separate), the cost counted whole: its library's pretraining plus the budget, against SAC
     trained to that total (the whole-cost comparison; a claim only where the intervals
     separate), or the note that SAC was not trained as far."""
+    from evaluation.downstream_stats import at_whole_cost
+
     lines = []
     sac = task["methods"].get("sac")
     comparisons = task.get("comparisons", ())
@@ -279,7 +281,7 @@ def _cost_counted_whole(head: str, task: dict) -> list[str]:
             continue
         m = task["methods"][name]
         total = (m.get("pretrain_steps") or 0) + task["budget_steps"]
-        whole = next((w for w in comparisons if w["a"] == c["a"] and "b_steps" in w), None)
+        whole = at_whole_cost(comparisons, c["a"])
         reached = [(s, row) for s, row in zip(sac["curve"]["steps"], sac["curve"]["success"])
                    if s >= total]
         if whole is not None:

@@ -208,6 +208,11 @@ def analyse(methods: dict[str, dict], seed: int = 0) -> dict[str, Any]:
     return {"best": best, "comparisons": comparisons}
 
 
+def at_whole_cost(comparisons, a: str) -> dict[str, Any] | None:
+    """The comparison of ``a`` (``best-FAMILY``) against SAC at its whole cost, if any."""
+    return next((c for c in comparisons if c["a"] == a and "b_steps" in c), None)
+
+
 def _at_whole_cost(methods: dict[str, dict], best: dict[str, str],
                    matrices: dict[str, np.ndarray], found: dict[str, dict],
                    seed: int) -> list[dict[str, Any]]:

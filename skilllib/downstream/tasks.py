@@ -134,9 +134,9 @@ class SwitchingTask(gym.Env):
     def rules(self) -> dict[str, Any]:
         """What fixes this task's rules, as JSON: its class, the base env's spec, ``sparse``,
         every public data attribute of its classes and of the instance (targets, tolerances,
-        lengths, ...; their digest where they run long), and a digest of the source of its classes defined outside skilllib (so a
-        changed ``measure`` or ``segment_succeeded`` counts too; None where the source cannot
-        be read, e.g. a class made in ``exec``). The benchmark keys a user task's saved jobs by
+        lengths, ...; their digest where they run long), and a digest of the source of its
+        classes defined outside skilllib (so a changed ``measure`` or ``segment_succeeded``
+        counts too; None where the source cannot be read, e.g. a class made in ``exec``). The benchmark keys a user task's saved jobs by
         it, so that a changed rule retrains them; a built-in task's rules are fixed by its id
         (a change is a new edition)."""
         data: dict[str, Any] = {}
@@ -226,8 +226,7 @@ _RULES_INLINE = 4096  # a task's data attributes longer than this (as JSON) key 
 
 def _plain(value: Any) -> Any:
     """``value`` as JSON data (numbers, strings, booleans, None, lists and string-keyed dicts
-    of them), else
-    ``_NOT_PLAIN`` (methods, properties, spaces, envs)."""
+    of them), else ``_NOT_PLAIN`` (methods, properties, spaces, envs)."""
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
     if isinstance(value, np.generic):
